@@ -1,0 +1,171 @@
+"""Planar serial-chain kinematics, vectorised over samples (paper Section II-A).
+
+Conventions, for a chain of k revolute joints:
+
+- absolute link angles ``a_j = base_angle + theta_1 + ... + theta_j``;
+- end-effector ``x = base_x + sum_j l_j cos a_j``, ``y = base_y + sum_j l_j sin a_j``;
+- posture angle ``phi = a_k`` (the last link's absolute angle).
+
+Angles in [rad], lengths in [m]. Arrays of samples come first: ``theta`` has
+shape (n, k).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+TWO_PI = 2.0 * np.pi  # [rad] per revolution
+
+
+def encoder_resolution(pulses_per_rev: float, quadrature: float = 4.0, gear_ratio: float = 1.0) -> float:
+    """Joint-angle resolution of an incremental encoder (Section IV-A).
+
+    Parameters
+    ----------
+    pulses_per_rev : float
+        Encoder lines per motor revolution [1].
+    quadrature : float
+        Edge multiplication of the counter [1].
+    gear_ratio : float
+        Motor revolutions per joint revolution [1].
+
+    Returns
+    -------
+    float
+        ``r = 2 pi / (pulses_per_rev * quadrature * gear_ratio)`` [rad/count].
+    """
+    return TWO_PI / (pulses_per_rev * quadrature * gear_ratio)
+
+
+def absolute_link_angles(theta: np.ndarray, base_angle: float = 0.0) -> np.ndarray:
+    """Absolute angle of every link.
+
+    Parameters
+    ----------
+    theta : ndarray, shape (n, k)
+        Joint angles [rad].
+    base_angle : float
+        Angle of the base frame [rad].
+
+    Returns
+    -------
+    ndarray, shape (n, k)
+        ``a_j = base_angle + theta_1 + ... + theta_j`` [rad].
+    """
+    return base_angle + np.cumsum(np.asarray(theta, dtype=float), axis=-1)
+
+
+def joint_positions(
+    theta: np.ndarray,
+    link_lengths: np.ndarray,
+    base_xy: tuple[float, float] = (0.0, 0.0),
+    base_angle: float = 0.0,
+) -> np.ndarray:
+    """Positions of the base, every joint and the end-effector (Fig. 2).
+
+    Parameters
+    ----------
+    theta : ndarray, shape (n, k)
+        Joint angles [rad].
+    link_lengths : ndarray, shape (k,)
+        Link lengths [m].
+    base_xy : (float, float)
+        Base position [m].
+    base_angle : float
+        Base frame angle [rad].
+
+    Returns
+    -------
+    ndarray, shape (n, k + 1, 2)
+        ``[..., 0, :]`` is the base, ``[..., j, :]`` the end of link j [m].
+    """
+    a = absolute_link_angles(theta, base_angle)
+    lengths = np.asarray(link_lengths, dtype=float)
+    steps = np.stack([lengths * np.cos(a), lengths * np.sin(a)], axis=-1)  # (n, k, 2)
+    base = np.broadcast_to(np.asarray(base_xy, dtype=float), steps[..., :1, :].shape)
+    return np.concatenate([base, base + np.cumsum(steps, axis=-2)], axis=-2)
+
+
+def forward_kinematics(
+    theta: np.ndarray,
+    link_lengths: np.ndarray,
+    base_xy: tuple[float, float] = (0.0, 0.0),
+    base_angle: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """End-effector position and posture angle.
+
+    Parameters
+    ----------
+    theta : ndarray, shape (n, k)
+        Joint angles [rad].
+    link_lengths : ndarray, shape (k,)
+        Link lengths [m].
+    base_xy : (float, float)
+        Base position [m].
+    base_angle : float
+        Base frame angle [rad].
+
+    Returns
+    -------
+    x, y : ndarray, shape (n,)
+        End-effector position [m].
+    phi : ndarray, shape (n,)
+        Absolute angle of the last link [rad].
+    """
+    a = absolute_link_angles(theta, base_angle)
+    lengths = np.asarray(link_lengths, dtype=float)
+    x = base_xy[0] + np.cos(a) @ lengths  # x = x0 + sum l_j cos a_j
+    y = base_xy[1] + np.sin(a) @ lengths  # y = y0 + sum l_j sin a_j
+    return x, y, a[..., -1]
+
+
+def position_jacobian(theta: np.ndarray, link_lengths: np.ndarray, base_angle: float = 0.0) -> np.ndarray:
+    """Position Jacobian ``J = d(x, y) / d(theta)`` (Eq. 1-2).
+
+    Joint j moves every link from j on, so column j sums the link terms from j
+    to k: ``dx/dtheta_j = -sum_{m>=j} l_m sin a_m``, ``dy/dtheta_j = sum_{m>=j} l_m cos a_m``.
+
+    Parameters
+    ----------
+    theta : ndarray, shape (n, k)
+        Joint angles [rad].
+    link_lengths : ndarray, shape (k,)
+        Link lengths [m].
+    base_angle : float
+        Base frame angle [rad].
+
+    Returns
+    -------
+    ndarray, shape (n, 2, k)
+        Jacobian [m/rad].
+    """
+    a = absolute_link_angles(theta, base_angle)
+    lengths = np.asarray(link_lengths, dtype=float)
+    # reverse cumulative sums: tail_j = sum_{m >= j} l_m (cos a_m, sin a_m)
+    tail_cos = np.flip(np.cumsum(np.flip(lengths * np.cos(a), -1), -1), -1)
+    tail_sin = np.flip(np.cumsum(np.flip(lengths * np.sin(a), -1), -1), -1)
+    return np.stack([-tail_sin, tail_cos], axis=-2)
+
+
+def resolution_covariance(jacobian: np.ndarray, resolution: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Resolution covariance ``Sigma = J R R^T J^T`` with ``R = r I`` (Eq. 3-5).
+
+    Parameters
+    ----------
+    jacobian : ndarray, shape (n, 2, k)
+        Position Jacobian [m/rad].
+    resolution : float
+        Encoder resolution r of every joint of the chain [rad].
+
+    Returns
+    -------
+    sxx, sxy, syy : ndarray, shape (n,)
+        The three distinct entries of the symmetric 2x2 Sigma [m^2].
+    """
+    jx = jacobian[..., 0, :]
+    jy = jacobian[..., 1, :]
+    r2 = resolution * resolution
+    sxx = r2 * np.einsum("...k,...k->...", jx, jx)  # r^2 J_x . J_x
+    sxy = r2 * np.einsum("...k,...k->...", jx, jy)  # r^2 J_x . J_y
+    syy = r2 * np.einsum("...k,...k->...", jy, jy)  # r^2 J_y . J_y
+    return sxx, sxy, syy
