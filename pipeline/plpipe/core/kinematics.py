@@ -12,6 +12,8 @@ shape (n, k).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 TWO_PI = 2.0 * np.pi  # [rad] per revolution
@@ -169,3 +171,42 @@ def resolution_covariance(jacobian: np.ndarray, resolution: float) -> tuple[np.n
     sxy = r2 * np.einsum("...k,...k->...", jx, jy)  # r^2 J_x . J_y
     syy = r2 * np.einsum("...k,...k->...", jy, jy)  # r^2 J_y . J_y
     return sxx, sxy, syy
+
+
+@dataclass(frozen=True)
+class Chain:
+    """Geometry and encoders of one planar link system.
+
+    Attributes
+    ----------
+    name : str
+        System name (``"manipulator"``, ``"pl1"``, ...).
+    links_m : tuple of float, length k
+        Link lengths [m], base link first.
+    base_m : (float, float)
+        Base position [m].
+    base_angle_rad : float
+        Base frame angle [rad].
+    resolution_rad : float
+        Encoder resolution r of every joint [rad].
+    weight : float
+        Weight n_i of the chain in the MLE (Eq. 6, 11-12) [1].
+    tool_angle_offset_rad : float
+        This chain's last-link angle minus the reference's at the same pose [rad].
+    elbow : int
+        Sign of theta_2 chosen by inverse kinematics (+1 or -1).
+    """
+
+    name: str
+    links_m: tuple[float, ...]
+    base_m: tuple[float, float] = (0.0, 0.0)
+    base_angle_rad: float = 0.0
+    resolution_rad: float = 0.0
+    weight: float = 1.0
+    tool_angle_offset_rad: float = 0.0
+    elbow: int = -1
+
+    @property
+    def n_joints(self) -> int:
+        """Number of joints k."""
+        return len(self.links_m)
