@@ -1,0 +1,58 @@
+"""Access to the JSON Schemas shipped with plpipe, and one-line validation errors."""
+
+from __future__ import annotations
+
+import json
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import jsonschema
+
+from plpipe.errors import ConfigError
+
+
+@lru_cache(maxsize=None)
+def load_schema(name: str) -> dict[str, Any]:
+    """Return the parsed schema ``schemas/<name>.schema.json``."""
+    text = resources.files("plpipe.schemas").joinpath(f"{name}.schema.json").read_text(encoding="utf-8")
+    return json.loads(text)
+
+
+def key_path(parts: Any) -> str:
+    """Format a jsonschema path (``['system', 1, 'links_m']``) as ``system[1].links_m``."""
+    out = ""
+    for part in parts:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out
+
+
+def _describe(error: jsonschema.ValidationError) -> tuple[str, str]:
+    """Turn one schema violation into (key, message)."""
+    where = key_path(error.absolute_path)
+    if error.validator == "additionalProperties":
+        allowed = sorted(error.schema.get("properties", {}))
+        extra = sorted(set(error.instance) - set(allowed))
+        key = f"{where}.{extra[0]}" if where else extra[0]
+        return key, f"unknown key '{extra[0]}' (allowed here: {', '.join(allowed)})"
+    if error.validator == "required":
+        missing = error.message.split("'")[1]
+        key = f"{where}.{missing}" if where else missing
+        return key, "required key is missing"
+    if error.validator == "not":
+        return where, f"{error.instance!r} is reserved"
+    return where, error.message
+
+
+def validate(document: Any, schema_name: str, file: str | Path) -> None:
+    """Validate ``document`` against a shipped schema; raise ConfigError on the first violation.
+
+    The violation reported first is the one deepest in the document, so the
+    message names the most specific key.
+    """
+    validator = jsonschema.Draft202012Validator(load_schema(schema_name))
+    errors = sorted(validator.iter_errors(document), key=lambda e: (-len(e.absolute_path), str(e.absolute_path)))
+    if errors:
+        where, message = _describe(errors[0])
+        raise ConfigError(message, file=file, where=where or None)
