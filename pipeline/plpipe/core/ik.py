@@ -59,7 +59,7 @@ def _check_finite(x: np.ndarray, y: np.ndarray, phi: np.ndarray) -> None:
     if np.any(bad):
         first = int(np.argmax(bad))
         raise InputError(
-            f"pose is not finite at sample {first}: x={x[first]}, y={y[first]}, phi={phi[first]}",
+            f"pose is not finite: x={x[first]}, y={y[first]}, phi={phi[first]}",
             where=f"sample {first}",
         )
 
@@ -77,7 +77,7 @@ def _two_link(u: np.ndarray, v: np.ndarray, l1: float, l2: float, elbow: int, po
     if np.any(outside):
         first = int(np.argmax(outside))
         raise OutOfReachError(
-            f"pose out of reach at sample {first}: the {point} is {distance[first]:.6g} m from the base, "
+            f"pose out of reach: the {point} is {distance[first]:.6g} m from the base, "
             f"reach is [{reach_min:.6g}, {reach_max:.6g}] m",
             where=f"sample {first}",
         )
