@@ -1,0 +1,100 @@
+"""Signal conditioning of the raw logs: counter unwrapping, counts to angles, resampling.
+
+Pure numpy; the ingest stage applies these to whole columns.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def unwrap_counts(logged: np.ndarray, counter_bits: int) -> np.ndarray:
+    """Undo the wrap-around of a B-bit hardware counter.
+
+    The first value is read as a B-bit two's-complement number; every step
+    between samples is taken modulo 2**B into [-2**(B-1), 2**(B-1)).
+
+    Parameters
+    ----------
+    logged : ndarray, shape (n,)
+        Logged counter values (whole numbers; only the low B bits matter) [count].
+    counter_bits : int
+        B; 0 means the counts are absolute and are returned unchanged.
+
+    Returns
+    -------
+    ndarray of int64, shape (n,)
+        Absolute counts [count].
+    """
+    counts = np.asarray(logged).astype(np.int64)
+    if counter_bits == 0:
+        return counts
+    modulus = np.int64(1) << counter_bits
+    half = modulus >> 1
+    first = ((counts[:1] + half) % modulus) - half  # two's complement of the first value
+    steps = ((np.diff(counts) + half) % modulus) - half  # each step into [-2^(B-1), 2^(B-1))
+    return np.concatenate([first, first + np.cumsum(steps)])
+
+
+def counts_to_angles(counts: np.ndarray, home_rad: float, direction: int, resolution_rad: float) -> np.ndarray:
+    """Joint angle from encoder counts: ``theta = home + direction * count * r``.
+
+    Parameters
+    ----------
+    counts : ndarray, shape (n,)
+        Absolute counts [count].
+    home_rad : float
+        Joint angle at count 0 [rad].
+    direction : int
+        +1 or -1, the counting direction.
+    resolution_rad : float
+        Encoder resolution r [rad/count].
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        Joint angle [rad].
+    """
+    return home_rad + direction * np.asarray(counts, dtype=np.float64) * resolution_rad
+
+
+def within_span(timeline: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Mask of timeline samples inside the span [t[0], t[-1]] of another clock."""
+    return (timeline >= t[0]) & (timeline <= t[-1])
+
+
+def resample(timeline: np.ndarray, t: np.ndarray, values: np.ndarray, outside: float = np.nan) -> np.ndarray:
+    """Linear interpolation of ``values`` sampled at ``t`` onto ``timeline``.
+
+    Parameters
+    ----------
+    timeline : ndarray, shape (m,)
+        Target times [s].
+    t : ndarray, shape (n,)
+        Strictly increasing source times [s].
+    values : ndarray, shape (n,)
+        Source values.
+    outside : float
+        Value returned outside [t[0], t[-1]].
+
+    Returns
+    -------
+    ndarray, shape (m,)
+    """
+    return np.interp(timeline, t, np.asarray(values, dtype=np.float64), left=outside, right=outside)
+
+
+def laser_interval(readings_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Range of existence of the true y (Eq. 31): min and max over the sensors.
+
+    Parameters
+    ----------
+    readings_m : ndarray, shape (s, n)
+        y seen by each of the s sensors [m]; NaN where a sensor has no data.
+
+    Returns
+    -------
+    yr_lo, yr_hi : ndarray, shape (n,)
+        Lower and upper bound of the true y [m]; NaN where any sensor is NaN.
+    """
+    return np.min(readings_m, axis=0), np.max(readings_m, axis=0)

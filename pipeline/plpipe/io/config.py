@@ -1,0 +1,292 @@
+"""Loading and validating ``experiment.toml`` (the raw-data contract).
+
+The schema in ``schemas/experiment.schema.json`` checks types, ranges and
+unknown keys; the checks here cover what a schema cannot say (lengths that
+must agree, unique names, paths that must stay inside the folder).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from plpipe.core.kinematics import Chain, encoder_resolution
+from plpipe.errors import ConfigError
+from plpipe.io.schemas import validate
+
+CONFIG_NAME = "experiment.toml"
+DEFAULT_LAMBDA = 0.999999  # forgetting factor of the paper, 1 - 1e-6 (Eq. 36)
+DEFAULT_P0 = 0.15  # prior variance of each joint bias [rad^2] (Eq. 36)
+MM_PER_M = 1000.0
+
+
+@dataclass(frozen=True)
+class SystemConfig:
+    """One link system: where its counts are logged and its geometry."""
+
+    name: str
+    file: Path
+    time_column: str
+    columns: tuple[str, ...]
+    links_m: tuple[float, ...]
+    base_m: tuple[float, float]
+    base_angle_rad: float
+    home_rad: tuple[float, ...]
+    pulses_per_rev: float
+    quadrature: float
+    gear_ratio: float
+    direction: tuple[int, ...]
+    counter_bits: int
+    weight: float
+    tool_angle_offset_rad: float
+    elbow: int
+    rls_p0: float | None
+
+    @property
+    def resolution_rad(self) -> float:
+        """Encoder resolution r of every joint [rad/count]."""
+        return encoder_resolution(self.pulses_per_rev, self.quadrature, self.gear_ratio)
+
+    @property
+    def n_joints(self) -> int:
+        """Number of joints k."""
+        return len(self.links_m)
+
+    @property
+    def chain(self) -> Chain:
+        """The geometry as the pure-numpy core sees it."""
+        return Chain(
+            name=self.name,
+            links_m=self.links_m,
+            base_m=self.base_m,
+            base_angle_rad=self.base_angle_rad,
+            resolution_rad=self.resolution_rad,
+            weight=self.weight,
+            tool_angle_offset_rad=self.tool_angle_offset_rad,
+            elbow=self.elbow,
+        )
+
+    def theta_columns(self) -> list[str]:
+        """Names of this system's joint-angle columns in ingest.parquet."""
+        return [f"{self.name}_theta{j}" for j in range(1, self.n_joints + 1)]
+
+
+@dataclass(frozen=True)
+class LaserSensor:
+    """One laser displacement sensor: ``y = y_at_zero_m + sign * reading``."""
+
+    column: str
+    y_at_zero_m: float
+    sign: int
+
+
+@dataclass(frozen=True)
+class LaserConfig:
+    """The laser log and its sensors."""
+
+    file: Path
+    time_column: str
+    unit: str
+    sensors: tuple[LaserSensor, ...]
+
+    @property
+    def metres_per_unit(self) -> float:
+        """Factor from the logged unit to metres."""
+        return 1.0 / MM_PER_M if self.unit == "mm" else 1.0
+
+
+@dataclass(frozen=True)
+class RlsConfig:
+    """Settings of the RLS bias removal (Eq. 34-36)."""
+
+    forgetting_factor: float = DEFAULT_LAMBDA
+    p0: float = DEFAULT_P0
+    mode: str = "online"
+    engine: str = "fast"
+
+
+@dataclass(frozen=True)
+class CheckConfig:
+    """Optional time window of the truth-interval check [s]."""
+
+    t_start: float | None = None
+    t_end: float | None = None
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """A validated experiment.toml."""
+
+    path: Path
+    systems: tuple[SystemConfig, ...]
+    laser: LaserConfig
+    rls: RlsConfig
+    check: CheckConfig
+    metadata: dict[str, str] = field(default_factory=dict)
+    document: dict[str, Any] = field(default_factory=dict, repr=False)
+
+    @property
+    def folder(self) -> Path:
+        """The experiment folder."""
+        return self.path.parent
+
+    @property
+    def name(self) -> str:
+        """The experiment's name: its folder's name (output folders use it)."""
+        return self.folder.name
+
+    @property
+    def reference(self) -> SystemConfig:
+        """The reference system (the manipulator): the first one."""
+        return self.systems[0]
+
+    def section_hash(self, *keys: str) -> str:
+        """SHA-256 of the named top-level sections of the parsed document."""
+        part = {key: self.document.get(key) for key in keys}
+        return hashlib.sha256(json.dumps(part, sort_keys=True).encode()).hexdigest()
+
+    @property
+    def config_hash(self) -> str:
+        """SHA-256 of the whole parsed document (comments and layout ignored)."""
+        return hashlib.sha256(json.dumps(self.document, sort_keys=True).encode()).hexdigest()
+
+
+def _inside(folder: Path, relative: str, file: Path, key: str) -> Path:
+    """Resolve ``relative`` in ``folder``; refuse paths that leave it."""
+    if Path(relative).is_absolute():
+        raise ConfigError(f"must be a path relative to the experiment folder, got {relative!r}", file, key)
+    resolved = (folder / relative).resolve()
+    if not resolved.is_relative_to(folder.resolve()):
+        raise ConfigError(f"path {relative!r} leaves the experiment folder", file, key)
+    return resolved
+
+
+def _system(entry: dict[str, Any], index: int, folder: Path, file: Path) -> SystemConfig:
+    """Build one SystemConfig, checking that per-joint lists agree in length."""
+    key = f"system[{index}]"
+    k = len(entry["links_m"])
+    direction = entry.get("direction", [1] * k)
+    for name, values in (("columns", entry["columns"]), ("home_rad", entry["home_rad"]), ("direction", direction)):
+        if len(values) != k:
+            raise ConfigError(f"has {len(values)} values but links_m has {k}", file, f"{key}.{name}")
+    if len(set(entry["columns"])) != k:
+        raise ConfigError("column names must be distinct", file, f"{key}.columns")
+    if entry.get("time_column", "t") in entry["columns"]:
+        raise ConfigError("the time column cannot also be a joint column", file, f"{key}.columns")
+    return SystemConfig(
+        name=entry["name"],
+        file=_inside(folder, entry["file"], file, f"{key}.file"),
+        time_column=entry.get("time_column", "t"),
+        columns=tuple(entry["columns"]),
+        links_m=tuple(float(v) for v in entry["links_m"]),
+        base_m=tuple(float(v) for v in entry.get("base_m", (0.0, 0.0))),
+        base_angle_rad=float(entry.get("base_angle_rad", 0.0)),
+        home_rad=tuple(float(v) for v in entry["home_rad"]),
+        pulses_per_rev=float(entry["pulses_per_rev"]),
+        quadrature=float(entry.get("quadrature", 4)),
+        gear_ratio=float(entry.get("gear_ratio", 1)),
+        direction=tuple(int(v) for v in direction),
+        counter_bits=int(entry.get("counter_bits", 0)),
+        weight=float(entry.get("weight", 1.0)),
+        tool_angle_offset_rad=float(entry.get("tool_angle_offset_rad", 0.0)),
+        elbow=int(entry.get("elbow", -1)),
+        rls_p0=None if "rls_p0" not in entry else float(entry["rls_p0"]),
+    )
+
+
+def _laser(entry: dict[str, Any], folder: Path, file: Path) -> LaserConfig:
+    """Build the LaserConfig."""
+    sensors = tuple(LaserSensor(s["column"], float(s["y_at_zero_m"]), int(s.get("sign", 1))) for s in entry["sensor"])
+    if len({s.column for s in sensors}) != len(sensors):
+        raise ConfigError("sensor columns must be distinct", file, "laser.sensor")
+    return LaserConfig(
+        file=_inside(folder, entry["file"], file, "laser.file"),
+        time_column=entry.get("time_column", "t"),
+        unit=entry.get("unit", "mm"),
+        sensors=sensors,
+    )
+
+
+def _check(entry: dict[str, Any], file: Path) -> CheckConfig:
+    """Build the CheckConfig; the window must not be empty."""
+    check = CheckConfig(entry.get("t_start"), entry.get("t_end"))
+    if check.t_start is not None and check.t_end is not None and check.t_end <= check.t_start:
+        raise ConfigError(f"t_end ({check.t_end}) must be after t_start ({check.t_start})", file, "check.t_end")
+    return check
+
+
+def parse_toml(path: Path) -> dict[str, Any]:
+    """Read a TOML file, turning every failure into a ConfigError."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError("file not found", path) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"cannot read: {exc}", path) from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"TOML syntax error: {exc}", path) from None
+
+
+def _plain(value: Any) -> Any:
+    """TOML dates and times as ISO strings, so the document is plain JSON."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_plain(v) for v in value]
+    if hasattr(value, "isoformat"):
+        return value.isoformat()
+    return value
+
+
+def load_config(experiment: str | Path) -> ExperimentConfig:
+    """Load and validate an experiment.
+
+    Parameters
+    ----------
+    experiment : str or Path
+        The experiment folder, or its experiment.toml.
+
+    Returns
+    -------
+    ExperimentConfig
+
+    Raises
+    ------
+    ConfigError
+        With the file and key of the first problem found.
+    """
+    path = Path(experiment)
+    if path.is_dir():
+        path = path / CONFIG_NAME
+    path = path.resolve()
+    if not path.parent.is_dir():
+        raise ConfigError("experiment folder not found", path.parent)
+    document = _plain(parse_toml(path))
+    validate(document, "experiment", path)
+    folder = path.parent
+    systems = tuple(_system(entry, i, folder, path) for i, entry in enumerate(document["system"]))
+    names = [s.name for s in systems]
+    duplicate = next((n for n in names if names.count(n) > 1), None)
+    if duplicate:
+        raise ConfigError(f"system name {duplicate!r} is used twice", path, "system.name")
+    rls = document.get("rls", {})
+    return ExperimentConfig(
+        path=path,
+        systems=systems,
+        laser=_laser(document["laser"], folder, path),
+        rls=RlsConfig(
+            forgetting_factor=float(rls.get("lambda", DEFAULT_LAMBDA)),
+            p0=float(rls.get("p0", DEFAULT_P0)),
+            mode=rls.get("mode", "online"),
+            engine=rls.get("engine", "fast"),
+        ),
+        check=_check(document.get("check", {}), path),
+        metadata={k: str(v) for k, v in document.get("experiment", {}).items()},
+        document=document,
+    )

@@ -1,0 +1,139 @@
+"""Readers of the raw logs (CSV with a header row, or Parquet), with one-line errors.
+
+Every problem is reported as an :class:`~plpipe.errors.InputError` naming the
+file and the column and line (CSV, 1 = header) or row (Parquet, 1 = first).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from plpipe.errors import InputError
+
+CSV_SUFFIXES = (".csv",)
+PARQUET_SUFFIXES = (".parquet", ".pq")
+
+
+def _position(path: Path, index: int) -> str:
+    """How a data row is named in messages: CSV line numbers count the header."""
+    return f"line {index + 2}" if path.suffix.lower() in CSV_SUFFIXES else f"row {index + 1}"
+
+
+def _read_csv(path: Path, columns: list[str], as_text: bool = False) -> pd.DataFrame:
+    """Read columns of a CSV: as float64 (fast path) or as text (to explain a failure)."""
+    try:
+        header = pd.read_csv(path, nrows=0).columns
+    except pd.errors.EmptyDataError:
+        raise InputError("file is empty", path) from None
+    except (OSError, UnicodeDecodeError, pd.errors.ParserError) as exc:
+        raise InputError(f"cannot read CSV: {exc}", path) from None
+    _require_columns(path, columns, [str(c).strip() for c in header])
+    try:
+        if as_text:
+            return pd.read_csv(path, usecols=columns, dtype=str, keep_default_na=False, engine="c")
+        return pd.read_csv(path, usecols=columns, dtype=np.float64, engine="c")
+    except ValueError:
+        if as_text:
+            raise
+        return _read_csv(path, columns, as_text=True)
+    except (OSError, UnicodeDecodeError, pd.errors.ParserError) as exc:
+        raise InputError(f"cannot read CSV: {' '.join(str(exc).split())}", path) from None
+
+
+def _read_parquet(path: Path, columns: list[str]) -> pd.DataFrame:
+    try:
+        schema = pq.read_schema(path)
+        _require_columns(path, columns, schema.names)
+        return pq.read_table(path, columns=columns).to_pandas()
+    except (pa.ArrowException, OSError) as exc:
+        raise InputError(f"cannot read Parquet (corrupt or not Parquet): {exc}", path) from None
+
+
+def _require_columns(path: Path, wanted: list[str], present: list[str]) -> None:
+    missing = [c for c in wanted if c not in present]
+    if missing:
+        raise InputError(f"column not found (the file has: {', '.join(map(str, present))})", path, missing[0])
+
+
+def _numeric(path: Path, name: str, values: pd.Series) -> np.ndarray:
+    """Convert one column to float64; name the first empty or non-numeric value."""
+    if values.dtype == object:
+        text = values.astype(str).str.strip()
+        number = pd.to_numeric(text.where(text != "", None), errors="coerce").to_numpy(dtype=float)
+        bad = np.flatnonzero(~np.isfinite(number) & ~text.str.lower().isin(["inf", "-inf", "nan"]).to_numpy())
+        if bad.size:
+            shown = text.iloc[bad[0]]
+            what = "missing value" if shown == "" else f"not a number: {shown!r}"
+            raise InputError(what, path, f"{_position(path, int(bad[0]))}, column {name}")
+    else:
+        try:
+            number = values.to_numpy(dtype=float, na_value=np.nan)
+        except (TypeError, ValueError):
+            raise InputError(f"column is not numeric ({values.dtype})", path, name) from None
+    bad = np.flatnonzero(~np.isfinite(number))
+    if bad.size:
+        raise InputError(f"value is not finite ({number[bad[0]]})", path, f"{_position(path, int(bad[0]))}, column {name}")
+    return number
+
+
+def read_columns(path: str | Path, columns: list[str]) -> dict[str, np.ndarray]:
+    """Read the named numeric columns of a CSV or Parquet log.
+
+    Parameters
+    ----------
+    path : str or Path
+        The log; the format is chosen by its extension.
+    columns : list of str
+        The columns to read, all of which must be present.
+
+    Returns
+    -------
+    dict of str to ndarray, shape (n,)
+        Each column as float64.
+
+    Raises
+    ------
+    InputError
+        Missing or unreadable file, missing column, empty file, missing or
+        non-numeric value (naming its line or row).
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if not path.is_file():
+        raise InputError("file not found", path)
+    if suffix in CSV_SUFFIXES:
+        frame = _read_csv(path, columns)
+    elif suffix in PARQUET_SUFFIXES:
+        frame = _read_parquet(path, columns)
+    else:
+        raise InputError(f"unknown log format {suffix!r} (use .csv or .parquet)", path)
+    if len(frame) == 0:
+        raise InputError("file has a header but no data rows", path)
+    if suffix in CSV_SUFFIXES and frame.dtypes.eq(np.float64).all() and not np.isfinite(frame.to_numpy()).all():
+        frame = _read_csv(path, columns, as_text=True)  # re-read to name the bad cell
+    return {name: _numeric(path, name, frame[name]) for name in columns}
+
+
+def check_increasing(path: str | Path, name: str, t: np.ndarray) -> None:
+    """Raise InputError at the first sample whose time does not increase strictly."""
+    path = Path(path)
+    bad = np.flatnonzero(np.diff(t) <= 0)
+    if bad.size:
+        i = int(bad[0]) + 1
+        raise InputError(
+            f"time is not strictly increasing ({t[i]!r} after {t[i - 1]!r})", path, f"{_position(path, i)}, column {name}"
+        )
+
+
+def check_integral(path: str | Path, name: str, counts: np.ndarray) -> None:
+    """Raise InputError at the first encoder count that is not a whole number."""
+    path = Path(path)
+    bad = np.flatnonzero(counts != np.round(counts))
+    if bad.size:
+        i = int(bad[0])
+        raise InputError(f"encoder count is not an integer ({counts[i]!r})", path, f"{_position(path, i)}, column {name}")

@@ -1,0 +1,123 @@
+"""Parquet tables of the processed folder: atomic writes, units and provenance metadata.
+
+Each column carries its unit in the Arrow field metadata (key ``unit``);
+the file metadata key ``plpipe`` holds a JSON document (provenance and any
+stage diagnostics).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from plpipe.errors import InputError
+from plpipe.io.atomic import atomic_path
+
+METADATA_KEY = b"plpipe"
+
+
+def _schema(names: list[str], units: Mapping[str, str]) -> pa.Schema:
+    return pa.schema([pa.field(name, pa.float64(), metadata={"unit": units.get(name, "")}) for name in names])
+
+
+def _batch(schema: pa.Schema, columns: Mapping[str, np.ndarray]) -> pa.RecordBatch:
+    arrays = [pa.array(np.asarray(columns[name], dtype=np.float64)) for name in schema.names]
+    return pa.RecordBatch.from_arrays(arrays, schema=schema)
+
+
+def write_chunks(
+    path: str | Path,
+    chunks: Iterable[Mapping[str, np.ndarray]],
+    units: Mapping[str, str],
+    metadata: Mapping[str, Any] | Callable[[], Mapping[str, Any]],
+) -> None:
+    """Write float columns to Parquet atomically, one row group per chunk.
+
+    Parameters
+    ----------
+    path : str or Path
+        Target file; written to a temporary file, then renamed into place.
+    chunks : iterable of mappings of str to ndarray, shape (m,)
+        Consecutive row blocks, each mapping column name to values; the first
+        chunk fixes the column order.
+    units : mapping of str to str
+        Unit of each column (``"m"``, ``"rad"``, ``"s"``, ``"m^2"``).
+    metadata : mapping, or callable returning one
+        JSON-serialisable document stored under the file metadata key
+        ``plpipe``; a callable is called after the last chunk, so a stage can
+        store what it learnt while streaming (diagnostics, sample counts).
+    """
+    with atomic_path(path) as tmp:
+        writer = None
+        try:
+            for chunk in chunks:
+                if writer is None:
+                    schema = _schema(list(chunk), units)
+                    writer = pq.ParquetWriter(tmp, schema, compression="zstd")
+                writer.write_batch(_batch(schema, chunk))
+            if writer is None:
+                raise ValueError("write_chunks needs at least one chunk")
+            document = metadata() if callable(metadata) else metadata
+            writer.add_key_value_metadata({METADATA_KEY: json.dumps(document, sort_keys=True, allow_nan=False)})
+        finally:
+            if writer is not None:
+                writer.close()
+
+
+def write_table(
+    path: str | Path,
+    columns: Mapping[str, np.ndarray],
+    units: Mapping[str, str],
+    metadata: Mapping[str, Any],
+) -> None:
+    """Write one block of float columns to Parquet atomically (see :func:`write_chunks`)."""
+    write_chunks(path, [columns], units, metadata)
+
+
+def iter_chunks(path: str | Path, columns: list[str], rows: int) -> Iterator[dict[str, np.ndarray]]:
+    """Read the named columns of a processed table in blocks of about ``rows`` rows."""
+    try:
+        handle = pq.ParquetFile(path)
+        _check_columns(path, handle.schema_arrow.names, columns)
+        for batch in handle.iter_batches(batch_size=rows, columns=columns):
+            yield {name: batch.column(name).to_numpy(zero_copy_only=False) for name in columns}
+    except (pa.ArrowException, OSError) as exc:
+        raise InputError(f"cannot read processed table (run the earlier stage again): {exc}", path) from None
+
+
+def _check_columns(path: str | Path, present: list[str], wanted: list[str]) -> None:
+    missing = [c for c in wanted if c not in present]
+    if missing:
+        raise InputError("column missing from processed table (run the earlier stage again)", path, missing[0])
+
+
+def read_table(path: str | Path, columns: list[str] | None = None) -> pd.DataFrame:
+    """Read a processed table (only ``columns`` when given)."""
+    try:
+        if columns is not None:
+            _check_columns(path, pq.read_schema(path).names, columns)
+        return pq.read_table(path, columns=columns).to_pandas()
+    except (pa.ArrowException, OSError) as exc:
+        raise InputError(f"cannot read processed table (run the earlier stage again): {exc}", path) from None
+
+
+def read_metadata(path: str | Path) -> dict[str, Any]:
+    """The ``plpipe`` metadata document of a processed table."""
+    try:
+        raw = pq.read_metadata(path).metadata or {}
+    except (pa.ArrowException, OSError) as exc:
+        raise InputError(f"cannot read processed table (run the earlier stage again): {exc}", path) from None
+    return json.loads(raw.get(METADATA_KEY, b"{}"))
+
+
+def column_units(path: str | Path) -> dict[str, str]:
+    """The unit of every column of a processed table."""
+    schema = pq.read_schema(path)
+    return {f.name: (f.metadata or {}).get(b"unit", b"").decode() for f in schema}

@@ -1,0 +1,37 @@
+"""Provenance: what produced an output (plpipe version, config hash, input hashes)."""
+
+from __future__ import annotations
+
+import hashlib
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+from plpipe import __version__
+
+HASH_CHUNK_BYTES = 1 << 20  # read files in 1 MiB pieces
+
+
+def file_sha256(path: str | Path) -> str:
+    """SHA-256 of a file's bytes, read in chunks."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(HASH_CHUNK_BYTES), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def input_record(path: Path, root: Path) -> dict[str, Any]:
+    """Path (relative to the experiment folder), hash and size of one input file."""
+    return {"path": path.relative_to(root).as_posix(), "sha256": file_sha256(path), "bytes": path.stat().st_size}
+
+
+def provenance(config_hash: str, inputs: list[dict[str, Any]], **extra: Any) -> dict[str, Any]:
+    """The provenance document stored in every output."""
+    return {
+        "plpipe_version": __version__,
+        "config_hash": config_hash,
+        "inputs": inputs,
+        "created_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        **extra,
+    }

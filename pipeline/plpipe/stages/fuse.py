@@ -1,0 +1,47 @@
+"""Stage ``fuse``: positions -> the maximum-likelihood estimate (Eq. 11-12).
+
+``processed/<experiment>/fused.parquet``: ``t``, ``mle_x``, ``mle_y``,
+``mle_sxx``, ``mle_sxy``, ``mle_syy``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from plpipe.core.fusion import fuse_mle
+from plpipe.io.parquet import iter_chunks, write_chunks
+from plpipe.stages import positions
+from plpipe.stages.context import StageContext
+from plpipe.stages.tables import CHUNK_ROWS, numbered, refuse_singular, upstream_provenance
+
+NAME = "fuse"
+OUTPUT = "fused.parquet"
+UNITS = {"t": "s", "mle_x": "m", "mle_y": "m", "mle_sxx": "m^2", "mle_sxy": "m^2", "mle_syy": "m^2"}
+FIELDS = ("x", "y", "sxx", "sxy", "syy")
+
+
+def fuse_block(ctx: StageContext, block: dict[str, np.ndarray], offset: int, suffix: str = "") -> dict[str, np.ndarray]:
+    """MLE of one block of per-system columns (``<system>_x<suffix>``, ...) as ``mle_*<suffix>``."""
+    refuse_singular(ctx, block, offset, suffix)
+    systems = ctx.config.systems
+    stacks = {f: [block[f"{s.name}_{f}{suffix}"] for s in systems] for f in FIELDS}
+    fused = fuse_mle(**stacks, weights=[s.weight for s in systems], names=[s.name for s in systems])
+    return {f"mle_{f}{suffix}": getattr(fused, f) for f in FIELDS}
+
+
+def run(ctx: StageContext) -> Path:
+    """Compute fused.parquet from positions.parquet; return its path."""
+    source = ctx.processed / positions.OUTPUT
+    wanted = ["t"] + [f"{s.name}_{f}" for s in ctx.config.systems for f in FIELDS]
+
+    def blocks():
+        for offset, block in numbered(iter_chunks(source, wanted, CHUNK_ROWS)):
+            yield {"t": block["t"], **fuse_block(ctx, block, offset)}
+
+    weights = {s.name: s.weight for s in ctx.config.systems}
+    meta = {"provenance": upstream_provenance(source), "weights": weights}
+    target = ctx.processed / OUTPUT
+    write_chunks(target, blocks(), UNITS, meta)
+    return target

@@ -1,0 +1,45 @@
+"""Stage ``positions``: joint angles -> every system's end-effector and Sigma_i.
+
+``processed/<experiment>/positions.parquet``: ``t``, ``<system>_x``,
+``<system>_y``, ``<system>_phi``, ``<system>_sxx``, ``<system>_sxy``,
+``<system>_syy`` (Eq. 1-5).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from plpipe.io.parquet import iter_chunks, write_chunks
+from plpipe.stages import ingest
+from plpipe.stages.context import StageContext
+from plpipe.stages.tables import CHUNK_ROWS, pose_columns, theta_matrix, upstream_provenance
+
+NAME = "positions"
+OUTPUT = "positions.parquet"
+UNITS = {"x": "m", "y": "m", "phi": "rad", "sxx": "m^2", "sxy": "m^2", "syy": "m^2"}
+
+
+def units(ctx: StageContext) -> dict[str, str]:
+    """Unit of every output column."""
+    out = {"t": "s"}
+    for system in ctx.config.systems:
+        out.update({f"{system.name}_{key}": unit for key, unit in UNITS.items()})
+    return out
+
+
+def run(ctx: StageContext) -> Path:
+    """Compute positions.parquet from ingest.parquet; return its path."""
+    source = ctx.processed / ingest.OUTPUT
+    wanted = ["t"] + [c for s in ctx.config.systems for c in s.theta_columns()]
+
+    def blocks():
+        for block in iter_chunks(source, wanted, CHUNK_ROWS):
+            out = {"t": block["t"]}
+            for system in ctx.config.systems:
+                out.update(pose_columns(system, theta_matrix(system, block)))
+            yield out
+
+    meta = {"provenance": upstream_provenance(source)}
+    target = ctx.processed / OUTPUT
+    write_chunks(target, blocks(), units(ctx), meta)
+    return target

@@ -1,0 +1,68 @@
+"""Shared helpers of the stages that stream processed tables chunk by chunk."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from plpipe.core.kinematics import forward_kinematics, position_jacobian, resolution_covariance
+from plpipe.errors import NumericalError
+from plpipe.core.fusion import singular_samples
+from plpipe.io.config import SystemConfig
+from plpipe.io.parquet import read_metadata
+from plpipe.stages.context import StageContext
+
+CHUNK_ROWS = 500_000  # rows per block: bounds memory on 10-million-sample logs
+COVARIANCE_KEYS = ("sxx", "sxy", "syy")
+
+
+def theta_matrix(system: SystemConfig, block: dict[str, np.ndarray]) -> np.ndarray:
+    """Joint angles (m, k) of one system from an ingest block."""
+    return np.column_stack([block[c] for c in system.theta_columns()])
+
+
+def pose_columns(system: SystemConfig, theta: np.ndarray, suffix: str = "") -> dict[str, np.ndarray]:
+    """FK position, posture and resolution covariance (Eq. 1-5) as named columns.
+
+    ``suffix`` is appended to every name (``"_corr"`` for bias-corrected angles).
+    """
+    x, y, phi = forward_kinematics(theta, system.links_m, system.base_m, system.base_angle_rad)
+    jacobian = position_jacobian(theta, system.links_m, system.base_angle_rad)
+    sxx, sxy, syy = resolution_covariance(jacobian, system.resolution_rad)
+    values = {"x": x, "y": y, "phi": phi, "sxx": sxx, "sxy": sxy, "syy": syy}
+    return {f"{system.name}_{key}{suffix}": value for key, value in values.items()}
+
+
+def refuse_singular(ctx: StageContext, block: dict[str, np.ndarray], offset: int, suffix: str = "") -> None:
+    """Raise NumericalError at the first sample where a system's Sigma_i is singular.
+
+    The rule is :func:`plpipe.core.fusion.singular_samples`; the message names
+    the system, the sample (counted over the whole log) and its time.
+    """
+    for system in ctx.config.systems:
+        entries = [block[f"{system.name}_{key}{suffix}"] for key in COVARIANCE_KEYS]
+        bad = np.flatnonzero(singular_samples(*entries))
+        if bad.size:
+            i = int(bad[0])
+            raise NumericalError(
+                f"resolution covariance is singular (chain at a singular posture) at sample {offset + i}, "
+                f"t = {block['t'][i]:.6g} s; fusion needs every chain away from singular postures",
+                file=ctx.config.path,
+                where=f"system {system.name}",
+            )
+
+
+def numbered(blocks: Iterator[dict[str, np.ndarray]]) -> Iterator[tuple[int, dict[str, np.ndarray]]]:
+    """Pair each block with the index of its first sample in the whole log."""
+    offset = 0
+    for block in blocks:
+        yield offset, block
+        offset += block["t"].size
+
+
+def upstream_provenance(path: Path) -> dict[str, Any]:
+    """The provenance document of an earlier stage's table."""
+    return read_metadata(path).get("provenance", {})
