@@ -17,7 +17,7 @@ import numpy as np
 from plpipe.core.fusion import fuse_mle
 from plpipe.core.ik import inverse_kinematics
 from plpipe.core.kinematics import Chain, position_jacobian, resolution_covariance
-from plpipe.errors import ConfigError
+from plpipe.errors import ConfigError, PlpipeError
 
 MM_PER_M = 1e3  # [mm/m]
 
@@ -69,11 +69,20 @@ def chain_joint_angles(chain: Chain, x: np.ndarray, y: np.ndarray, phi: np.ndarr
     -------
     ndarray, shape (n, k)
         Joint angles [rad] in (-pi, pi].
+
+    Raises
+    ------
+    ConfigError, InputError, OutOfReachError
+        As :func:`plpipe.core.ik.inverse_kinematics`, the message prefixed
+        with the chain's name.
     """
-    return inverse_kinematics(
-        x, y, np.asarray(phi, dtype=float) + chain.tool_angle_offset_rad,
-        chain.links_m, chain.base_m, chain.base_angle_rad, chain.elbow,
-    )
+    try:
+        return inverse_kinematics(
+            x, y, np.asarray(phi, dtype=float) + chain.tool_angle_offset_rad,
+            chain.links_m, chain.base_m, chain.base_angle_rad, chain.elbow,
+        )
+    except PlpipeError as error:  # say which chain, keep the class and the sample
+        raise type(error)(f"chain '{chain.name}': {error.message}", error.file, error.where) from error
 
 
 def chain_covariance(chain: Chain, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
