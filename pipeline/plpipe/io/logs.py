@@ -35,14 +35,15 @@ def _read_csv(path: Path, columns: list[str], as_text: bool = False) -> pd.DataF
     _require_columns(path, columns, [str(c).strip() for c in header])
     try:
         if as_text:
-            return pd.read_csv(path, usecols=columns, dtype=str, keep_default_na=False, engine="c")
-        return pd.read_csv(path, usecols=columns, dtype=np.float64, engine="c")
-    except ValueError:
-        if as_text:
-            raise
-        return _read_csv(path, columns, as_text=True)
+            return pd.read_csv(path, dtype=str, keep_default_na=False, engine="c")[columns]
+        # every column is parsed (not usecols) so a row with extra fields is an error, not a shift
+        return pd.read_csv(path, dtype=np.float64, engine="c")[columns]
     except (OSError, UnicodeDecodeError, pd.errors.ParserError) as exc:
         raise InputError(f"cannot read CSV: {' '.join(str(exc).split())}", path) from None
+    except ValueError:  # a cell that is not a float: re-read as text to name it
+        if as_text:
+            raise
+    return _read_csv(path, columns, as_text=True)
 
 
 def _read_parquet(path: Path, columns: list[str]) -> pd.DataFrame:

@@ -1,0 +1,5 @@
+"""``python -m plpipe`` runs the command line."""
+
+from plpipe.cli import main
+
+main()

@@ -1,0 +1,95 @@
+"""Small experiment folders written from plain dicts, for the tests."""
+
+from __future__ import annotations
+
+import copy
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+TWO_LINK = [0.4, 0.3]
+
+
+def toml_value(value: Any) -> str:
+    """A TOML literal for the simple values experiment.toml holds."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
+    return repr(value)
+
+
+def to_toml(document: dict[str, Any]) -> str:
+    """Serialise a config dict (top-level scalars, tables and arrays of tables)."""
+    lines = [f"{k} = {toml_value(v)}" for k, v in document.items() if not isinstance(v, (dict, list)) or (isinstance(v, list) and not (v and isinstance(v[0], dict)))]
+    for key, value in document.items():
+        if isinstance(value, dict):
+            lines.append(f"[{key}]")
+            scalars = {k: v for k, v in value.items() if not (isinstance(v, list) and v and isinstance(v[0], dict))}
+            lines += [f"{k} = {toml_value(v)}" for k, v in scalars.items()]
+            for sub, items in value.items():
+                if sub not in scalars:
+                    for item in items:
+                        lines.append(f"[[{key}.{sub}]]")
+                        lines += [f"{k} = {toml_value(v)}" for k, v in item.items()]
+        elif isinstance(value, list) and value and isinstance(value[0], dict):
+            for item in value:
+                lines.append(f"[[{key}]]")
+                lines += [f"{k} = {toml_value(v)}" for k, v in item.items()]
+    return "\n".join(lines) + "\n"
+
+
+def base_config() -> dict[str, Any]:
+    """Two 2-link systems in one file plus a laser log."""
+    system = {
+        "file": "enc.csv",
+        "links_m": TWO_LINK,
+        "home_rad": [0.5, -1.0],
+        "pulses_per_rev": 1000,
+        "quadrature": 4,
+        "gear_ratio": 10,
+    }
+    return {
+        "schema_version": 1,
+        "experiment": {"description": "test"},
+        "system": [
+            {"name": "manipulator", "columns": ["m1", "m2"], "weight": 0.5, **system},
+            {"name": "pl1", "columns": ["p1", "p2"], **system},
+        ],
+        "laser": {"file": "laser.csv", "unit": "mm", "sensor": [{"column": "L1", "y_at_zero_m": 0.1}, {"column": "L2", "y_at_zero_m": 0.1, "sign": -1}]},
+        "rls": {"lambda": 1.0, "p0": 0.15, "mode": "online"},
+    }
+
+
+def write_experiment(
+    folder: Path,
+    config: dict[str, Any] | None = None,
+    samples: int = 50,
+    logs: dict[str, pd.DataFrame] | None = None,
+) -> Path:
+    """Write experiment.toml and its logs; return the folder.
+
+    Default logs: ``enc.csv`` with counts ``m1 = i``, ``m2 = -2 i``, ``p1 = 3 i``,
+    ``p2 = 7`` at t = 0.01 i, and ``laser.csv`` with L1 = 1 mm, L2 = 2 mm.
+    """
+    folder.mkdir(parents=True, exist_ok=True)
+    config = copy.deepcopy(config or base_config())
+    i = np.arange(samples)
+    if logs is None:
+        logs = {
+            "enc.csv": pd.DataFrame({"t": 0.01 * i, "m1": i, "m2": -2 * i, "p1": 3 * i, "p2": np.full(samples, 7)}),
+            "laser.csv": pd.DataFrame({"t": 0.01 * i, "L1": np.full(samples, 1.0), "L2": np.full(samples, 2.0)}),
+        }
+    for name, frame in logs.items():
+        path = folder / name
+        if name.endswith(".parquet"):
+            frame.to_parquet(path, index=False)
+        else:
+            frame.to_csv(path, index=False)
+    (folder / "experiment.toml").write_text(to_toml(config), encoding="utf-8")
+    return folder

@@ -1,0 +1,116 @@
+"""experiment.toml: defaults, derived values and one-line errors naming file and key."""
+
+import copy
+import math
+
+import pytest
+
+from builders import base_config, to_toml, write_experiment
+from plpipe.errors import ConfigError
+from plpipe.io.config import load_config
+
+
+def test_defaults_and_resolution(tmp_path):
+    config = load_config(write_experiment(tmp_path / "exp"))
+    manipulator, pl1 = config.systems
+    assert config.name == "exp"
+    assert manipulator.resolution_rad == pytest.approx(2 * math.pi / (1000 * 4 * 10), rel=1e-15)
+    assert manipulator.direction == (1, 1) and manipulator.counter_bits == 0
+    assert pl1.weight == 1.0 and manipulator.weight == 0.5
+    assert pl1.base_m == (0.0, 0.0) and pl1.elbow == -1 and pl1.rls_p0 is None
+    assert config.rls.forgetting_factor == 1.0 and config.rls.mode == "online"
+    assert config.laser.metres_per_unit == 1e-3
+    assert manipulator.chain.resolution_rad == manipulator.resolution_rad
+
+
+def test_paper_encoders():
+    from plpipe.core.kinematics import encoder_resolution
+
+    # Section IV-A: 360 / (1000 x 4 x 100) = 9.0e-4 deg and 360 / (300000 x 4) = 3.0e-4 deg
+    assert math.degrees(encoder_resolution(1000, 4, 100)) == pytest.approx(9.0e-4, rel=1e-12)
+    assert math.degrees(encoder_resolution(300_000, 4, 1)) == pytest.approx(3.0e-4, rel=1e-12)
+
+
+def test_config_hash_ignores_layout(tmp_path):
+    a = load_config(write_experiment(tmp_path / "a"))
+    folder = write_experiment(tmp_path / "b")
+    text = (folder / "experiment.toml").read_text()
+    (folder / "experiment.toml").write_text("# a comment\n\n" + text)
+    assert load_config(folder).config_hash == a.config_hash
+
+
+def mutate(path, value):
+    """Set (or with value None delete) a dotted key such as 'system.1.links_m'."""
+    config = copy.deepcopy(base_config())
+    *parents, last = path.split(".")
+    node = config
+    for part in parents:
+        node = node[int(part)] if part.isdigit() else node[part]
+    if value is None:
+        del node[int(last) if last.isdigit() else last]
+    else:
+        node[int(last) if last.isdigit() else last] = value
+    return config
+
+
+BAD = [
+    ("rls.lamda", 0.9, "rls.lamda", "unknown key 'lamda'"),
+    ("rls.lambda", 1.5, "rls.lambda", "1.5"),
+    ("rls.lambda", 0.0, "rls.lambda", "0.0"),
+    ("rls.mode", "batch", "rls.mode", "batch"),
+    ("system.0.name", "mle", "system[0].name", "reserved"),
+    ("system.0.name", "Manipulator", "system[0].name", "does not match"),
+    ("system.1.name", "manipulator", "system.name", "used twice"),
+    ("system.1.home_rad", [0.1], "system[1].home_rad", "has 1 values but links_m has 2"),
+    ("system.1.direction", [1, 1, 1], "system[1].direction", "has 3 values"),
+    ("system.1.direction", [1, 2], "system[1].direction[1]", "2"),
+    ("system.0.links_m", [0.4, -0.3], "system[0].links_m[1]", "-0.3"),
+    ("system.0.pulses_per_rev", None, "system[0].pulses_per_rev", "required key is missing"),
+    ("system.0.file", "../outside.csv", "system[0].file", "leaves the experiment folder"),
+    ("system.0.file", "/etc/passwd", "system[0].file", "relative"),
+    ("system.0.counter_bits", 2.5, "system[0].counter_bits", "integer"),
+    ("system.0.columns", ["t", "m2"], "system[0].columns", "time column"),
+    ("system.1", None, "system", "too short"),
+    ("laser.unit", "inch", "laser.unit", "inch"),
+    ("laser.sensor.1", None, "laser.sensor", "too short"),
+    ("schema_version", 2, "schema_version", "1 was expected"),
+    ("check", {"t_start": 5.0, "t_end": 1.0}, "check.t_end", "must be after t_start"),
+    ("experiment.operator", "me", "experiment.operator", "unknown key"),
+]
+
+
+@pytest.mark.parametrize(("path", "value", "where", "words"), BAD, ids=[f"{b[0]}={b[1]}" for b in BAD])
+def test_bad_config_names_file_and_key(tmp_path, path, value, where, words):
+    folder = write_experiment(tmp_path / "exp", mutate(path, value))
+    with pytest.raises(ConfigError) as info:
+        load_config(folder)
+    error = info.value
+    assert error.file == str((folder / "experiment.toml").resolve())
+    assert error.where == where
+    assert words in error.message
+    assert "\n" not in str(error)
+
+
+def test_toml_syntax_error(tmp_path):
+    folder = write_experiment(tmp_path / "exp")
+    (folder / "experiment.toml").write_text("schema_version = 1\n[rls\nlambda = 1\n")
+    with pytest.raises(ConfigError, match="TOML syntax error"):
+        load_config(folder)
+
+
+def test_missing_config(tmp_path):
+    with pytest.raises(ConfigError, match="file not found"):
+        load_config(tmp_path)
+
+
+def test_unquoted_toml_date_is_accepted(tmp_path):
+    folder = write_experiment(tmp_path / "exp")
+    text = (folder / "experiment.toml").read_text().replace('description = "test"', 'description = "test"\ndate = 2026-01-15')
+    (folder / "experiment.toml").write_text(text)
+    assert load_config(folder).metadata["date"] == "2026-01-15"
+
+
+def test_round_trip_of_builder():
+    import tomllib
+
+    assert tomllib.loads(to_toml(base_config())) == base_config()

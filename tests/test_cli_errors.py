@@ -1,0 +1,77 @@
+"""Bad input through the command line: one line on stderr, exit 2, nothing lost."""
+
+import os
+import subprocess
+import sys
+
+import pytest
+from click.testing import CliRunner
+
+from builders import base_config, write_experiment
+from plpipe.cli import main
+
+
+def snapshot(folder):
+    return {p.relative_to(folder): (p.stat().st_mtime_ns, p.read_bytes()) for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def invoke(*args):
+    return CliRunner().invoke(main, [str(a) for a in args])
+
+
+def test_ingest_writes_and_reports(tmp_path):
+    folder = write_experiment(tmp_path / "raw" / "exp")
+    result = invoke("ingest", folder, "--processed", tmp_path / "processed")
+    assert result.exit_code == 0, result.output
+    assert (tmp_path / "processed" / "exp" / "ingest.parquet").is_file()
+
+
+def test_bad_input_one_line_exit_2_and_old_output_kept(tmp_path):
+    folder = write_experiment(tmp_path / "raw" / "exp")
+    processed = tmp_path / "processed"
+    assert invoke("ingest", folder, "--processed", processed).exit_code == 0
+    before = snapshot(processed)
+    raw_before = snapshot(folder)
+    (folder / "enc.csv").write_text("t,m1,m2,p1,p2\n0,1,2,3,4\n0.1,1,oops,3,4\n")
+    raw_before = snapshot(folder)
+    result = invoke("ingest", folder, "--processed", processed)
+    assert result.exit_code == 2
+    lines = result.stderr.strip().splitlines() if hasattr(result, "stderr") else result.output.strip().splitlines()
+    assert len(lines) == 1
+    assert lines[0].startswith("error: ") and "enc.csv:line 3, column m2: not a number: 'oops'" in lines[0]
+    assert "Traceback" not in result.output
+    assert snapshot(processed) == before  # the previous good output is untouched, no temp files left
+    assert snapshot(folder) == raw_before  # raw folders are never written
+
+
+def test_config_error_exit_2(tmp_path):
+    config = base_config()
+    config["rls"]["lamda"] = 0.9
+    folder = write_experiment(tmp_path / "exp", config)
+    result = invoke("ingest", folder, "--processed", tmp_path / "p")
+    assert result.exit_code == 2
+    assert "experiment.toml:rls.lamda: unknown key 'lamda'" in result.output
+
+
+def test_usage_error_exit_2(tmp_path):
+    result = invoke("ingest", tmp_path, "--lambda", "1.5")
+    assert result.exit_code == 2
+
+
+def test_real_subprocess_and_debug_traceback(tmp_path):
+    folder = write_experiment(tmp_path / "exp")
+    (folder / "laser.csv").unlink()
+    env = dict(os.environ)
+    command = [sys.executable, "-m", "plpipe", "ingest", str(folder), "--processed", str(tmp_path / "p")]
+    plain = subprocess.run(command, capture_output=True, text=True, env=env)
+    assert plain.returncode == 2
+    assert plain.stderr.strip().count("\n") == 0 and plain.stderr.startswith("error: ") and "laser.csv: file not found" in plain.stderr
+    assert plain.stdout == ""
+    debug = subprocess.run([sys.executable, "-m", "plpipe", "--debug", *command[3:]], capture_output=True, text=True, env=env)
+    assert debug.returncode != 0 and "Traceback" in debug.stderr
+
+
+@pytest.mark.parametrize("command", ["simulate", "ingest", "positions", "fuse"])
+def test_help_has_an_example(command):
+    result = invoke(command, "--help")
+    assert result.exit_code == 0 and "Example:" in result.output
