@@ -179,7 +179,7 @@ def test_stretched_chain_is_reported_singular():
         for theta, links in zip(postures, ((0.5, 0.4, 0.3), (0.3, 0.3, 0.3)))
     ]
     with pytest.raises(NumericalError, match=r"^sample 1: covariance of system 'system 1'"):
-        fuse_mle(np.zeros((2, 2)), np.zeros((2, 2)), *(np.stack([s[j] for s in sigma]) for j in range(3)), weights=(1.0, 1.0))
+        fuse_mle(np.zeros((2, 2)), np.zeros((2, 2)), *zip(*sigma), weights=(1.0, 1.0))
 
 
 def test_non_finite_input_names_system_and_sample():

@@ -99,7 +99,8 @@ def test_rotating_the_setup_rotates_outputs(theta, alpha, base_angle, bx, by):
     assert wrap_angle(phir - phi - alpha)[0] == pytest.approx(0.0, abs=ANGLE_TOL)
     # the Jacobian rotates with the set-up, so Sigma becomes R Sigma R^T
     jacobian = position_jacobian(theta, links, base_angle)[0]
-    np.testing.assert_allclose(position_jacobian(theta, links, base_angle + alpha)[0], turn @ jacobian, rtol=0, atol=POSITION_TOL)
+    rotated_jacobian = position_jacobian(theta, links, base_angle + alpha)[0]
+    np.testing.assert_allclose(rotated_jacobian, turn @ jacobian, rtol=0, atol=POSITION_TOL)
 
 
 @settings(max_examples=40, deadline=None)
@@ -160,7 +161,8 @@ def test_fk_ik_round_trip(theta, links, n_links, elbow, base_angle, bx, by):
 def test_ik_is_vectorised_and_matches_per_sample():
     rng = np.random.default_rng(0)
     links = (0.335, 0.4395, 0.25)
-    theta = np.column_stack([rng.uniform(-np.pi, np.pi, 50), rng.uniform(-3.0, -0.1, 50), rng.uniform(-np.pi, np.pi, 50)])
+    theta = rng.uniform(-np.pi, np.pi, (50, 3))
+    theta[:, 1] = rng.uniform(-3.0, -0.1, 50)  # the elbow = -1 branch, away from the folds
     x, y, phi = forward_kinematics(theta, links)
     solved = inverse_kinematics(x, y, phi, links, elbow=-1)
     np.testing.assert_allclose(wrap_angle(solved - theta), 0.0, rtol=0, atol=1e-9)

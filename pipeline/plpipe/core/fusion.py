@@ -47,7 +47,9 @@ class FusedEstimate:
     syy: np.ndarray
 
 
-def inverse_symmetric_2x2(axx: np.ndarray, axy: np.ndarray, ayy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def inverse_symmetric_2x2(
+    axx: np.ndarray, axy: np.ndarray, ayy: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Inverse of symmetric 2x2 matrices, entry-wise over arrays.
 
     Parameters
@@ -64,7 +66,9 @@ def inverse_symmetric_2x2(axx: np.ndarray, axy: np.ndarray, ayy: np.ndarray) -> 
     return ayy / det, -axy / det, axx / det  # A^-1 = adj(A) / det A
 
 
-def information_matrix(sxx: np.ndarray, sxy: np.ndarray, syy: np.ndarray, weight: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def information_matrix(
+    sxx: np.ndarray, sxy: np.ndarray, syy: np.ndarray, weight: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Weighted information ``n Sigma^-1`` of covariances (Eq. 12 terms).
 
     Parameters
@@ -133,7 +137,9 @@ def _validate(stacks: dict[str, np.ndarray], weights: np.ndarray, names: list[st
         if stack.shape != shape:
             raise InputError(f"{label} has shape {stack.shape}, x has {shape}", where=label)
     if weights.shape != (shape[0],) or not np.all(np.isfinite(weights)) or np.any(weights <= 0.0):
-        raise ConfigError(f"weights must be {shape[0]} finite positive numbers, got {weights.tolist()}", where="weights")
+        raise ConfigError(
+            f"weights must be {shape[0]} finite positive numbers, got {weights.tolist()}", where="weights"
+        )
     not_finite = ~np.logical_and.reduce([np.isfinite(stack) for stack in stacks.values()])
     if np.any(not_finite):
         system, sample = _first_bad(not_finite)
@@ -186,14 +192,16 @@ def fuse_mle(
         Some Sigma_i is singular by the module's rule (names the system and
         the earliest such sample; at that sample, the first such system).
     """
-    stacks = {label: _as_stack(values, label) for label, values in zip(("x", "y", "sxx", "sxy", "syy"), (x, y, sxx, sxy, syy))}
+    inputs = {"x": x, "y": y, "sxx": sxx, "sxy": sxy, "syy": syy}
+    stacks = {label: _as_stack(values, label) for label, values in inputs.items()}
     weights = np.asarray(weights, dtype=float)
     _validate(stacks, weights, _system_names(names, stacks["x"].shape[0]))
     ixx, ixy, iyy = information_matrix(stacks["sxx"], stacks["sxy"], stacks["syy"], weights)
     px, py = stacks["x"], stacks["y"]
     bx = np.sum(ixx * px + ixy * py, axis=0)  # b = sum_i n_i Sigma_i^-1 x_i
     by = np.sum(ixy * px + iyy * py, axis=0)
-    fxx, fxy, fyy = inverse_symmetric_2x2(ixx.sum(axis=0), ixy.sum(axis=0), iyy.sum(axis=0))  # Sigma = (sum n_i Sigma_i^-1)^-1
+    # Sigma = (sum_i n_i Sigma_i^-1)^-1
+    fxx, fxy, fyy = inverse_symmetric_2x2(ixx.sum(axis=0), ixy.sum(axis=0), iyy.sum(axis=0))
     return FusedEstimate(
         x=fxx * bx + fxy * by,  # xbar = Sigma b
         y=fxy * bx + fyy * by,

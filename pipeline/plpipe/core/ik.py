@@ -64,7 +64,9 @@ def _check_finite(x: np.ndarray, y: np.ndarray, phi: np.ndarray) -> None:
         )
 
 
-def _two_link(u: np.ndarray, v: np.ndarray, l1: float, l2: float, elbow: int, point: str) -> tuple[np.ndarray, np.ndarray]:
+def _two_link(
+    u: np.ndarray, v: np.ndarray, l1: float, l2: float, elbow: int, point: str
+) -> tuple[np.ndarray, np.ndarray]:
     """Joint angles of a 2-link chain whose tip is at (u, v) in the base frame.
 
     Raises OutOfReachError naming the first sample outside the annulus

@@ -209,7 +209,9 @@ def _check_chains(chains: Sequence[Chain]) -> None:
         raise ConfigError(f"chain names must be unique, got {names}")
     for chain in chains:
         if not chain.resolution_rad > 0.0:
-            raise ConfigError(f"encoder resolution must be positive, got {chain.resolution_rad}", where=f"{chain.name}.resolution_rad")
+            raise ConfigError(
+                f"encoder resolution must be positive, got {chain.resolution_rad}", where=f"{chain.name}.resolution_rad"
+            )
 
 
 def resolution_at_pose(chains: Sequence[Chain], x: float, y: float, phi: float) -> ResolutionAnalysis:
@@ -238,20 +240,19 @@ def resolution_at_pose(chains: Sequence[Chain], x: float, y: float, phi: float) 
         Some chain sits at a singular posture there.
     """
     _check_chains(chains)
-    systems = []
-    for chain in chains:  # a handful of chains, one pose each
-        theta = chain_joint_angles(chain, x, y, phi)
-        sxx, sxy, syy = chain_covariance(chain, theta)
-        covariance = Covariance2(float(sxx[0]), float(sxy[0]), float(syy[0]))
-        systems.append(SystemResolution(chain.name, tuple(float(t) for t in theta[0]), covariance))
-    count = len(chains)
+    thetas = [chain_joint_angles(chain, x, y, phi) for chain in chains]  # each (1, k)
+    sxx, sxy, syy = zip(*(chain_covariance(chain, theta) for chain, theta in zip(chains, thetas)))  # N arrays (1,)
+    systems = tuple(
+        SystemResolution(chain.name, tuple(theta[0].tolist()), Covariance2(float(a[0]), float(b[0]), float(c[0])))
+        for chain, theta, a, b, c in zip(chains, thetas, sxx, sxy, syy)
+    )
+    positions = np.ones((len(chains), 1))  # every chain's tool is at the pose
     fused = fuse_mle(
-        np.full((count, 1), float(x)), np.full((count, 1), float(y)),
-        [[s.covariance.sxx] for s in systems], [[s.covariance.sxy] for s in systems], [[s.covariance.syy] for s in systems],
+        float(x) * positions, float(y) * positions, sxx, sxy, syy,
         [chain.weight for chain in chains], [chain.name for chain in chains],
     )
     mle = Covariance2(float(fused.sxx[0]), float(fused.sxy[0]), float(fused.syy[0]))
-    return ResolutionAnalysis(float(x), float(y), float(phi), tuple(systems), mle)
+    return ResolutionAnalysis(float(x), float(y), float(phi), systems, mle)
 
 
 def format_resolution_table(analysis: ResolutionAnalysis) -> str:
@@ -267,7 +268,8 @@ def format_resolution_table(analysis: ResolutionAnalysis) -> str:
         Lines of text, resolutions in [mm] to 3 significant digits
         (``6.01e-03``), ratios fused / reference to 3 digits.
     """
-    headers = ["resolution [mm]"] + [s.name for s in analysis.systems] + ["MLE fusion", f"ratio (MLE/{analysis.systems[0].name})"]
+    reference = analysis.systems[0].name
+    headers = ["resolution [mm]"] + [s.name for s in analysis.systems] + ["MLE fusion", f"ratio (MLE/{reference})"]
     covariances = [s.covariance for s in analysis.systems] + [analysis.mle]
     rows = [
         ["x direction"] + [f"{c.resolution_x_m * MM_PER_M:.2e}" for c in covariances] + [f"{analysis.ratio_x:.3f}"],
