@@ -93,3 +93,24 @@ def write_experiment(
             frame.to_csv(path, index=False)
     (folder / "experiment.toml").write_text(to_toml(config), encoding="utf-8")
     return folder
+
+
+TABLE_I = {  # paper Table I: links [m], base [m], tool angle offset [rad] (phi_i - phi_manipulator)
+    "manipulator": ([0.335, 0.4395, 0.25], [0.0, 0.0], 0.0, 0.5),
+    "pl1": ([0.246, 0.681, 0.223], [0.008, -0.025], -0.180, 1.0),
+    "pl2": ([0.538, 0.364, 0.248], [0.032, 0.0], 0.008, 1.0),
+}
+
+
+def table_i_config() -> dict[str, Any]:
+    """The paper's three chains with 9.0e-4 deg encoders on all (Section III-C)."""
+    config = base_config()
+    config["system"] = [
+        {
+            "name": name, "file": "enc.csv", "columns": [f"{name}{j}" for j in (1, 2, 3)], "links_m": links,
+            "base_m": base, "tool_angle_offset_rad": offset, "weight": weight, "home_rad": [0.0, 0.0, 0.0],
+            "pulses_per_rev": 1000, "quadrature": 4, "gear_ratio": 100,
+        }
+        for name, (links, base, offset, weight) in TABLE_I.items()
+    ]
+    return config

@@ -132,3 +132,46 @@ def _stage_command(name: str) -> None:
 
 for _name in ("ingest", "positions", "fuse"):
     _stage_command(_name)
+
+
+def parse_pose(value: str) -> tuple[float, float, float]:
+    """Parse ``X,Y,PHI`` (m, m, rad)."""
+    try:
+        x, y, phi = (float(part) for part in value.split(","))
+    except ValueError:
+        raise click.BadParameter(f"expected X,Y,PHI in m, m, rad (e.g. 0.444,0.050,-1.571), got {value!r}") from None
+    return x, y, phi
+
+
+@main.command()
+@click.argument("experiment_dir", type=click.Path(file_okay=False, path_type=Path))
+@click.option("--at", "pose", required=True, metavar="X,Y,PHI", help="Pose of the reference end-effector [m, m, rad].")
+@click.option("--json", "as_json", is_flag=True, help="Print JSON for machines instead of the table.")
+@handle_errors
+def resolution(experiment_dir: Path, pose: str, as_json: bool) -> None:
+    """Resolution of every system and of the MLE fusion at one pose (Section III-C, Table II).
+
+    Each system's joint angles come from inverse kinematics (its elbow branch,
+    its tool angle offset); the resolution along x and y is the projection of
+    its resolution ellipse on each axis.
+
+    \b
+    Example:
+      plpipe resolution raw/demo-weaving --at 0.444,0.050,-1.571
+      plpipe resolution raw/demo-weaving --at 0.444,0.050,-1.571 --json
+    """
+    from plpipe.core.resolution import format_resolution_table, resolution_at_pose
+    from plpipe.io.config import load_config
+
+    x, y, phi = parse_pose(pose)
+    config = load_config(experiment_dir)
+    try:
+        analysis = resolution_at_pose([s.chain for s in config.systems], x, y, phi)
+    except PlpipeError as error:  # say which file and option the pose came from
+        if error.file is not None:
+            raise
+        raise type(error)(error.message, config.path, f"--at {pose}") from error
+    if as_json:
+        emit_json(analysis.to_dict())
+    else:
+        click.echo(format_resolution_table(analysis))
