@@ -164,6 +164,15 @@ def test_singular_covariance_names_system_and_sample(entries, kind):
         fuse_mle(**systems, weights=(0.5, 1.0, 1.0), names=("manipulator", "pl1", "pl2"))
 
 
+def test_singular_report_is_the_earliest_sample_then_the_first_system():
+    systems = random_systems(np.random.default_rng(0), 3, 6)
+    systems["sxy"][2, 1] = systems["sxx"][2, 1] + systems["syy"][2, 1]  # pl2 indefinite at sample 1
+    systems["syy"][1, 1] = 0.0  # pl1 too: reported, as the first system at that sample
+    systems["sxx"][0, 3] = 0.0  # manipulator later
+    with pytest.raises(NumericalError, match=r"^sample 1: covariance of system 'pl1'"):
+        fuse_mle(**systems, weights=(0.5, 1.0, 1.0), names=("manipulator", "pl1", "pl2"))
+
+
 def test_singular_rule_threshold():
     # det / trace^2 just above and just below 1e-12
     sxx, sxy, syy = np.array([1.0, 1.0]), np.array([0.0, 0.0]), np.array([1.1e-12, 0.9e-12])

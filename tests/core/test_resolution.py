@@ -196,6 +196,14 @@ def test_ellipse_axes_of_a_rotated_diagonal(major, ratio, angle):
     assert abs(wrap_angle(2 * (direction - angle))) == pytest.approx(0.0, abs=1e-9)  # axes are lines: modulo pi
 
 
+def test_ellipse_axes_of_a_singular_covariance():
+    # rank one, with the small eigenvalue's rounding residue: a segment of half-length sqrt(2)
+    major, minor, angle = ellipse_axes(1.0, 1.0 + 1e-15, 1.0)
+    assert major == pytest.approx(np.sqrt(2.0), rel=1e-12)
+    assert minor == 0.0
+    assert angle == pytest.approx(np.pi / 4, abs=1e-12)
+
+
 def test_ellipse_axes_match_eigh():
     rng = np.random.default_rng(0)
     factor = rng.normal(size=(30, 2, 2))
