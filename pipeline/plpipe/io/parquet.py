@@ -19,6 +19,7 @@ import pyarrow.parquet as pq
 
 from plpipe.errors import InputError
 from plpipe.io.atomic import atomic_path
+from plpipe.io.contract import table_units
 
 METADATA_KEY = b"plpipe"
 
@@ -35,7 +36,7 @@ def _batch(schema: pa.Schema, columns: Mapping[str, np.ndarray]) -> pa.RecordBat
 def write_chunks(
     path: str | Path,
     chunks: Iterable[Mapping[str, np.ndarray]],
-    units: Mapping[str, str],
+    table: str,
     metadata: Mapping[str, Any] | Callable[[], Mapping[str, Any]],
 ) -> None:
     """Write float columns to Parquet atomically, one row group per chunk.
@@ -47,8 +48,9 @@ def write_chunks(
     chunks : iterable of mappings of str to ndarray, shape (m,)
         Consecutive row blocks, each mapping column name to values; the first
         chunk fixes the column order.
-    units : mapping of str to str
-        Unit of each column (``"m"``, ``"rad"``, ``"s"``, ``"m^2"``).
+    table : str
+        Name of the table contract in ``schemas/`` (``"positions"``); it
+        gives every column's unit and refuses columns it does not know.
     metadata : mapping, or callable returning one
         JSON-serialisable document stored under the file metadata key
         ``plpipe``; a callable is called after the last chunk, so a stage can
@@ -59,7 +61,7 @@ def write_chunks(
         try:
             for chunk in chunks:
                 if writer is None:
-                    schema = _schema(list(chunk), units)
+                    schema = _schema(list(chunk), table_units(table, chunk))
                     writer = pq.ParquetWriter(tmp, schema, compression="zstd")
                 writer.write_batch(_batch(schema, chunk))
             if writer is None:
@@ -71,14 +73,9 @@ def write_chunks(
                 writer.close()
 
 
-def write_table(
-    path: str | Path,
-    columns: Mapping[str, np.ndarray],
-    units: Mapping[str, str],
-    metadata: Mapping[str, Any],
-) -> None:
+def write_table(path: str | Path, columns: Mapping[str, np.ndarray], table: str, metadata: Mapping[str, Any]) -> None:
     """Write one block of float columns to Parquet atomically (see :func:`write_chunks`)."""
-    write_chunks(path, [columns], units, metadata)
+    write_chunks(path, [columns], table, metadata)
 
 
 def iter_chunks(path: str | Path, columns: list[str], rows: int) -> Iterator[dict[str, np.ndarray]]:

@@ -18,7 +18,7 @@ from plpipe.stages.tables import CHUNK_ROWS, numbered, refuse_singular, upstream
 
 NAME = "fuse"
 OUTPUT = "fused.parquet"
-UNITS = {"t": "s", "mle_x": "m", "mle_y": "m", "mle_sxx": "m^2", "mle_sxy": "m^2", "mle_syy": "m^2"}
+TABLE = "fused"
 FIELDS = ("x", "y", "sxx", "sxy", "syy")
 
 
@@ -43,5 +43,5 @@ def run(ctx: StageContext) -> Path:
     weights = {s.name: s.weight for s in ctx.config.systems}
     meta = {"provenance": upstream_provenance(source), "weights": weights}
     target = ctx.processed / OUTPUT
-    write_chunks(target, blocks(), UNITS, meta)
+    write_chunks(target, blocks(), TABLE, meta)
     return target

@@ -88,9 +88,8 @@ def compute(ctx: StageContext) -> dict[str, np.ndarray]:
 def run(ctx: StageContext) -> Path:
     """Ingest the raw logs and write ingest.parquet; return its path."""
     columns = compute(ctx)
-    units = {name: "rad" for name in columns} | {"t": "s", "yr_lo": "m", "yr_hi": "m"}
     inputs = [input_record(f, ctx.config.folder) for f in [ctx.config.path, *input_files(ctx)]]
     meta = {"provenance": provenance(ctx.config.config_hash, inputs), "samples": int(columns["t"].size)}
     target = ctx.processed / OUTPUT
-    write_table(target, columns, units, meta)
+    write_table(target, columns, NAME, meta)
     return target

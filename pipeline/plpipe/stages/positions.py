@@ -16,15 +16,6 @@ from plpipe.stages.tables import CHUNK_ROWS, pose_columns, theta_matrix, upstrea
 
 NAME = "positions"
 OUTPUT = "positions.parquet"
-UNITS = {"x": "m", "y": "m", "phi": "rad", "sxx": "m^2", "sxy": "m^2", "syy": "m^2"}
-
-
-def units(ctx: StageContext) -> dict[str, str]:
-    """Unit of every output column."""
-    out = {"t": "s"}
-    for system in ctx.config.systems:
-        out.update({f"{system.name}_{key}": unit for key, unit in UNITS.items()})
-    return out
 
 
 def run(ctx: StageContext) -> Path:
@@ -41,5 +32,5 @@ def run(ctx: StageContext) -> Path:
 
     meta = {"provenance": upstream_provenance(source)}
     target = ctx.processed / OUTPUT
-    write_chunks(target, blocks(), units(ctx), meta)
+    write_chunks(target, blocks(), NAME, meta)
     return target

@@ -1,0 +1,96 @@
+"""The truth-interval check (paper Section IV-B/IV-D, Eq. 31, Table III).
+
+The lasers bound the true y between ``yr_lo`` and ``yr_hi`` at every sample.
+Over a window, the *true range* is ``[mean(yr_lo), mean(yr_hi)]`` and a
+measurement passes when its mean y lies inside it (bounds included).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def check_window(
+    t: np.ndarray, yr_lo: np.ndarray, yr_hi: np.ndarray, t_start: float | None = None, t_end: float | None = None
+) -> np.ndarray:
+    """Samples of the check: a finite laser interval, inside [t_start, t_end] when given.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        Time [s].
+    yr_lo, yr_hi : ndarray, shape (n,)
+        Laser interval [m]; NaN where the laser has no data.
+    t_start, t_end : float, optional
+        Window bounds [s], both included.
+
+    Returns
+    -------
+    ndarray of bool, shape (n,)
+    """
+    mask = np.isfinite(yr_lo) & np.isfinite(yr_hi)
+    if t_start is not None:
+        mask &= t >= t_start
+    if t_end is not None:
+        mask &= t <= t_end
+    return mask
+
+
+@dataclass(frozen=True)
+class IntervalStatistics:
+    """How one y series relates to the laser interval over the window.
+
+    Attributes
+    ----------
+    mean_y_m : float
+        Mean y over the window [m] (a Table III entry).
+    inside : bool
+        Whether the mean lies in the true range, bounds included.
+    share_inside : float
+        Fraction of samples with ``yr_lo <= y <= yr_hi`` at that sample [1].
+    rms_outside_m : float
+        RMS over samples of the distance from y to the sample's interval
+        (0 inside) [m].
+    """
+
+    mean_y_m: float
+    inside: bool
+    share_inside: float
+    rms_outside_m: float
+
+
+def interval_statistics(
+    y: np.ndarray, yr_lo: np.ndarray, yr_hi: np.ndarray, true_range_m: tuple[float, float]
+) -> IntervalStatistics:
+    """Compare y with the laser interval, sample by sample and in the mean.
+
+    Parameters
+    ----------
+    y : ndarray, shape (m,)
+        Measured y over the window [m].
+    yr_lo, yr_hi : ndarray, shape (m,)
+        Laser interval over the window [m].
+    true_range_m : (float, float)
+        ``(mean(yr_lo), mean(yr_hi))`` over the window [m].
+
+    Returns
+    -------
+    IntervalStatistics
+    """
+    mean = float(np.mean(y))
+    below = np.maximum(yr_lo - y, 0.0)  # distance under the interval
+    above = np.maximum(y - yr_hi, 0.0)  # distance over the interval
+    distance = below + above
+    return IntervalStatistics(
+        mean_y_m=mean,
+        inside=bool(true_range_m[0] <= mean <= true_range_m[1]),
+        share_inside=float(np.mean(distance == 0.0)),
+        rms_outside_m=float(np.sqrt(np.mean(distance * distance))),
+    )
+
+
+def true_range(yr_lo: np.ndarray, yr_hi: np.ndarray) -> tuple[float, float]:
+    """The true range of Table III: ``(mean(yr_lo), mean(yr_hi))`` [m]."""
+    return float(np.mean(yr_lo)), float(np.mean(yr_hi))
