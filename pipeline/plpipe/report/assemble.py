@@ -1,0 +1,155 @@
+"""The figures and tables of one experiment's report, with their captions."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+
+from plpipe.report import figures
+from plpipe.report.context import PRECISE_DIGITS, value_text
+from plpipe.report.inputs import XY, ReportInputs
+from plpipe.report.numbers import format_fixed
+from plpipe.report.style import display_name, series_colours
+from plpipe.report.tables import RESOLUTION_SCIENTIFIC, means_table, resolution_table
+from plpipe.report.truth import truth_error_table, truth_on_samples
+
+FIGURE_NAMES = ("fig9_y_before", "fig10_y_after", "bias_convergence", "xy_path_ellipses", "truth_errors")
+TABLE_NAMES = ("table3_means", "table2_resolution", "truth_errors")
+
+
+@dataclass(frozen=True)
+class FigureSpec:
+    """One report figure before it is saved: file stem, heading, caption and the drawing."""
+
+    name: str
+    title: str
+    caption: str
+    figure: Figure
+
+
+@dataclass(frozen=True)
+class TableSpec:
+    """One report table: file stem, the data and its scientific-notation columns."""
+
+    name: str
+    frame: pd.DataFrame
+    scientific: tuple[str, ...] = ()
+
+
+def truth_positions(inputs: ReportInputs) -> XY | None:
+    """Simulated true position at the sample times [m], or None without truth."""
+    if inputs.truth is None:
+        return None
+    truth = inputs.truth
+    return truth_on_samples(inputs.t, truth["t"].to_numpy(float), truth["x"].to_numpy(float), truth["y"].to_numpy(float))
+
+
+def colour_key(names: tuple[str, ...]) -> str:
+    """``Manipulator black, PL1 red, ...`` for a caption."""
+    colours = series_colours(list(names))
+    return ", ".join(f"{display_name(n)} {colours[n].removeprefix('tab:')}" for n in names)
+
+
+def _decimation_note(samples: int) -> str:
+    if samples <= 2 * figures.DISPLAY_BUCKETS:
+        return f"All {samples} samples drawn."
+    return (f"The {samples} samples are drawn as a min/max envelope of {figures.DISPLAY_BUCKETS} time buckets "
+            "(every extreme kept).")
+
+
+def _y_figure(inputs: ReportInputs, when: str) -> FigureSpec:
+    """Fig. 9 (``when="before"``) or Fig. 10 (``"after"``) analogue."""
+    check = inputs.check
+    positions = inputs.xy_before() if when == "before" else inputs.xy_after()
+    means = {name: float(check["systems"][name][f"mean_y_{when}_m"]) for name in inputs.estimates}
+    window = tuple(float(v) for v in check["window_s"])
+    laser = tuple(inputs.ingest[c].to_numpy(float) for c in ("t", "yr_lo", "yr_hi"))
+    paper, action = ("Fig. 9", "before") if when == "before" else ("Fig. 10", "after")
+    figure = figures.y_over_time(
+        inputs.t, {n: xy[1] for n, xy in positions.items()}, laser, means,
+        tuple(float(v) for v in check["true_range_m"]), window, f"{action} bias removal",
+    )
+    caption = (
+        f"End-effector y over time {action} bias removal (cf. the paper's {paper}): {colour_key(inputs.estimates)}. "
+        "Green band: laser range of existence of the true y, min(L1, L2) <= Yr <= max(L1, L2) (Eq. 31); "
+        "green dashed lines: the true range [mean(yr_lo), mean(yr_hi)]; other dashed lines: the mean of each "
+        f"estimate over the check window t = {format_fixed(window[0], 2)} to {format_fixed(window[1], 2)} s "
+        f"(grey: outside the window). {_decimation_note(inputs.t.size)}"
+    )
+    return FigureSpec(f"fig{9 if when == 'before' else 10}_y_{when}", f"y {action} bias removal ({paper})", caption, figure)
+
+
+def _bias_figure(inputs: ReportInputs) -> FigureSpec | None:
+    columns = inputs.bias_columns()
+    if not columns:
+        return None
+    t = inputs.bias["t"].to_numpy(float)
+    biases = {
+        system: {f"Δθ{j}": inputs.bias[c].to_numpy(float) for j, c in enumerate(names, start=1)}
+        for system, names in columns.items()
+    }
+    final = "; ".join(
+        f"{display_name(s)}: " + ", ".join(f"{value_text(v[-1] * figures.MRAD_PER_RAD)}" for v in joints.values())
+        for s, joints in biases.items()
+    )
+    provenance = inputs.provenance
+    caption = (
+        "Joint-angle bias estimates of the recursive least squares (Eq. 32-34) over time, used to correct the "
+        f"joint angles (Eq. 35); forgetting factor λ = {value_text(provenance.get('lambda'), PRECISE_DIGITS)}, "
+        f"mode {value_text(provenance.get('mode'))}. Final values [mrad]: {final}. "
+        f"{_decimation_note(t.size)}"
+    )
+    return FigureSpec("bias_convergence", "Bias estimates (convergence)", caption, figures.bias_convergence(t, biases))
+
+
+def _path_figure(inputs: ReportInputs) -> FigureSpec:
+    resolution = inputs.check["resolution"]
+    sigma = {name: np.asarray(entry["sigma_m2"], dtype=float) for name, entry in resolution["systems"].items()}
+    sigma["mle"] = np.asarray(resolution["mle"]["sigma_m2"], dtype=float)
+    figure, scale = figures.path_with_ellipses(inputs.t, inputs.xy_before(), inputs.covariances(), sigma)
+    caption = (
+        f"Left: x-y path of every estimate before bias removal ({colour_key(inputs.estimates)}) with the resolution "
+        f"ellipses of Eq. 5 and 12 at {figures.ELLIPSES_PER_PATH} poses along each path, magnified {scale:g} times; "
+        "the axes are not to the same scale. Right: the resolution ellipses at the mean pose, true size in µm "
+        "(unit encoder pulse), whose projections on x and y are the resolutions of Table II."
+    )
+    return FigureSpec("xy_path_ellipses", "Path and resolution ellipses", caption, figure)
+
+
+def _truth_figure(inputs: ReportInputs, truth_xy: XY) -> FigureSpec:
+    true_y = truth_xy[1]
+    before = {n: xy[1] - true_y for n, xy in inputs.xy_before().items()}
+    after = {n: xy[1] - true_y for n, xy in inputs.xy_after().items()}
+    caption = (
+        "Error of y against the simulated truth (truth.parquet) before (top) and after (bottom) bias removal, "
+        f"{colour_key(inputs.estimates)}. {_decimation_note(inputs.t.size)}"
+    )
+    return FigureSpec("truth_errors", "Errors against the truth", caption, figures.truth_errors(inputs.t, before, after))
+
+
+def report_figures(inputs: ReportInputs, truth_xy: XY | None) -> Iterator[FigureSpec]:
+    """Every figure of the report, built one at a time (save and drop each before the next)."""
+    yield _y_figure(inputs, "before")
+    yield _y_figure(inputs, "after")
+    bias = _bias_figure(inputs)
+    if bias is not None:
+        yield bias
+    yield _path_figure(inputs)
+    if truth_xy is not None:
+        yield _truth_figure(inputs, truth_xy)
+
+
+def report_tables(inputs: ReportInputs, truth_xy: XY | None) -> list[TableSpec]:
+    """Table III, Table II and, with truth, the errors against it."""
+    tables = [
+        TableSpec("table3_means", means_table([inputs.check])),
+        TableSpec("table2_resolution", resolution_table([inputs.check]), RESOLUTION_SCIENTIFIC),
+    ]
+    if truth_xy is not None:
+        errors = truth_error_table(inputs.experiment, inputs.xy_before(), inputs.xy_after(), truth_xy)
+        tables.append(TableSpec("truth_errors", errors))
+    return tables

@@ -1,0 +1,93 @@
+"""``plpipe export``: one paper table across many processed experiments.
+
+The CLI resolves its PROCESSED_DIR arguments with :func:`load_checks` and
+prints or writes :func:`export_table`.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Mapping, Sequence
+from enum import Enum
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from plpipe.errors import InputError
+from plpipe.report.formatting import TableFormat, format_table
+from plpipe.report.tables import RESOLUTION_SCIENTIFIC, means_table, resolution_table
+
+CHECK_FILE = "check.json"
+
+
+class TableKind(Enum):
+    """Which paper table to export."""
+
+    MEANS = "means"  # Table III
+    RESOLUTION = "resolution"  # Table II
+
+
+BUILDERS: dict[TableKind, Callable[[Sequence[Mapping[str, Any]]], pd.DataFrame]] = {
+    TableKind.MEANS: means_table,
+    TableKind.RESOLUTION: resolution_table,
+}
+SCIENTIFIC: dict[TableKind, tuple[str, ...]] = {TableKind.MEANS: (), TableKind.RESOLUTION: RESOLUTION_SCIENTIFIC}
+
+
+def check_files(processed_dir: Path) -> list[Path]:
+    """``check.json`` of one experiment folder, or of every experiment under a processed root.
+
+    Raises
+    ------
+    InputError
+        The folder does not exist or holds no check.json at either level.
+    """
+    processed_dir = Path(processed_dir)
+    if not processed_dir.is_dir():
+        raise InputError("not a directory", file=processed_dir)
+    own = processed_dir / CHECK_FILE
+    if own.is_file():
+        return [own]
+    found = sorted(processed_dir.glob(f"*/{CHECK_FILE}"))
+    if not found:
+        raise InputError(f"no {CHECK_FILE} here nor in any experiment folder below (run `plpipe check` first)", file=processed_dir)
+    return found
+
+
+def read_check(path: Path) -> dict[str, Any]:
+    """Parse one check.json, naming the file in any error."""
+    try:
+        check = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise InputError(f"cannot read check results: {error}", file=path) from error
+    if not isinstance(check, dict):
+        raise InputError("check results must be a JSON object", file=path)
+    return check
+
+
+def load_checks(processed_dirs: Sequence[Path]) -> list[dict[str, Any]]:
+    """Check dicts of every experiment under the given folders, in argument then name order."""
+    return [read_check(path) for directory in processed_dirs for path in check_files(directory)]
+
+
+def export_table(
+    checks: Sequence[Mapping[str, Any]], kind: TableKind, fmt: TableFormat, decimals: int = 2
+) -> str:
+    """Text of ``plpipe export --table KIND --format FMT --decimals N``.
+
+    Parameters
+    ----------
+    checks : sequence of dict
+        Check dicts, one per experiment (see :func:`load_checks`).
+    kind : TableKind
+        ``means`` (Table III, fixed-point mm) or ``resolution`` (Table II,
+        resolutions in scientific notation, ratios fixed-point).
+    fmt : TableFormat
+        CSV keeps full precision; LaTeX and Markdown round to ``decimals``.
+    decimals : int
+        Decimals of LaTeX and Markdown floats (2 as in the paper).
+    """
+    if decimals < 0:
+        raise InputError(f"decimals must be >= 0, got {decimals}", where="--decimals")
+    return format_table(BUILDERS[kind](checks), fmt, decimals, scientific=SCIENTIFIC[kind])

@@ -1,0 +1,207 @@
+"""Report figures as matplotlib Figures (Agg canvas, no pyplot state).
+
+Every long series goes through the min/max envelope first, so a figure costs
+about the same for a 10-second and for a 10-hour log. Positions are plotted
+in [mm] (errors in [um]), joint-angle biases in [mrad].
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from plpipe.report.decimate import band_envelope, envelope_indices, minmax_envelope
+from plpipe.report.ellipses import display_scale, ellipse_outline, largest_semi_axis
+from plpipe.report.numbers import MM_PER_M
+from plpipe.report.style import LASER_COLOUR, display_name, series_colours
+from plpipe.report.truth import UM_PER_M
+
+DISPLAY_BUCKETS = 1000  # time buckets per plotted series (about the plot width in pixels)
+FIGURE_WIDTH_IN = 10.0  # [in]
+MRAD_PER_RAD = 1e3  # [mrad/rad]
+ELLIPSES_PER_PATH = 5  # resolution ellipses drawn along each path
+ELLIPSE_SHARE = 0.1  # magnified semi-axis as a share of the tighter path span [1]
+LINE_WIDTH = 0.8  # [pt]
+MEAN_LINE_WIDTH = 1.2  # [pt]
+
+XY = tuple[np.ndarray, np.ndarray]
+Covariance = tuple[np.ndarray, np.ndarray, np.ndarray]  # sxx, sxy, syy [m^2]
+
+
+def new_figure(height_in: float, columns: int = 1, rows: int = 1, **subplot_options) -> tuple[Figure, np.ndarray]:
+    """A figure with its own Agg canvas and a grid of axes (always a 2-D array)."""
+    figure = Figure(figsize=(FIGURE_WIDTH_IN, height_in), layout="constrained")
+    FigureCanvasAgg(figure)
+    axes = figure.subplots(rows, columns, squeeze=False, **subplot_options)
+    return figure, axes
+
+
+def _legend_outside(ax: Axes) -> None:
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False, fontsize="small")
+
+
+def _shade_outside_window(ax: Axes, t: np.ndarray, window: tuple[float, float]) -> None:
+    """Grey the parts of the time axis the check window leaves out."""
+    t0, t1 = window
+    if t.size and t[0] < t0:
+        ax.axvspan(t[0], t0, color="0.85", linewidth=0, zorder=0)
+    if t.size and t[-1] > t1:
+        ax.axvspan(t1, t[-1], color="0.85", linewidth=0, zorder=0)
+
+
+def y_over_time(
+    t: np.ndarray,
+    y: Mapping[str, np.ndarray],
+    laser: tuple[np.ndarray, np.ndarray, np.ndarray],
+    means: Mapping[str, float],
+    true_range: tuple[float, float],
+    window: tuple[float, float],
+    title: str,
+) -> Figure:
+    """Fig. 9 / Fig. 10 analogue: y of every estimate, the laser range as a band, dashed means.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        Sample times [s].
+    y : mapping of str to ndarray, shape (n,)
+        y of every system and the MLE, in plotting order [m].
+    laser : (t, yr_lo, yr_hi), ndarrays of shape (n_laser,)
+        Laser range of existence of the true y (Eq. 31) [s, m, m]; NaN where absent.
+    means : mapping of str to float
+        Mean y of every estimate over the check window [m].
+    true_range : (float, float)
+        ``[mean(yr_lo), mean(yr_hi)]`` over the window [m].
+    window : (float, float)
+        Check window [s]; the time outside it is greyed.
+    title : str
+        Axes title.
+    """
+    figure, axes = new_figure(4.2)
+    ax = axes[0, 0]
+    colours = series_colours(list(y))
+    t_band, lower, upper = band_envelope(*laser, DISPLAY_BUCKETS)
+    ax.fill_between(t_band, lower * MM_PER_M, upper * MM_PER_M, color=LASER_COLOUR, alpha=0.3, linewidth=0,
+                    label="laser range Yr")
+    for bound in true_range:
+        ax.axhline(bound * MM_PER_M, color=LASER_COLOUR, linestyle="--", linewidth=MEAN_LINE_WIDTH)
+    for name, values in y.items():
+        t_shown, y_shown = minmax_envelope(t, values, DISPLAY_BUCKETS)
+        ax.plot(t_shown, y_shown * MM_PER_M, color=colours[name], linewidth=LINE_WIDTH, label=display_name(name))
+        ax.axhline(means[name] * MM_PER_M, color=colours[name], linestyle="--", linewidth=MEAN_LINE_WIDTH)
+    _shade_outside_window(ax, t, window)
+    ax.set(xlabel="t [s]", ylabel="y [mm]", title=title)
+    ax.margins(x=0)
+    _legend_outside(ax)
+    return figure
+
+
+def bias_convergence(t: np.ndarray, biases: Mapping[str, Mapping[str, np.ndarray]]) -> Figure:
+    """Joint-angle bias estimates over time (RLS, Eq. 34-35), one panel per system.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        Sample times [s].
+    biases : mapping of system to mapping of joint label to ndarray, shape (n,)
+        Bias estimate of every joint [rad].
+    """
+    figure, axes = new_figure(1.0 + 1.9 * len(biases), rows=len(biases), sharex=True)
+    for ax, (system, joints) in zip(axes[:, 0], biases.items()):
+        for label, values in joints.items():
+            t_shown, b_shown = minmax_envelope(t, values, DISPLAY_BUCKETS)
+            ax.plot(t_shown, b_shown * MRAD_PER_RAD, linewidth=LINE_WIDTH, label=label)
+        ax.set(ylabel="bias [mrad]", title=display_name(system))
+        ax.margins(x=0)
+        _legend_outside(ax)
+    axes[-1, 0].set_xlabel("t [s]")
+    return figure
+
+
+def _plot_span(paths: Mapping[str, XY]) -> float:
+    """Extent of the plotted paths along the tighter of x and y [m] (0 if they are one point)."""
+    extents = []
+    for axis in (0, 1):
+        lows = [np.nanmin(xy[axis]) for xy in paths.values()]
+        highs = [np.nanmax(xy[axis]) for xy in paths.values()]
+        extents.append(float(max(highs) - min(lows)))
+    positive = [e for e in extents if e > 0]
+    return min(positive) if positive else 0.0
+
+
+def path_with_ellipses(
+    t: np.ndarray,
+    paths: Mapping[str, XY],
+    covariances: Mapping[str, Covariance],
+    mean_pose_sigma: Mapping[str, np.ndarray],
+) -> tuple[Figure, float]:
+    """x-y path of every estimate with magnified resolution ellipses, and the ellipses at the mean pose.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        Sample times [s].
+    paths : mapping of str to (x, y), ndarrays of shape (n,)
+        Path of every system and the MLE [m].
+    covariances : mapping of str to (sxx, sxy, syy), ndarrays of shape (n,)
+        Resolution covariance along each path (Eq. 5, 12) [m^2].
+    mean_pose_sigma : mapping of str to ndarray, shape (2, 2)
+        Sigma of every estimate at the mean pose [m^2], drawn true size in [um].
+
+    Returns
+    -------
+    figure : Figure
+    scale : float
+        Magnification of the ellipses on the path: 1, 2 or 5 times a power of
+        ten, the largest that keeps the biggest semi-axis within 10 % of the
+        tighter plot extent, at least 1.
+    """
+    figure, axes = new_figure(4.6, columns=2, width_ratios=(2.2, 1.0))
+    ax_path, ax_mean = axes[0]
+    colours = series_colours(list(paths))
+    samples = np.unique(np.linspace(0, t.size - 1, ELLIPSES_PER_PATH).astype(int))
+    semi_axis = max(largest_semi_axis(*(c[samples] for c in covariances[name])) for name in paths)
+    span = _plot_span(paths)
+    scale = max(display_scale(semi_axis, span, ELLIPSE_SHARE), 1.0) if span > 0 else 1.0  # never shrink
+    for name, (x, y) in paths.items():
+        shown = np.union1d(envelope_indices(t, x, DISPLAY_BUCKETS), envelope_indices(t, y, DISPLAY_BUCKETS))
+        ax_path.plot(x[shown] * MM_PER_M, y[shown] * MM_PER_M, color=colours[name], linewidth=LINE_WIDTH,
+                     label=display_name(name))
+        dx, dy = ellipse_outline(*(c[samples] for c in covariances[name]), scale=scale)
+        ax_path.plot(((x[samples, None] + dx) * MM_PER_M).T, ((y[samples, None] + dy) * MM_PER_M).T,
+                     color=colours[name], linewidth=LINE_WIDTH)
+    ax_path.set(xlabel="x [mm]", ylabel="y [mm]", title=f"path, ellipses magnified x{scale:g}")
+    for name, sigma in mean_pose_sigma.items():
+        dx, dy = ellipse_outline(sigma[0, 0], sigma[0, 1], sigma[1, 1])
+        ax_mean.plot(dx * UM_PER_M, dy * UM_PER_M, color=colours.get(name, "tab:gray"), label=display_name(name))
+    ax_mean.set(xlabel="Δx [µm]", ylabel="Δy [µm]", title="at the mean pose, true size", aspect="equal")
+    _legend_outside(ax_mean)
+    return figure, scale
+
+
+def truth_errors(t: np.ndarray, before: Mapping[str, np.ndarray], after: Mapping[str, np.ndarray]) -> Figure:
+    """y error against the simulator's truth, before and after bias removal.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        Sample times [s].
+    before, after : mapping of str to ndarray, shape (n,)
+        Estimate minus true y of every system and the MLE [m].
+    """
+    figure, axes = new_figure(5.4, rows=2, sharex=True)
+    colours = series_colours(list(before))
+    for ax, errors, title in zip(axes[:, 0], (before, after), ("before bias removal", "after bias removal")):
+        for name, values in errors.items():
+            t_shown, e_shown = minmax_envelope(t, values, DISPLAY_BUCKETS)
+            ax.plot(t_shown, e_shown * UM_PER_M, color=colours[name], linewidth=LINE_WIDTH, label=display_name(name))
+        ax.axhline(0.0, color="0.4", linewidth=0.6)
+        ax.set(ylabel="y − y_true [µm]", title=title)
+        ax.margins(x=0)
+        _legend_outside(ax)
+    axes[-1, 0].set_xlabel("t [s]")
+    return figure

@@ -1,0 +1,160 @@
+"""Tables as CSV, LaTeX (booktabs) or Markdown text, written here without pandas' writers.
+
+CSV keeps full precision (shortest round-trip float text); LaTeX and
+Markdown round floats to a number of decimals, fixed-point by default or in
+scientific notation for the columns named in ``scientific`` (the mantissa
+then gets the decimals: 2 decimals = 3 significant digits, as Table II).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import numbers
+from collections.abc import Collection
+from enum import Enum
+
+import numpy as np
+import pandas as pd
+
+from plpipe.report.numbers import MISSING, format_fixed, is_missing, scientific_parts
+
+LATEX_SPECIAL = {
+    "\\": r"\textbackslash{}",
+    "&": r"\&",
+    "%": r"\%",
+    "$": r"\$",
+    "#": r"\#",
+    "_": r"\_",
+    "{": r"\{",
+    "}": r"\}",
+    "~": r"\textasciitilde{}",
+    "^": r"\textasciicircum{}",
+}
+
+
+class TableFormat(Enum):
+    """Output format of a table."""
+
+    CSV = "csv"
+    LATEX = "latex"
+    MARKDOWN = "markdown"
+
+
+def latex_escape(text: str) -> str:
+    """Escape the characters LaTeX treats specially (``pl_1`` -> ``pl\\_1``)."""
+    return "".join(LATEX_SPECIAL.get(char, char) for char in text)
+
+
+def markdown_escape(text: str) -> str:
+    """Keep a cell on one line and its pipes from splitting the row."""
+    return text.replace("|", r"\|").replace("\r", " ").replace("\n", " ")
+
+
+def _is_bool(value: object) -> bool:
+    return isinstance(value, (bool, np.bool_))
+
+
+def _csv_cell(value: object) -> str:
+    """Full-precision text of one cell for CSV (empty for missing)."""
+    if is_missing(value):
+        return ""
+    if _is_bool(value):
+        return "true" if value else "false"
+    if isinstance(value, numbers.Integral):
+        return str(int(value))
+    if isinstance(value, numbers.Real):
+        return repr(float(value))
+    return str(value)
+
+
+def _typeset_cell(value: object, fmt: TableFormat, decimals: int, scientific: bool) -> str:
+    """Rounded, escaped text of one cell for LaTeX or Markdown."""
+    if is_missing(value):
+        return MISSING
+    if _is_bool(value):
+        return "yes" if value else "no"
+    if isinstance(value, numbers.Integral):
+        return str(int(value))
+    if isinstance(value, numbers.Real):
+        if not scientific:
+            return format_fixed(float(value), decimals)
+        parts = scientific_parts(float(value), decimals)
+        if fmt is TableFormat.LATEX:
+            return rf"${parts.mantissa} \times 10^{{{parts.exponent}}}$"
+        return f"{parts.mantissa}e{parts.exponent:+03d}"
+    text = str(value)
+    return latex_escape(text) if fmt is TableFormat.LATEX else markdown_escape(text)
+
+
+def _alignment(column: pd.Series) -> str:
+    """'l' for text, 'r' for numbers, 'c' for yes/no columns."""
+    if pd.api.types.is_bool_dtype(column):
+        return "c"
+    if pd.api.types.is_numeric_dtype(column):
+        return "r"
+    return "l"
+
+
+def _csv(df: pd.DataFrame) -> str:
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(df.columns)
+    writer.writerows([_csv_cell(v) for v in row] for row in df.itertuples(index=False, name=None))
+    return buffer.getvalue()
+
+
+def _cells(df: pd.DataFrame, fmt: TableFormat, decimals: int, scientific: Collection[str]) -> list[list[str]]:
+    flags = [name in scientific for name in df.columns]
+    return [
+        [_typeset_cell(v, fmt, decimals, flag) for v, flag in zip(row, flags)]
+        for row in df.itertuples(index=False, name=None)
+    ]
+
+
+def _latex(df: pd.DataFrame, cells: list[list[str]]) -> str:
+    spec = "".join(_alignment(df[name]) for name in df.columns)
+    lines = [rf"\begin{{tabular}}{{{spec}}}", r"\toprule"]
+    lines.append(" & ".join(latex_escape(str(name)) for name in df.columns) + r" \\")
+    lines.append(r"\midrule")
+    lines.extend(" & ".join(row) + r" \\" for row in cells)
+    lines += [r"\bottomrule", r"\end{tabular}"]
+    return "\n".join(lines) + "\n"
+
+
+def _markdown(df: pd.DataFrame, cells: list[list[str]]) -> str:
+    rule = {"l": ":---", "r": "---:", "c": ":---:"}
+    lines = ["| " + " | ".join(markdown_escape(str(name)) for name in df.columns) + " |"]
+    lines.append("| " + " | ".join(rule[_alignment(df[name])] for name in df.columns) + " |")
+    lines.extend("| " + " | ".join(row) + " |" for row in cells)
+    return "\n".join(lines) + "\n"
+
+
+def format_table(
+    df: pd.DataFrame, fmt: TableFormat, decimals: int = 2, scientific: Collection[str] = ()
+) -> str:
+    """Text of a table in one format.
+
+    Parameters
+    ----------
+    df : DataFrame
+        The table; its column names become the header.
+    fmt : TableFormat
+        CSV (full precision), LaTeX (booktabs tabular) or Markdown (pipe table).
+    decimals : int
+        Digits after the point of every float in LaTeX and Markdown
+        (mantissa digits for ``scientific`` columns). Ignored for CSV.
+    scientific : collection of str
+        Float columns printed in scientific notation in LaTeX and Markdown.
+
+    Returns
+    -------
+    str
+        The table, ending with a newline. Booleans print as ``true``/``false``
+        in CSV and ``yes``/``no`` otherwise; missing values as an empty CSV
+        field and ``n/a`` otherwise.
+    """
+    if fmt is TableFormat.CSV:
+        return _csv(df)
+    cells = _cells(df, fmt, decimals, scientific)
+    return _latex(df, cells) if fmt is TableFormat.LATEX else _markdown(df, cells)

@@ -1,0 +1,119 @@
+"""``render_report``: the self-contained HTML page of one experiment, plus its figure and table files.
+
+Layout under ``out_dir``::
+
+    report.html                       one file, opens offline: inline CSS and SVG, no script
+    figures/<name>.svg, <name>.pdf    every figure (fig9_y_before, fig10_y_after, ...)
+    tables/<name>.csv, .tex, .md      Table III, Table II, truth errors (simulated data)
+
+Every file is written atomically; report.html is written last.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import jinja2
+import pandas as pd
+from markupsafe import Markup
+
+import plpipe
+from plpipe.io.atomic import atomic_write_text
+from plpipe.report import context
+from plpipe.report.assemble import FIGURE_NAMES, TABLE_NAMES, TableSpec, report_figures, report_tables, truth_positions
+from plpipe.report.figure_files import save_figure
+from plpipe.report.formatting import TableFormat, format_table
+from plpipe.report.inputs import ReportInputs
+from plpipe.report.numbers import format_fixed
+from plpipe.report.style import display_name
+
+REPORT_FILE = "report.html"
+TEMPLATE = "report.html"
+TABLE_SUFFIX = {TableFormat.CSV: ".csv", TableFormat.LATEX: ".tex", TableFormat.MARKDOWN: ".md"}
+FIGURE_SUFFIXES = (".svg", ".pdf")
+TABLE_DECIMALS = 2  # LaTeX/Markdown decimals of the report's tables, as the paper
+TRUTH_DECIMALS = 1  # [um] on the page
+
+
+def environment() -> jinja2.Environment:
+    """Jinja2 environment of the report templates, autoescaping everything."""
+    return jinja2.Environment(
+        loader=jinja2.PackageLoader("plpipe.report", "templates"),
+        autoescape=True,
+        undefined=jinja2.StrictUndefined,
+        trim_blocks=True,
+        lstrip_blocks=True,
+    )
+
+
+def write_tables(tables: Sequence[TableSpec], tables_dir: Path) -> list[Path]:
+    """Every table in every format; returns the written paths."""
+    written = []
+    for table in tables:
+        for fmt, suffix in TABLE_SUFFIX.items():
+            path = tables_dir / f"{table.name}{suffix}"
+            atomic_write_text(path, format_table(table.frame, fmt, TABLE_DECIMALS, table.scientific))
+            written.append(path)
+    return written
+
+
+def remove_stale(directory: Path, names: Sequence[str], kept: set[str], suffixes: Sequence[str]) -> None:
+    """Delete the files of known outputs this run did not produce (e.g. truth errors of an earlier run)."""
+    for name in set(names) - kept:
+        for suffix in suffixes:
+            (directory / f"{name}{suffix}").unlink(missing_ok=True)
+
+
+def _truth_rows(frame: pd.DataFrame) -> list[dict[str, str]]:
+    numbers = [c for c in frame.columns if c not in ("experiment", "system")]
+    return [
+        {"system": display_name(row["system"]), **{c: format_fixed(row[c], TRUTH_DECIMALS) for c in numbers}}
+        for _, row in frame.iterrows()
+    ]
+
+
+def render_report(inputs: ReportInputs, out_dir: Path) -> Path:
+    """Write the report of one experiment and return the path of report.html.
+
+    Parameters
+    ----------
+    inputs : ReportInputs
+        Data, check results, diagnostics, provenance and metadata of the experiment.
+    out_dir : Path
+        ``reports/<experiment>``; created if missing.
+
+    Returns
+    -------
+    Path
+        ``out_dir/report.html``.
+    """
+    out_dir = Path(out_dir)
+    truth_xy = truth_positions(inputs)
+    shown = []
+    for spec in report_figures(inputs, truth_xy):
+        saved = save_figure(spec.figure, spec.name, out_dir / "figures")
+        shown.append({"id": spec.name, "title": spec.title, "caption": spec.caption, "svg": Markup(saved.svg_element)})
+    tables = report_tables(inputs, truth_xy)
+    write_tables(tables, out_dir / "tables")
+    remove_stale(out_dir / "figures", FIGURE_NAMES, {f["id"] for f in shown}, FIGURE_SUFFIXES)
+    remove_stale(out_dir / "tables", TABLE_NAMES, {t.name for t in tables}, tuple(TABLE_SUFFIX.values()))
+    truth = next((t.frame for t in tables if t.name == "truth_errors"), None)
+    page = environment().get_template(TEMPLATE).render(
+        experiment=context.metadata_view(inputs.metadata, inputs.experiment),
+        check=inputs.check,
+        verdict=context.verdict(inputs.check),
+        means=context.means_rows(inputs.check),
+        true_range=context.true_range_text(inputs.check),
+        window=[format_fixed(float(v), 2) for v in inputs.check["window_s"]],
+        resolution=context.resolution_rows(inputs.check),
+        pose=context.mean_pose_text(inputs.check),
+        figures=shown,
+        diagnostics=context.diagnostics_view(inputs.rls_diagnostics),
+        truth=None if truth is None else _truth_rows(truth),
+        provenance=context.provenance_view(inputs.provenance),
+        version=plpipe.__version__,
+    )
+    report = out_dir / REPORT_FILE
+    atomic_write_text(report, page)
+    return report
