@@ -91,6 +91,22 @@ def compute(ctx: StageContext) -> dict[str, Any]:
     }
 
 
+def inputs(ctx: StageContext) -> list[Path]:
+    """The files this stage reads."""
+    return [ctx.processed / stage.OUTPUT for stage in (ingest, positions, fuse, bias)]
+
+
+def outputs(ctx: StageContext) -> list[Path]:
+    """The files this stage writes."""
+    return [ctx.processed / OUTPUT]
+
+
+def params(ctx: StageContext) -> dict[str, Any]:
+    """The settings of experiment.toml (and options) this stage uses."""
+    check = ctx.config.check
+    return {"window": [check.t_start, check.t_end], "rls": ctx.rls_params(), "geometry": ctx.geometry_params()}
+
+
 def run(ctx: StageContext) -> Path:
     """Write check.json; return its path."""
     document = compute(ctx)

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
+from typing import Any
 from pathlib import Path
 
 from plpipe.io.config import ExperimentConfig, RlsConfig
@@ -64,3 +65,18 @@ class StageContext:
             "engine": self.options.engine,
         }
         return replace(self.config.rls, **{k: v for k, v in overrides.items() if v is not None})
+
+    def geometry_params(self) -> list[dict[str, Any]]:
+        """Every system's geometry and encoder resolution (what positions depend on)."""
+        return [
+            {
+                "name": s.name, "links_m": s.links_m, "base_m": s.base_m, "base_angle_rad": s.base_angle_rad,
+                "resolution_rad": s.resolution_rad, "weight": s.weight,
+                "tool_angle_offset_rad": s.tool_angle_offset_rad, "elbow": s.elbow,
+            }
+            for s in self.config.systems
+        ]
+
+    def rls_params(self) -> dict[str, Any]:
+        """The RLS settings in force and every system's prior variance."""
+        return {**asdict(self.rls), "rls_p0": [s.rls_p0 for s in self.config.systems]}

@@ -31,6 +31,21 @@ def fuse_block(ctx: StageContext, block: dict[str, np.ndarray], offset: int, suf
     return {f"mle_{f}{suffix}": getattr(fused, f) for f in FIELDS}
 
 
+def inputs(ctx: StageContext) -> list[Path]:
+    """The files this stage reads."""
+    return [ctx.processed / positions.OUTPUT]
+
+
+def outputs(ctx: StageContext) -> list[Path]:
+    """The files this stage writes."""
+    return [ctx.processed / OUTPUT]
+
+
+def params(ctx: StageContext) -> dict:
+    """The settings of experiment.toml this stage uses."""
+    return {s.name: s.weight for s in ctx.config.systems}
+
+
 def run(ctx: StageContext) -> Path:
     """Compute fused.parquet from positions.parquet; return its path."""
     source = ctx.processed / positions.OUTPUT

@@ -6,7 +6,9 @@ laser interval of Eq. 31 (``yr_lo``, ``yr_hi``).
 
 from __future__ import annotations
 
+from dataclasses import asdict
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -22,10 +24,24 @@ NAME = "ingest"
 OUTPUT = "ingest.parquet"
 
 
-def input_files(ctx: StageContext) -> list[Path]:
+INGEST_KEYS = ("name", "file", "time_column", "columns", "home_rad", "pulses_per_rev", "quadrature", "gear_ratio", "direction", "counter_bits")
+
+
+def inputs(ctx: StageContext) -> list[Path]:
     """The raw files this stage reads, each once, in config order."""
     files = [s.file for s in ctx.config.systems] + [ctx.config.laser.file]
     return list(dict.fromkeys(files))
+
+
+def outputs(ctx: StageContext) -> list[Path]:
+    """The files this stage writes."""
+    return [ctx.processed / OUTPUT]
+
+
+def params(ctx: StageContext) -> dict[str, Any]:
+    """The settings of experiment.toml this stage uses."""
+    systems = [{key: getattr(s, key) for key in INGEST_KEYS} for s in ctx.config.systems]
+    return {"systems": systems, "laser": asdict(ctx.config.laser)}
 
 
 def _system_counts(system: SystemConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -88,7 +104,7 @@ def compute(ctx: StageContext) -> dict[str, np.ndarray]:
 def run(ctx: StageContext) -> Path:
     """Ingest the raw logs and write ingest.parquet; return its path."""
     columns = compute(ctx)
-    inputs = [input_record(f, ctx.config.folder) for f in [ctx.config.path, *input_files(ctx)]]
+    inputs = [input_record(f, ctx.config.folder) for f in [ctx.config.path, *inputs(ctx)]]
     meta = {"provenance": provenance(ctx.config.config_hash, inputs), "samples": int(columns["t"].size)}
     target = ctx.processed / OUTPUT
     write_table(target, columns, NAME, meta)

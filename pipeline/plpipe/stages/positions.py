@@ -18,6 +18,21 @@ NAME = "positions"
 OUTPUT = "positions.parquet"
 
 
+def inputs(ctx: StageContext) -> list[Path]:
+    """The files this stage reads."""
+    return [ctx.processed / ingest.OUTPUT]
+
+
+def outputs(ctx: StageContext) -> list[Path]:
+    """The files this stage writes."""
+    return [ctx.processed / OUTPUT]
+
+
+def params(ctx: StageContext) -> list[dict]:
+    """The settings of experiment.toml this stage uses."""
+    return ctx.geometry_params()
+
+
 def run(ctx: StageContext) -> Path:
     """Compute positions.parquet from ingest.parquet; return its path."""
     source = ctx.processed / ingest.OUTPUT

@@ -1,0 +1,47 @@
+"""One lock per experiment, so two plpipe processes never write the same folder at once.
+
+The lock is an ``flock`` on ``processed/<experiment>/.lock``: the kernel
+releases it when the holder exits, even on ``kill -9``, so no stale lock
+outlives a killed process (the empty file may stay; it means nothing).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import os
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+from plpipe.errors import LockError
+
+LOCK_NAME = ".lock"
+
+
+@contextlib.contextmanager
+def experiment_lock(processed: Path, wait: bool = True, on_wait: Callable[[], None] | None = None) -> Iterator[None]:
+    """Hold the experiment's lock for the duration of the block.
+
+    Parameters
+    ----------
+    processed : Path
+        ``processed/<experiment>/`` (created if missing).
+    wait : bool
+        Wait for another holder to finish; otherwise raise LockError at once.
+    on_wait : callable, optional
+        Called once before waiting, to tell the user.
+    """
+    processed.mkdir(parents=True, exist_ok=True)
+    fd = os.open(processed / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            if not wait:
+                raise LockError("another plpipe process is processing this experiment; skipped", processed) from None
+            if on_wait is not None:
+                on_wait()
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # closing the descriptor releases the lock

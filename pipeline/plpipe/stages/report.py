@@ -1,0 +1,91 @@
+"""Stage ``report``: processed tables -> ``reports/<experiment>/report.html``.
+
+Also the figures (SVG, PDF) and tables (CSV, LaTeX, Markdown) beside it.
+``truth.parquet`` in the raw folder (simulated experiments) adds errors
+against the truth.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pyarrow.parquet as pq
+
+from plpipe.io.parquet import read_metadata, read_table
+from plpipe.report.html import render_report
+from plpipe.report.inputs import ReportInputs
+from plpipe.stages import bias, check, fuse, ingest, positions
+from plpipe.stages.context import StageContext
+
+NAME = "report"
+OUTPUT = "report.html"
+TRUTH = "truth.parquet"
+COVARIANCE = ("sxx", "sxy", "syy")
+
+
+def truth_file(ctx: StageContext) -> Path:
+    """Where a simulated experiment keeps its truth."""
+    return ctx.config.folder / TRUTH
+
+
+def inputs(ctx: StageContext) -> list[Path]:
+    """The files this stage reads (truth.parquet only when present)."""
+    files = [ctx.processed / stage.OUTPUT for stage in (ingest, positions, fuse, bias, check)]
+    return files + ([truth_file(ctx)] if truth_file(ctx).is_file() else [])
+
+
+def outputs(ctx: StageContext) -> list[Path]:
+    """The report page (figures and tables are rewritten with it)."""
+    return [ctx.reports / OUTPUT]
+
+
+def params(ctx: StageContext) -> dict[str, Any]:
+    """The whole config (the report shows its metadata and provenance) and the RLS settings."""
+    return {"config": ctx.config.config_hash, "rls": ctx.rls_params()}
+
+
+def _frames(ctx: StageContext) -> dict[str, Any]:
+    """Only the columns the report draws, to keep memory low on long logs."""
+    names = [s.name for s in ctx.config.systems]
+    folder = ctx.processed
+    biases = [c for s in ctx.config.systems for c in s.theta_columns()]
+    return {
+        "ingest": read_table(folder / ingest.OUTPUT, ["t", "yr_lo", "yr_hi"]),
+        "positions": read_table(folder / positions.OUTPUT, ["t"] + [f"{n}_{q}" for n in names for q in ("x", "y", *COVARIANCE)]),
+        "fused": read_table(folder / fuse.OUTPUT, ["t"] + [f"mle_{q}" for q in ("x", "y", *COVARIANCE)]),
+        "bias": read_table(
+            folder / bias.OUTPUT,
+            ["t"] + [c.replace("_theta", "_bias") for c in biases] + [f"{n}_{q}_corr" for n in [*names, "mle"] for q in ("x", "y")],
+        ),
+    }
+
+
+def _truth(ctx: StageContext):
+    path = truth_file(ctx)
+    if not path.is_file():
+        return None
+    wanted = [c for c in ("t", "x", "y") if c in pq.read_schema(path).names]
+    return read_table(path, wanted)
+
+
+def run(ctx: StageContext) -> Path:
+    """Render the report; return the path of report.html."""
+    document = check.load(ctx)
+    bias_meta = read_metadata(ctx.processed / bias.OUTPUT)
+    rls = ctx.rls
+    provenance = {
+        **bias_meta.get("provenance", {}),
+        "lambda": rls.forgetting_factor,
+        "mode": rls.mode,
+        "engine": rls.engine,
+    }
+    report_inputs = ReportInputs(
+        check=document,
+        provenance=provenance,
+        rls_diagnostics=bias_meta.get("diagnostics", {}),
+        metadata=ctx.config.metadata,
+        truth=_truth(ctx),
+        **_frames(ctx),
+    )
+    return render_report(report_inputs, ctx.reports)
