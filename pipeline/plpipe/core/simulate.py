@@ -366,6 +366,9 @@ class Simulation:
         Sample times of the laser log [s].
     laser_readings_m : ndarray, shape (s, l)
         Raw reading of each sensor [m].
+    tracking : Sines
+        The drawn tracking error; ``true_motion(times, setup, tracking)``
+        gives the truth on any clock.
     """
 
     setup: SimulationSetup
@@ -375,6 +378,7 @@ class Simulation:
     clock_t: Mapping[str, np.ndarray]
     laser_t: np.ndarray
     laser_readings_m: np.ndarray = field(repr=False)
+    tracking: Sines = field(repr=False)
 
 
 def reference_pose(t: np.ndarray, weaving: Weaving) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -687,4 +691,4 @@ def simulate(setup: SimulationSetup, duration_s: float, rate_hz: float, seed: in
     laser_count = samples_to_cover(setup.laser.clock, rate_hz, t[-1])
     laser_t = clock_times(setup.laser.clock, rate_hz, laser_count, laser_clock_rng)
     readings = laser_readings(true_motion(laser_t, setup, tracking), setup.laser, laser_noise_rng)
-    return Simulation(setup, t, truth, counts, clock_t, laser_t, readings)
+    return Simulation(setup, t, truth, counts, clock_t, laser_t, readings, tracking)
