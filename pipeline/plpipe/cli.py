@@ -86,13 +86,15 @@ def simulate(out_dir: Path, seed: int, duration_s: float | None, rate_hz: float 
 
 def experiment_options(command: Callable[..., Any]) -> Callable[..., Any]:
     """Options shared by ``run`` and every stage command."""
+    path = click.Path(file_okay=False, path_type=Path)
     decorators = [
-        click.option("--processed", "processed_root", type=click.Path(file_okay=False, path_type=Path), default=Path("processed"), show_default=True, help="Root of the processed tables."),
-        click.option("--reports", "reports_root", type=click.Path(file_okay=False, path_type=Path), default=Path("reports"), show_default=True, help="Root of the reports."),
+        click.option("--processed", "processed_root", type=path, default=Path("processed"), show_default=True, help="Root of the processed tables."),
+        click.option("--reports", "reports_root", type=path, default=Path("reports"), show_default=True, help="Root of the reports."),
         click.option("--lambda", "forgetting_factor", type=click.FloatRange(0, 1, min_open=True), default=None, help="RLS forgetting factor, overrides [rls] lambda."),
         click.option("--mode", type=click.Choice(["online", "offline"]), default=None, help="RLS mode, overrides [rls] mode."),
         click.option("--engine", type=click.Choice(["fast", "filterpy"]), default=None, help="RLS engine, overrides [rls] engine."),
         click.option("--force", is_flag=True, help="Rerun stages even when their inputs are unchanged."),
+        click.option("--dry-run", is_flag=True, help="Only print which stages would run, and why."),
     ]
     for decorator in reversed(decorators):
         command = decorator(command)
@@ -105,6 +107,28 @@ def _options(**kwargs: Any):
     return RunOptions(**kwargs)
 
 
+def _stage_line(experiment: str, report: Any, dry_run: bool) -> str:
+    verb = ("would run" if report.ran else "up to date") if dry_run else ("ran" if report.ran else "skipped")
+    return f"{experiment}: {report.name}: {verb} ({report.reason})"
+
+
+def run_one(experiment_dir: Path, options: Any, until: str | None = None) -> Any:
+    """Run the stages of one experiment, with stage lines on stderr when it is a terminal (always in a dry run)."""
+    from plpipe.stages.pipeline import run_experiment
+
+    name = experiment_dir.name
+    chatty = options.dry_run or sys.stderr.isatty()
+
+    def on_stage(report: Any) -> None:
+        if chatty:
+            click.echo(_stage_line(name, report, options.dry_run), err=not options.dry_run)
+
+    def on_wait() -> None:
+        click.echo(f"{name}: waiting for another plpipe process to finish with it", err=True)
+
+    return run_experiment(experiment_dir, options, until=until, on_stage=on_stage, on_wait=on_wait)
+
+
 STAGE_HELP = {
     "ingest": "Read the raw logs: joint angles on the reference timeline and the laser interval (ingest.parquet).",
     "positions": "Forward kinematics and resolution covariance of every system (positions.parquet, Eq. 1-5).",
@@ -113,6 +137,7 @@ STAGE_HELP = {
     "check": "Means before/after bias removal against the laser interval (check.json, Table III).",
     "report": "Self-contained HTML report with figures and paper tables (reports/<experiment>/).",
 }
+STAGE_NOTE = "Earlier stages are brought up to date first when their inputs changed; up-to-date stages are skipped."
 
 
 def _stage_command(name: str) -> None:
@@ -120,18 +145,70 @@ def _stage_command(name: str) -> None:
     @click.argument("experiment_dir", type=click.Path(file_okay=False, path_type=Path))
     @handle_errors
     def command(experiment_dir: Path, **kwargs: Any) -> None:
-        from plpipe.stages.pipeline import run_experiment
+        as_json = kwargs.pop("as_json", False)
+        result = run_one(experiment_dir, _options(**kwargs), until=name)
+        if as_json and not kwargs["dry_run"]:
+            from plpipe.stages import check
 
-        result = run_experiment(experiment_dir, _options(**kwargs), only=[name])
-        for stage in result.stages:
-            click.echo(f"{stage.name}: wrote {stage.output}")
+            emit_json(check.load(result.context))
+        elif not kwargs["dry_run"]:
+            click.echo(f"{name}: {result.stages[-1].outputs[0]}")
 
-    command.__doc__ = f"{STAGE_HELP[name]}\n\n\b\nExample:\n  plpipe {name} raw/demo-weaving"
+    command.__doc__ = f"{STAGE_HELP[name]}\n\n{STAGE_NOTE}\n\n\b\nExample:\n  plpipe {name} raw/demo-weaving"
+    if name == "check":
+        command = click.option("--json", "as_json", is_flag=True, help="Print check.json on stdout.")(command)
     main.command(name=name)(command)
 
 
-for _name in ("ingest", "positions", "fuse"):
+for _name in STAGE_HELP:
     _stage_command(_name)
+
+
+def _summary(result: Any) -> str:
+    """Table III rows of one experiment and where its report is."""
+    from plpipe.stages import check, report
+
+    document = check.load(result.context)
+    lo, hi = (1000 * v for v in document["true_range_m"])
+    lines = [f"{document['experiment']}: {'PASSED' if document['passed'] else 'FAILED'} (true range {lo:.2f} .. {hi:.2f} mm, {document['samples']} samples)"]
+    lines.append(f"  {'':<14}{'before [mm]':>12}{'':>4}{'after [mm]':>12}")
+    for system, entry in document["systems"].items():
+        before = f"{1000 * entry['mean_y_before_m']:12.2f}{'  in' if entry['inside_before'] else ' out'}"
+        after = f"{1000 * entry['mean_y_after_m']:12.2f}{'  in' if entry['inside_after'] else ' out'}"
+        lines.append(f"  {system:<14}{before}{after}")
+    lines.append(f"  report: {result.context.reports / report.OUTPUT}")
+    return "\n".join(lines)
+
+
+@main.command()
+@experiment_options
+@click.argument("experiment_dirs", nargs=-1, required=True, type=click.Path(file_okay=False, path_type=Path))
+@click.option("--strict", is_flag=True, help="Exit 1 when a check fails (a mean outside the laser range after bias removal).")
+@handle_errors
+def run(experiment_dirs: tuple[Path, ...], strict: bool, **kwargs: Any) -> None:
+    """Run every stage (ingest, positions, fuse, bias, check, report) and print Table III.
+
+    Stages whose inputs did not change since their last run are skipped
+    (--force reruns them). A failed check is reported, but is an error only
+    with --strict.
+
+    \b
+    Example:
+      plpipe run raw/demo-weaving
+      plpipe run raw/exp-01 raw/exp-02 --lambda 0.9999 --strict
+    """
+    options = _options(**kwargs)
+    failed = False
+    for folder in experiment_dirs:
+        result = run_one(folder, options)
+        if options.dry_run:
+            continue
+        from plpipe.stages import check
+
+        failed |= not check.load(result.context)["passed"]
+        click.echo(_summary(result))
+    if strict and failed:
+        sys.exit(EXIT_FAILED)
 
 
 def parse_pose(value: str) -> tuple[float, float, float]:
@@ -175,3 +252,118 @@ def resolution(experiment_dir: Path, pose: str, as_json: bool) -> None:
         emit_json(analysis.to_dict())
     else:
         click.echo(format_resolution_table(analysis))
+
+
+@main.command()
+@click.argument("processed_dirs", nargs=-1, required=True, type=click.Path(file_okay=False, path_type=Path))
+@click.option("--table", "kind", type=click.Choice(["means", "resolution"]), required=True, help="means: Table III; resolution: Table II.")
+@click.option("--format", "fmt", type=click.Choice(["csv", "latex", "markdown"]), default="csv", show_default=True, help="Output format.")
+@click.option("--decimals", type=click.IntRange(min=0), default=2, show_default=True, help="Decimals of LaTeX and Markdown (CSV keeps full precision).")
+@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), default=None, help="Write to FILE instead of stdout.")
+@handle_errors
+def export(processed_dirs: tuple[Path, ...], kind: str, fmt: str, decimals: int, output: Path | None) -> None:
+    """One paper table across experiments, one row per experiment and system (the MLE included).
+
+    Each PROCESSED_DIR is a processed root (every experiment under it) or one
+    experiment's folder.
+
+    \b
+    Example:
+      plpipe export processed --table means --format latex -o table3.tex
+      plpipe export processed/demo-weaving --table resolution --format markdown
+    """
+    from plpipe.io.atomic import atomic_write_text
+    from plpipe.report.export import TableKind, export_table, load_checks
+    from plpipe.report.formatting import TableFormat
+
+    text = export_table(load_checks(list(processed_dirs)), TableKind(kind), TableFormat(fmt), decimals)
+    if output is None:
+        click.echo(text, nl=not text.endswith("\n"))
+    else:
+        atomic_write_text(output, text)
+        click.echo(f"wrote {output}", err=True)
+
+
+class Progress:
+    """A one-line progress bar on a terminal; plain log lines otherwise."""
+
+    def __init__(self, total: int, verbosity: int):
+        self.total, self.done, self.verbosity = total, 0, verbosity
+        self.bar = sys.stderr.isatty() and verbosity >= 0
+
+    def __call__(self, result: dict[str, Any]) -> None:
+        self.done += 1
+        line = self._line(result)
+        if self.bar:
+            width = 30
+            filled = width * self.done // max(self.total, 1)
+            click.echo(f"\r[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} {result['experiment'][:40]:<40}", err=True, nl=False)
+            if result["status"] != "ok" or self.verbosity > 0:
+                click.echo("\r" + line.ljust(80), err=True)
+        elif self.verbosity >= 0 and (result["status"] != "ok" or self.verbosity > 0 or result["ran"]):
+            click.echo(line, err=True)
+
+    def _line(self, result: dict[str, Any]) -> str:
+        if result["status"] != "ok":
+            return f"{result['experiment']}: FAILED: {result['error']}"
+        waited = " (waited for another plpipe process)" if result["waited_for_lock"] else ""
+        ran = ", ".join(result["ran"]) or "nothing to do"
+        verdict = "" if "check" not in result else (" check passed" if result["check"]["passed"] else " check FAILED")
+        return f"{result['experiment']}: ran {ran}{waited};{verdict} {result['seconds']:.1f} s"
+
+    def close(self) -> None:
+        if self.bar:
+            click.echo("", err=True)
+
+
+@main.command()
+@click.argument("raw_root", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.option("--jobs", "-j", type=click.IntRange(min=1), default=None, help="Parallel processes [default: number of cores].")
+@click.option("--processed", "processed_root", type=click.Path(file_okay=False, path_type=Path), default=Path("processed"), show_default=True, help="Root of the processed tables.")
+@click.option("--reports", "reports_root", type=click.Path(file_okay=False, path_type=Path), default=Path("reports"), show_default=True, help="Root of the reports.")
+@click.option("--lambda", "forgetting_factor", type=click.FloatRange(0, 1, min_open=True), default=None, help="RLS forgetting factor for every experiment.")
+@click.option("--force", is_flag=True, help="Rerun every stage of every experiment.")
+@click.option("--dry-run", is_flag=True, help="Only print which stages of which experiments would run, and why.")
+@click.option("-q", "--quiet", count=True, help="Only failures (-qq: nothing but the exit status).")
+@click.option("-v", "--verbose", count=True, help="A line for every experiment, even unchanged ones.")
+@handle_errors
+def batch(raw_root: Path, jobs: int | None, quiet: int, verbose: int, **kwargs: Any) -> None:
+    """Process every experiment folder under RAW_ROOT in parallel, skipping what is up to date.
+
+    One broken experiment never stops the others. Writes reports/index.html
+    and processed/batch-summary.json. Exit status: 0 all succeeded, 1 any
+    experiment failed (bad input or a crash; a failed check is not a
+    failure), 2 usage.
+
+    \b
+    Example:
+      plpipe batch raw --jobs 2
+      plpipe batch /data/lab/raw --processed /data/lab/processed --reports /data/lab/reports -q
+    """
+    import time
+
+    from plpipe.report.index import write_index
+    from plpipe.stages.batch import batch_summary, default_jobs, find_experiments, run_batch, write_summary
+
+    options = _options(**kwargs)
+    folders = find_experiments(raw_root)
+    verbosity = verbose - quiet
+    if not folders:
+        _fail(f"{raw_root}: no experiment.toml in this folder or below")
+    started = time.perf_counter()
+    progress = Progress(len(folders), verbosity if not options.dry_run else -1)
+    results = run_batch(folders, options, jobs or default_jobs(), on_result=progress)
+    progress.close()
+    if options.dry_run:
+        for result in results:
+            reasons = result.get("reasons", {})
+            todo = [f"{name} ({why})" for name, why in reasons.items() if name in result["ran"]]
+            click.echo(f"{result['experiment']}: " + (result["error"] or ("would run " + ", ".join(todo) if todo else "up to date")))
+        return
+    summary = batch_summary(results, raw_root, options, time.perf_counter() - started)
+    write_summary(summary, options)
+    index = write_index(summary, Path(options.reports_root))
+    if verbosity > -2:
+        click.echo(f"{summary['succeeded']} of {summary['experiments']} experiments succeeded, {summary['checks_failed']} check(s) failed; {index}")
+    if summary["failed"]:
+        sys.exit(EXIT_FAILED)

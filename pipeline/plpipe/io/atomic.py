@@ -13,6 +13,15 @@ from collections.abc import Iterator
 from pathlib import Path
 
 
+FILE_MODE = 0o666  # before the umask, as open() would create it
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 @contextlib.contextmanager
 def atomic_path(target: str | Path) -> Iterator[Path]:
     """Yield a temporary path next to ``target``; rename it onto ``target`` on success.
@@ -25,6 +34,7 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
     fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     os.close(fd)
     tmp = Path(tmp_name)
+    os.chmod(tmp, FILE_MODE & ~_umask())  # mkstemp makes 0600; outputs are as readable as any new file
     try:
         yield tmp
         with open(tmp, "rb+") as handle:

@@ -5,9 +5,11 @@ beside its outputs: the fingerprints of what it read (every input file, the
 part of the config it uses, the plpipe version) and of what it wrote. A
 stage is skipped when its inputs are unchanged and its outputs are intact.
 
-The record is written last, after every output is in place, so a stage that
-is interrupted (Ctrl-C, kill -9, a full disk) leaves either no record or one
-that no longer matches its outputs: the next run redoes it.
+The record is written last, after every output is in place, and it stamps
+the outputs (size, modification time). A stage interrupted (Ctrl-C, kill -9,
+a full disk) leaves either the previous outputs with their own record (its
+inputs no longer match: rerun) or new outputs that the old record does not
+describe (rerun): never a state that a later run would trust.
 
 Input files are identified by their SHA-256; the hash is reused from the
 record while the file's size and modification time are unchanged, so a run
@@ -144,8 +146,3 @@ def write_record(processed: Path, stage: str, inputs: list[FileStamp | None], pa
         "outputs": [{"path": path, "size": st[0], "mtime_ns": st[1]} for path, st in written if st is not None],
     }
     atomic_write_text(record_path(processed, stage), json.dumps(document, indent=1) + "\n")
-
-
-def forget(processed: Path, stage: str) -> None:
-    """Drop a stage's record before it runs, so an interrupted run is never trusted."""
-    record_path(processed, stage).unlink(missing_ok=True)

@@ -104,8 +104,8 @@ def compute(ctx: StageContext) -> dict[str, np.ndarray]:
 def run(ctx: StageContext) -> Path:
     """Ingest the raw logs and write ingest.parquet; return its path."""
     columns = compute(ctx)
-    inputs = [input_record(f, ctx.config.folder) for f in [ctx.config.path, *inputs(ctx)]]
-    meta = {"provenance": provenance(ctx.config.config_hash, inputs), "samples": int(columns["t"].size)}
+    records = [input_record(f, ctx.config.folder) for f in [ctx.config.path, *inputs(ctx)]]
+    meta = {"provenance": provenance(ctx.config.config_hash, records), "samples": int(columns["t"].size)}
     target = ctx.processed / OUTPUT
     write_table(target, columns, NAME, meta)
     return target

@@ -1,17 +1,23 @@
-"""Run the stages of one experiment in order: raw -> ingest -> ... -> report."""
+"""Run the stages of one experiment in order, skipping those that are up to date.
+
+raw -> ingest -> positions -> fuse -> bias -> check -> report, each stage a
+module with ``NAME``, ``inputs(ctx)``, ``outputs(ctx)``, ``params(ctx)`` and
+``run(ctx)``.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
 
 from plpipe.io.config import load_config
-from plpipe.stages import fuse, ingest, positions
+from plpipe.stages import bias, cache, check, fuse, ingest, positions, report
 from plpipe.stages.context import RunOptions, StageContext
+from plpipe.stages.lock import experiment_lock
 
-STAGES: tuple[ModuleType, ...] = (ingest, positions, fuse)
+STAGES: tuple[ModuleType, ...] = (ingest, positions, fuse, bias, check, report)
 
 
 def stage_names() -> list[str]:
@@ -19,46 +25,77 @@ def stage_names() -> list[str]:
     return [stage.NAME for stage in STAGES]
 
 
-def stage_by_name(name: str) -> ModuleType:
-    """The stage module called ``name``."""
-    return next(stage for stage in STAGES if stage.NAME == name)
-
-
 @dataclass(frozen=True)
 class StageReport:
-    """What happened to one stage."""
+    """What happened to one stage: ran (or would run, in a dry run), and why."""
 
     name: str
     ran: bool
     reason: str
-    output: Path
+    outputs: tuple[Path, ...]
 
 
 @dataclass(frozen=True)
 class ExperimentRun:
-    """Result of running stages on one experiment."""
+    """Result of running the stages of one experiment."""
 
     context: StageContext
     stages: list[StageReport] = field(default_factory=list)
+
+    @property
+    def ran(self) -> list[str]:
+        """Names of the stages that ran."""
+        return [s.name for s in self.stages if s.ran]
+
+
+def _stage(ctx: StageContext, stage: ModuleType, upstream_ran: str | None) -> StageReport:
+    """Decide and, unless it is a dry run, run one stage."""
+    inputs = stage.inputs(ctx)
+    record = cache.load_record(ctx.processed, stage.NAME)
+    stamps = cache.input_stamps(inputs, record)
+    params = cache.params_hash(stage.params(ctx))
+    outputs = stage.outputs(ctx)
+    decision = cache.decide(record, stamps, inputs, params, outputs, ctx.options.force)
+    if ctx.options.dry_run:
+        if not decision.run and upstream_ran is not None:
+            decision = cache.Decision(True, f"upstream stage {upstream_ran} would run")
+        return StageReport(stage.NAME, decision.run, decision.reason, tuple(outputs))
+    if decision.run:
+        stage.run(ctx)
+        cache.write_record(ctx.processed, stage.NAME, stamps, params, outputs)
+    return StageReport(stage.NAME, decision.run, decision.reason, tuple(outputs))
 
 
 def run_experiment(
     folder: str | Path,
     options: RunOptions,
-    only: Sequence[str] | None = None,
-    on_stage: Callable[[str], None] | None = None,
+    until: str | None = None,
+    on_stage: Callable[[StageReport], None] | None = None,
+    on_wait: Callable[[], None] | None = None,
+    wait: bool = True,
 ) -> ExperimentRun:
-    """Run the stages of one experiment (all, or ``only`` those named), in order.
+    """Bring one experiment up to date, stage by stage (up to ``until`` when given).
 
-    This is the unit of work of a batch: a plain function of (folder, options).
+    This is the unit of work of a batch: a plain function of (folder, options),
+    safe to call from several processes (a lock per experiment).
     """
     ctx = StageContext(load_config(folder), options)
+    names = stage_names()
+    last = names.index(until) if until is not None else len(names) - 1
     result = ExperimentRun(ctx)
-    for stage in STAGES:
-        if only is not None and stage.NAME not in only:
-            continue
+    if options.dry_run:
+        return _run_stages(ctx, STAGES[: last + 1], result, on_stage)
+    with experiment_lock(ctx.processed, wait=wait, on_wait=on_wait):
+        return _run_stages(ctx, STAGES[: last + 1], result, on_stage)
+
+
+def _run_stages(ctx, stages, result, on_stage):
+    upstream_ran = None
+    for stage in stages:
+        report_ = _stage(ctx, stage, upstream_ran)
+        if report_.ran and upstream_ran is None:
+            upstream_ran = stage.NAME
+        result.stages.append(report_)
         if on_stage is not None:
-            on_stage(stage.NAME)
-        output = stage.run(ctx)
-        result.stages.append(StageReport(stage.NAME, True, "run", output))
+            on_stage(report_)
     return result

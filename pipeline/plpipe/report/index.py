@@ -1,0 +1,58 @@
+"""``reports/index.html``: one table of every experiment of a batch."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import plpipe
+from plpipe.io.atomic import atomic_write_text
+from plpipe.report.html import environment
+from plpipe.report.numbers import format_fixed
+
+MM_PER_M = 1000.0
+INDEX_TEMPLATE = "index.html"
+
+
+def _row(result: Mapping[str, Any], reports_root: Path) -> dict[str, Any]:
+    """One experiment's line of the index."""
+    row = {"experiment": result["experiment"], "error": result.get("error")}
+    check = result.get("check")
+    if row["error"] or check is None:
+        return row
+    lo, hi = (MM_PER_M * v for v in check["true_range_m"])
+    row.update(
+        passed=check["passed"],
+        true_range=f"{format_fixed(lo, 2)} .. {format_fixed(hi, 2)}",
+        link=Path(result["report"]).relative_to(reports_root.absolute()).as_posix(),
+        systems=[
+            {
+                "name": name,
+                "before": format_fixed(MM_PER_M * e["mean_y_before_m"], 2),
+                "after": format_fixed(MM_PER_M * e["mean_y_after_m"], 2),
+                "inside_after": e["inside_after"],
+            }
+            for name, e in check["systems"].items()
+        ],
+    )
+    return row
+
+
+def write_index(summary: Mapping[str, Any], reports_root: Path) -> Path:
+    """Render the batch index from the batch summary document; return its path."""
+    results: Sequence[Mapping[str, Any]] = summary["results"]
+    page = environment().get_template(INDEX_TEMPLATE).render(
+        raw_root=summary["raw_root"],
+        version=plpipe.__version__,
+        finished=summary["finished_utc"],
+        seconds=summary["seconds"],
+        total=summary["experiments"],
+        passed=sum(1 for r in results if r.get("check") and r["check"]["passed"]),
+        checks_failed=summary["checks_failed"],
+        failed=summary["failed"],
+        rows=[_row(r, reports_root) for r in results],
+    )
+    target = reports_root / "index.html"
+    atomic_write_text(target, page)
+    return target

@@ -1,0 +1,133 @@
+"""Stage ``bias``: RLS joint-angle biases and bias-corrected positions (Eq. 32-36).
+
+``processed/<experiment>/bias.parquet``: ``t``, ``<system>_bias<j>`` [rad],
+``<system>_x_corr``, ``<system>_y_corr``, ``mle_x_corr``, ``mle_y_corr`` [m]
+(plus the corrected posture and covariances). The RLS diagnostics are
+stored in the file metadata under ``diagnostics``.
+
+Online mode corrects sample n with Theta_n; offline mode runs the recursion
+over the whole log first and corrects every sample with Theta_N.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from plpipe.core.kinematics import forward_kinematics, position_jacobian
+from plpipe.core.rls import (
+    RlsEngine,
+    RlsMode,
+    bias_regressors,
+    rls_diagnostics,
+    rls_initial_state,
+    prior_variances,
+    rls_update,
+    trace_stride,
+)
+from plpipe.io.parquet import iter_chunks, read_metadata, write_chunks
+from plpipe.stages import ingest
+from plpipe.stages.context import StageContext
+from plpipe.stages.fuse import fuse_block
+from plpipe.stages.tables import CHUNK_ROWS, numbered, pose_columns, theta_matrix, upstream_provenance
+
+NAME = "bias"
+OUTPUT = "bias.parquet"
+TABLE = "bias"
+
+
+def inputs(ctx: StageContext) -> list[Path]:
+    """The files this stage reads."""
+    return [ctx.processed / ingest.OUTPUT]
+
+
+def outputs(ctx: StageContext) -> list[Path]:
+    """The files this stage writes."""
+    return [ctx.processed / OUTPUT]
+
+
+def params(ctx: StageContext) -> dict[str, Any]:
+    """The settings of experiment.toml (and options) this stage uses."""
+    return {"rls": ctx.rls_params(), "geometry": ctx.geometry_params()}
+
+
+def prior_variance(ctx: StageContext) -> np.ndarray:
+    """P_0 diagonal: each system's rls_p0 (else [rls] p0), repeated per joint (Eq. 36) [rad^2]."""
+    systems = ctx.config.systems
+    return prior_variances([ctx.rls.p0 if s.rls_p0 is None else s.rls_p0 for s in systems], [s.n_joints for s in systems])
+
+
+def bias_labels(ctx: StageContext) -> list[str]:
+    """``<system>_bias<j>`` for every unknown of Theta, in order."""
+    return [c.replace("_theta", "_bias") for s in ctx.config.systems for c in s.theta_columns()]
+
+
+def _wanted(ctx: StageContext) -> list[str]:
+    return ["t"] + [c for s in ctx.config.systems for c in s.theta_columns()]
+
+
+def _regressors(ctx: StageContext, block: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """H and z of Eq. 32 for one block, from J and x at the measured angles."""
+    jacobians, points = [], []
+    for system in ctx.config.systems:
+        theta = theta_matrix(system, block)
+        x, y, _ = forward_kinematics(theta, system.links_m, system.base_m, system.base_angle_rad)
+        jacobians.append(position_jacobian(theta, system.links_m, system.base_angle_rad))
+        points.append(np.stack([x, y], axis=1))
+    return bias_regressors(jacobians, points)
+
+
+def _corrected(ctx: StageContext, block: dict[str, np.ndarray], theta_bias: np.ndarray, offset: int) -> dict[str, np.ndarray]:
+    """Corrected angles (Eq. 35) through FK, Sigma_i and the MLE again."""
+    out = {"t": block["t"]}
+    out.update(zip(bias_labels(ctx), np.broadcast_to(theta_bias, (block["t"].size, theta_bias.shape[-1])).T))
+    start = 0
+    for system in ctx.config.systems:
+        k = system.n_joints
+        corrected = theta_matrix(system, block) + theta_bias[..., start : start + k]  # theta + dtheta  (Eq. 35)
+        out.update(pose_columns(system, corrected, suffix="_corr"))
+        start += k
+    out.update(fuse_block(ctx, out, offset, suffix="_corr"))
+    return out
+
+
+def _estimates(ctx: StageContext, source: Path, state: Any) -> Iterator[tuple[int, dict[str, np.ndarray], Any, np.ndarray]]:
+    """Run the recursion block by block: (offset, block, state after it, Theta_n of each sample)."""
+    rls = ctx.rls
+    for offset, block in numbered(iter_chunks(source, _wanted(ctx), CHUNK_ROWS)):
+        state, theta = rls_update(state, *_regressors(ctx, block), rls.forgetting_factor, RlsEngine(rls.engine))
+        yield offset, block, state, theta
+
+
+def run(ctx: StageContext) -> Path:
+    """Estimate the biases, correct every sample and write bias.parquet; return its path."""
+    rls = ctx.rls
+    source = ctx.processed / ingest.OUTPUT
+    samples = int(read_metadata(source).get("samples", 0))
+    final = {"state": rls_initial_state(prior_variance(ctx), trace_stride(max(samples, 1)))}
+
+    def online() -> Iterator[dict[str, np.ndarray]]:
+        for offset, block, final["state"], theta in _estimates(ctx, source, final["state"]):
+            yield _corrected(ctx, block, theta, offset)  # sample n corrected with Theta_n
+
+    def offline() -> Iterator[dict[str, np.ndarray]]:
+        for _, _, final["state"], _ in _estimates(ctx, source, final["state"]):
+            pass
+        for offset, block in numbered(iter_chunks(source, _wanted(ctx), CHUNK_ROWS)):
+            yield _corrected(ctx, block, final["state"].theta, offset)  # every sample with Theta_N
+
+    def metadata() -> dict[str, Any]:
+        diagnostics = rls_diagnostics(final["state"], rls.forgetting_factor, rls.engine, labels=bias_labels(ctx))
+        return {
+            "provenance": upstream_provenance(source),
+            "rls": {"lambda": rls.forgetting_factor, "mode": rls.mode, "engine": rls.engine, "p0": prior_variance(ctx).tolist()},
+            "diagnostics": diagnostics.to_dict(),
+        }
+
+    target = ctx.processed / OUTPUT
+    blocks = online() if RlsMode(rls.mode) is RlsMode.ONLINE else offline()
+    write_chunks(target, blocks, TABLE, metadata)
+    return target
