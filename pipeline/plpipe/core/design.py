@@ -470,7 +470,8 @@ def prepare(problem: DesignProblem) -> DesignContext:
     Raises
     ------
     ConfigError
-        Inconsistent sizes or bounds (names the key).
+        Inconsistent sizes or bounds, or an initial guess outside the bounds
+        (names the key).
     OutOfReachError
         A design pose is out of the manipulator's reach (key ``pose`` or
         ``weave.amplitude_m``).
@@ -490,9 +491,10 @@ def prepare(problem: DesignProblem) -> DesignContext:
     except PlpipeError as error:
         raise _wrap_chain_error(error, where, "the manipulator cannot reach the design pose") from error
     jacobian0 = position_jacobian(theta0, manipulator.links_m, manipulator.base_angle_rad)
-    _check_manipulator_regular(jacobian0, problem.singular_value_floor_m, where)
+    _check_manipulator_regular(jacobian0, where)
     for index, spec in enumerate(problem.pls):
         _check_reach(spec, index, x, y)
+    _check_initial(problem)
     joints0 = joint_positions(theta0[:1], manipulator.links_m, manipulator.base_m, manipulator.base_angle_rad)[0]
     resolutions = np.array([spec.resolution_rad for spec in problem.pls])
     return DesignContext(
@@ -518,14 +520,11 @@ def _check_range(values: tuple[float, float], where: str, low_limit: float | Non
 
 
 def _check_sizes(problem: DesignProblem) -> None:
-    """Raise ConfigError for inconsistent sizes, bounds or initial values."""
+    """Raise ConfigError for inconsistent sizes or bounds."""
     k = len(problem.manipulator.links_m)
     if len(problem.weights.joints) != k:
         raise ConfigError(f"needs one weight per manipulator joint position ({k}), got {len(problem.weights.joints)}", where="weights.joints")
     _check_range(problem.alpha_range, "bounds.alpha", 0.0)
-    low, high = problem.alpha_range
-    if not low <= problem.alpha_initial <= high:
-        raise ConfigError(f"must lie in bounds.alpha [{low}, {high}], got {problem.alpha_initial}", where="alpha_initial")
     if not 0.0 < problem.joint_margin_rad < np.pi / 2:
         raise ConfigError(f"must be in (0, pi/2), got {problem.joint_margin_rad}", where="bounds.joint_margin_rad")
     sigma = np.asarray(problem.reference_covariance, dtype=float)
@@ -538,7 +537,7 @@ def _check_sizes(problem: DesignProblem) -> None:
 
 
 def _check_spec(spec: PlSpec, index: int, joints: int) -> None:
-    """Raise ConfigError for a PL whose sizes, bounds or initial guess are inconsistent."""
+    """Raise ConfigError for a PL whose sizes, bounds, L or encoders are inconsistent."""
     key = f"pl[{index}]"
     if len(spec.initial.links_m) != joints:
         raise ConfigError(f"needs {joints} links like the manipulator, got {len(spec.initial.links_m)}", where=f"{key}.links_initial_m")
@@ -551,16 +550,25 @@ def _check_spec(spec: PlSpec, index: int, joints: int) -> None:
             f"L = {spec.length_sum_m} m cannot be split into {joints} links within link_range_m [{low}, {high}] m",
             where=f"{key}.length_sum_m",
         )
-    if not all(low <= length <= high for length in spec.initial.links_m):
-        raise ConfigError(f"must lie in link_range_m [{low}, {high}], got {list(spec.initial.links_m)}", where=f"{key}.links_initial_m")
-    for axis, (value, (lo, hi)) in zip("xy", zip(spec.initial.base_m, (spec.base_x_range_m, spec.base_y_range_m))):
-        if not lo <= value <= hi:
-            raise ConfigError(f"base {axis} = {value} m lies outside base_{axis}_range_m [{lo}, {hi}]", where=f"{key}.base_initial_m")
     if not spec.resolution_rad > 0.0:
-        raise ConfigError(f"encoder resolution must be positive, got {spec.resolution_rad}", where=f"{key}.encoder")
+        raise ConfigError(f"encoder resolution must be positive, got {spec.resolution_rad}", where=f"{key}.pulses_per_rev")
 
 
-def _check_manipulator_regular(jacobian: np.ndarray, floor: float, where: str) -> None:
+def _check_initial(problem: DesignProblem) -> None:
+    """Raise ConfigError for an initial guess (Eq. 21-23) outside the bounds."""
+    low, high = problem.alpha_range
+    if not low <= problem.alpha_initial <= high:
+        raise ConfigError(f"must lie in bounds.alpha [{low}, {high}], got {problem.alpha_initial}", where="reference.alpha_initial")
+    for index, spec in enumerate(problem.pls):
+        key, (low, high) = f"pl[{index}]", spec.link_range_m
+        if not all(low <= length <= high for length in spec.initial.links_m):
+            raise ConfigError(f"must lie in link_range_m [{low}, {high}], got {list(spec.initial.links_m)}", where=f"{key}.links_initial_m")
+        for axis, value, (lo, hi) in zip("xy", spec.initial.base_m, (spec.base_x_range_m, spec.base_y_range_m)):
+            if not lo <= value <= hi:
+                raise ConfigError(f"base {axis} = {value} m lies outside base_{axis}_range_m [{lo}, {hi}]", where=f"{key}.base_initial_m")
+
+
+def _check_manipulator_regular(jacobian: np.ndarray, where: str) -> None:
     """Raise NumericalError when the manipulator is singular at a design pose."""
     smallest = np.sqrt(np.linalg.eigvalsh(jacobian_gram(jacobian))[:, 0])  # sigma_min(J0) [m/rad]
     if np.any(smallest <= 1e-9 * np.linalg.norm(jacobian, axis=(1, 2))):
@@ -948,11 +956,11 @@ def comparison_vector(context: DesignContext) -> np.ndarray:
     return z
 
 
-def within_bounds(z: np.ndarray, context: DesignContext) -> bool:
-    """Whether z meets its bounds and the singular-value floor."""
+def within_bounds(z: np.ndarray, context: DesignContext, floor: bool = True) -> bool:
+    """Whether z meets its bounds and, if ``floor``, the singular-value floor (within the tolerances)."""
     low, high = np.array(design_bounds(context), dtype=float).T
     inside = np.all((np.isnan(low) | (z >= low - EQUALITY_TOLERANCE)) & (np.isnan(high) | (z <= high + EQUALITY_TOLERANCE)))
-    return bool(inside and np.all(singularity_margins(z, context) >= -INEQUALITY_TOLERANCE_M))
+    return bool(inside and (not floor or np.all(singularity_margins(z, context) >= -INEQUALITY_TOLERANCE_M)))
 
 
 def score(z: np.ndarray, context: DesignContext) -> DesignPoint:
@@ -976,8 +984,11 @@ def score(z: np.ndarray, context: DesignContext) -> DesignPoint:
     )
 
 
-def _run_slsqp(z0: np.ndarray, context: DesignContext):
-    """One SLSQP run with analytic gradients from z0."""
+def _run_slsqp(z0: np.ndarray, context: DesignContext, floor: bool = True):
+    """One SLSQP run with analytic gradients from z0, with or without the singular-value floor."""
+    constraints = [{"type": "eq", "fun": equality_constraints, "jac": equality_jacobian, "args": (context,)}]
+    if floor:
+        constraints.append({"type": "ineq", "fun": singularity_margins, "jac": singularity_margin_jacobian, "args": (context,)})
     return minimize(
         evaluation_function,
         z0,
@@ -985,33 +996,35 @@ def _run_slsqp(z0: np.ndarray, context: DesignContext):
         jac=evaluation_gradient,
         method="SLSQP",
         bounds=design_bounds(context),
-        constraints=[
-            {"type": "eq", "fun": equality_constraints, "jac": equality_jacobian, "args": (context,)},
-            {"type": "ineq", "fun": singularity_margins, "jac": singularity_margin_jacobian, "args": (context,)},
-        ],
+        constraints=constraints,
         options={"maxiter": SLSQP_MAX_ITERATIONS, "ftol": SLSQP_FTOL},
     )
 
 
-def _feasible(z: np.ndarray, context: DesignContext) -> bool:
-    """Whether z meets every constraint and bound within the tolerances."""
-    return bool(np.max(np.abs(equality_constraints(z, context))) <= EQUALITY_TOLERANCE and within_bounds(z, context))
+def _feasible(z: np.ndarray, context: DesignContext, floor: bool = True) -> bool:
+    """Whether z meets the equality constraints and the bounds within the tolerances."""
+    return bool(np.max(np.abs(equality_constraints(z, context))) <= EQUALITY_TOLERANCE and within_bounds(z, context, floor))
 
 
-def _infeasible_error(z: np.ndarray, context: DesignContext) -> NumericalError:
-    """An error naming the constraint the best attempt still violates."""
-    margins = singularity_margins(z, context).reshape(context.layout.pls, -1).min(axis=1)
-    residuals = np.abs(equality_constraints(z, context)).reshape(context.layout.pls, -1).max(axis=1)
-    worst = int(np.argmax(residuals))
-    if residuals[worst] <= EQUALITY_TOLERANCE and margins.min() < -INEQUALITY_TOLERANCE_M:
+def _infeasible_error(z0: np.ndarray, context: DesignContext) -> NumericalError:
+    """An error naming what excludes every design: the singular-value floor, or a PL's bounds.
+
+    SLSQP runs again from z0 without the floor: if that design is feasible,
+    the floor is to blame, else the PL with the largest residual.
+    """
+    relaxed = _run_slsqp(z0, context, floor=False).x
+    floor = context.problem.singular_value_floor_m
+    if _feasible(relaxed, context, floor=False):
         return NumericalError(
-            f"no design within the bounds keeps sigma_min(J) >= {context.problem.singular_value_floor_m} m/rad "
-            f"(best reached {margins.min() + context.problem.singular_value_floor_m:.4g})",
+            f"no design within the bounds keeps sigma_min(J) >= {floor} m/rad "
+            f"(without the floor the optimum has {smallest_singular_values(relaxed, context).min():.4g})",
             where="bounds.singular_value_floor_m",
         )
+    residuals = np.abs(equality_constraints(relaxed, context)).reshape(context.layout.pls, -1).max(axis=1)
+    worst = int(np.argmax(residuals))
     return NumericalError(
-        f"no design within the bounds of PL '{context.problem.pls[worst].name}' meets the constraints "
-        f"(residual {residuals[worst]:.3g}); widen its link_range_m, base region or length_sum_m",
+        f"no design within the bounds of PL '{context.problem.pls[worst].name}' reaches the pose with sum of links L "
+        f"(residual {residuals[worst]:.3g}); widen its link_range_m, base region, length_sum_m or bounds.joint_margin_rad",
         where=f"pl[{worst}]",
     )
 
@@ -1050,7 +1063,7 @@ def optimise_design(problem: DesignProblem) -> DesignResult:
     runs = {name: _run_slsqp(z0, context) for name, z0 in starts.items()}
     feasible = {name: run for name, run in runs.items() if _feasible(run.x, context)}
     if not feasible:
-        raise _infeasible_error(runs["initial"].x, context)
+        raise _infeasible_error(starts["initial"], context)
     start = min(feasible, key=lambda name: feasible[name].fun)
     best = feasible[start]
     return DesignResult(
