@@ -103,7 +103,7 @@ def _system_toml(system: SystemSetup, file: str, columns: list[str], reference: 
         toml_line("columns", columns, "raw counts, one per joint, base joint first"),
         toml_line("links_m", system.links_m, "link lengths (Table I)"),
         toml_line("base_m", system.base_m, "base position (Table I)"),
-        toml_line("base_angle_rad", 0.0, "angle of the base frame"),
+        toml_line("base_angle_rad", system.chain.base_angle_rad, "angle of the base frame"),
         toml_line("home_rad", system.home_rad, "joint angles at count 0"),
         toml_line("pulses_per_rev", encoder.pulses_per_rev, f"encoder lines; r = {degrees:.1e} deg per count"),
         toml_line("quadrature", encoder.quadrature, "edge multiplication"),
