@@ -2,6 +2,7 @@
 
 import dataclasses
 import re
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -80,8 +81,6 @@ def test_cli_writes_the_same_folder(tmp_path):
 
 
 def test_config_is_valid_and_matches_the_setup():
-    import tomllib
-
     document = tomllib.loads((DEMO / "experiment.toml").read_text())
     validate(document, "experiment", DEMO / "experiment.toml")
     config = load_config(DEMO)
