@@ -108,8 +108,9 @@ def _options(**kwargs: Any):
 
 
 def _stage_line(experiment: str, report: Any, dry_run: bool) -> str:
-    verb = ("would run" if report.ran else "up to date") if dry_run else ("ran" if report.ran else "skipped")
-    return f"{experiment}: {report.name}: {verb} ({report.reason})"
+    if not report.ran:
+        return f"{experiment}: {report.name}: up to date"
+    return f"{experiment}: {report.name}: {'would run' if dry_run else 'ran'} ({report.reason})"
 
 
 def run_one(experiment_dir: Path, options: Any, until: str | None = None) -> Any:

@@ -86,7 +86,15 @@ def run_experiment(
     if options.dry_run:
         return _run_stages(ctx, STAGES[: last + 1], result, on_stage)
     with experiment_lock(ctx.processed, wait=wait, on_wait=on_wait):
+        remove_stale_temporaries(ctx)
         return _run_stages(ctx, STAGES[: last + 1], result, on_stage)
+
+
+def remove_stale_temporaries(ctx: StageContext) -> None:
+    """Delete temporary files left by a killed run (safe: the caller holds the experiment's lock)."""
+    for folder in (ctx.processed, ctx.processed / cache.RECORD_DIR, ctx.reports):
+        for leftover in folder.rglob(".*.tmp") if folder.is_dir() else ():
+            leftover.unlink(missing_ok=True)
 
 
 def _run_stages(ctx, stages, result, on_stage):

@@ -13,8 +13,6 @@ from typing import Any
 import pyarrow.parquet as pq
 
 from plpipe.io.parquet import read_metadata, read_table
-from plpipe.report.html import render_report
-from plpipe.report.inputs import ReportInputs
 from plpipe.stages import bias, check, fuse, ingest, positions
 from plpipe.stages.context import StageContext
 
@@ -71,6 +69,9 @@ def _truth(ctx: StageContext):
 
 def run(ctx: StageContext) -> Path:
     """Render the report; return the path of report.html."""
+    from plpipe.report.html import render_report  # matplotlib is imported only when a report is drawn
+    from plpipe.report.inputs import ReportInputs
+
     document = check.load(ctx)
     bias_meta = read_metadata(ctx.processed / bias.OUTPUT)
     rls = ctx.rls
