@@ -26,7 +26,7 @@ from plpipe.core.rls import (
     rls_initial_state,
     prior_variances,
     rls_update,
-    trace_stride,
+    trace_stride_for,
 )
 from plpipe.io.parquet import iter_chunks, read_metadata, write_chunks
 from plpipe.stages import ingest
@@ -107,7 +107,7 @@ def run(ctx: StageContext) -> Path:
     rls = ctx.rls
     source = ctx.processed / ingest.OUTPUT
     samples = int(read_metadata(source).get("samples", 0))
-    final = {"state": rls_initial_state(prior_variance(ctx), trace_stride(max(samples, 1)))}
+    final = {"state": rls_initial_state(prior_variance(ctx), trace_stride_for(max(samples, 1)))}
 
     def online() -> Iterator[dict[str, np.ndarray]]:
         for offset, block, final["state"], theta in _estimates(ctx, source, final["state"]):
