@@ -14,7 +14,7 @@ from plpipe.report.context import PRECISE_DIGITS, value_text
 from plpipe.report.inputs import XY, ReportInputs
 from plpipe.report.numbers import format_fixed
 from plpipe.report.style import display_name, series_colours
-from plpipe.report.tables import RESOLUTION_SCIENTIFIC, means_table, resolution_table
+from plpipe.report.tables import RESOLUTION_SCIENTIFIC, means_table, resolution_available, resolution_table
 from plpipe.report.truth import truth_error_table, truth_on_samples
 
 FIGURE_NAMES = ("fig9_y_before", "fig10_y_after", "bias_convergence", "xy_path_ellipses", "truth_errors")
@@ -107,15 +107,18 @@ def _bias_figure(inputs: ReportInputs) -> FigureSpec | None:
 
 
 def _path_figure(inputs: ReportInputs) -> FigureSpec:
-    resolution = inputs.check["resolution"]
-    sigma = {name: np.asarray(entry["sigma_m2"], dtype=float) for name, entry in resolution["systems"].items()}
-    sigma["mle"] = np.asarray(resolution["mle"]["sigma_m2"], dtype=float)
+    sigma = {}
+    if resolution_available(inputs.check):
+        resolution = inputs.check["resolution"]
+        sigma = {name: np.asarray(entry["sigma_m2"], dtype=float) for name, entry in resolution["systems"].items()}
+        sigma["mle"] = np.asarray(resolution["mle"]["sigma_m2"], dtype=float)
     figure, scale = figures.path_with_ellipses(inputs.t, inputs.xy_before(), inputs.covariances(), sigma)
     caption = (
         f"Left: x-y path of every estimate before bias removal ({colour_key(inputs.estimates)}) with the resolution "
         f"ellipses of Eq. 5 and 12 at {figures.ELLIPSES_PER_PATH} poses along each path, magnified {scale:g} times; "
         "the axes are not to the same scale. Right: the resolution ellipses at the mean pose, true size in µm "
-        "(unit encoder pulse), whose projections on x and y are the resolutions of Table II."
+        "(unit encoder pulse), whose projections on x and y are the resolutions of Table II"
+        + ("." if sigma else " (not available: no resolution analysis at the mean pose).")
     )
     return FigureSpec("xy_path_ellipses", "Path and resolution ellipses", caption, figure)
 

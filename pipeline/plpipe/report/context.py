@@ -6,7 +6,7 @@ import numbers
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from plpipe.report.numbers import MISSING, MM_PER_M, format_fixed, is_missing, scientific_parts
+from plpipe.report.numbers import MISSING, MM_PER_M, Scientific, format_fixed, is_missing, scientific_parts
 from plpipe.report.style import display_name
 from plpipe.report.tables import field, means_table, resolution_table
 
@@ -82,13 +82,17 @@ def true_range_text(check: Mapping[str, Any]) -> tuple[str, str]:
     return format_fixed(lo * MM_PER_M, MEANS_DECIMALS), format_fixed(hi * MM_PER_M, MEANS_DECIMALS)
 
 
+def _scientific_or_none(value: float) -> Scientific | None:
+    return None if is_missing(value) else scientific_parts(value, RESOLUTION_DECIMALS)
+
+
 def resolution_rows(check: Mapping[str, Any]) -> list[dict[str, Any]]:
-    """Table II rows: resolutions as mantissa/exponent pairs in mm, ratios to the reference."""
+    """Table II rows: resolutions as mantissa/exponent pairs in mm (None if unknown), ratios to the reference."""
     return [
         {
             "system": display_name(row.system),
-            "x": scientific_parts(row.res_x_mm, RESOLUTION_DECIMALS),
-            "y": scientific_parts(row.res_y_mm, RESOLUTION_DECIMALS),
+            "x": _scientific_or_none(row.res_x_mm),
+            "y": _scientific_or_none(row.res_y_mm),
             "ratio_x": format_fixed(row.ratio_x, RATIO_DECIMALS),
             "ratio_y": format_fixed(row.ratio_y, RATIO_DECIMALS),
         }
@@ -96,13 +100,17 @@ def resolution_rows(check: Mapping[str, Any]) -> list[dict[str, Any]]:
     ]
 
 
-def mean_pose_text(check: Mapping[str, Any]) -> dict[str, str]:
-    """Mean pose of Table II: x, y in mm (two decimals), phi in rad (four decimals)."""
-    pose = field(field(check, "resolution", "check"), "pose", "resolution")
+def resolution_note(check: Mapping[str, Any]) -> dict[str, str] | None:
+    """Mean pose of Table II (x, y in mm, phi in rad) and why the analysis is missing, if it is."""
+    resolution = check.get("resolution")
+    if not isinstance(resolution, Mapping):
+        return None
+    pose = resolution.get("pose") or {}
     return {
-        "x_mm": format_fixed(field(pose, "x_m", "resolution.pose") * MM_PER_M, 2),
-        "y_mm": format_fixed(field(pose, "y_m", "resolution.pose") * MM_PER_M, 2),
-        "phi_rad": format_fixed(field(pose, "phi_rad", "resolution.pose"), 4),
+        "x_mm": format_fixed(pose["x_m"] * MM_PER_M, 2) if "x_m" in pose else MISSING,
+        "y_mm": format_fixed(pose["y_m"] * MM_PER_M, 2) if "y_m" in pose else MISSING,
+        "phi_rad": format_fixed(pose["phi_rad"], 4) if "phi_rad" in pose else MISSING,
+        "error": value_text(resolution.get("error")) if "error" in resolution else "",
     }
 
 

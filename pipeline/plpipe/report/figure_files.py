@@ -13,6 +13,7 @@ from matplotlib.figure import Figure
 from plpipe.io.atomic import atomic_path, atomic_write_bytes
 
 SVG_METADATA = re.compile(r"<metadata>.*?</metadata>\s*", re.DOTALL)  # RDF block naming external vocabularies
+SVG_ID = re.compile(r'(\bid="|url\(#|href="#)')  # an id and the two ways SVG refers to one
 
 
 @dataclass(frozen=True)
@@ -24,7 +25,8 @@ class SavedFigure:
     name : str
         File stem (``fig9_y_before``).
     svg_element : str
-        The ``<svg>...</svg>`` element, without XML prolog or metadata.
+        The ``<svg>...</svg>`` element, without XML prolog or metadata, its
+        ids prefixed with ``name``.
     svg_path, pdf_path : Path
         The written files.
     """
@@ -35,25 +37,32 @@ class SavedFigure:
     pdf_path: Path
 
 
-def inline_svg(svg_text: str) -> str:
-    """The ``<svg>`` element of an SVG document, its metadata block removed."""
-    return SVG_METADATA.sub("", svg_text[svg_text.index("<svg") :])
+def inline_svg(svg_text: str, prefix: str) -> str:
+    """The ``<svg>`` element of an SVG document for a page holding several.
+
+    The XML prolog and the metadata block are removed, and every id and
+    reference to one gets ``prefix-`` (matplotlib names the groups of every
+    figure ``figure_1``, ``axes_1``... which would clash on one page).
+    """
+    element = SVG_METADATA.sub("", svg_text[svg_text.index("<svg") :])
+    return SVG_ID.sub(lambda match: f"{match.group(1)}{prefix}-", element)
 
 
 def save_figure(figure: Figure, name: str, figures_dir: Path) -> SavedFigure:
     """Write ``figures_dir/<name>.svg`` then ``.pdf``.
 
-    Text stays text in the SVG (smaller, selectable); the SVG ids are salted
-    with ``name`` so several figures can share one HTML page. No creation
-    date is embedded, so unchanged data give unchanged files.
+    Text stays text in the SVG (smaller, selectable). No creation
+    date is embedded, so unchanged data give unchanged files. The figure's
+    layout is computed once, by the SVG drawing, and frozen for the PDF.
     """
     figures_dir = Path(figures_dir)
     buffer = io.BytesIO()
-    with matplotlib.rc_context({"svg.fonttype": "none", "svg.hashsalt": name}):
+    with matplotlib.rc_context({"svg.fonttype": "none", "svg.hashsalt": "plpipe"}):  # salt: stable ids
         figure.savefig(buffer, format="svg", metadata={"Date": None})
     svg_path = figures_dir / f"{name}.svg"
     pdf_path = figures_dir / f"{name}.pdf"
     atomic_write_bytes(svg_path, buffer.getvalue())
+    figure.set_layout_engine("none")  # keep the layout the SVG drawing computed: PDF and SVG share it
     with atomic_path(pdf_path) as tmp:
         figure.savefig(tmp, format="pdf", metadata={"CreationDate": None})
-    return SavedFigure(name, inline_svg(buffer.getvalue().decode("utf-8")), svg_path, pdf_path)
+    return SavedFigure(name, inline_svg(buffer.getvalue().decode("utf-8"), name), svg_path, pdf_path)

@@ -150,7 +150,8 @@ def path_with_ellipses(
     covariances : mapping of str to (sxx, sxy, syy), ndarrays of shape (n,)
         Resolution covariance along each path (Eq. 5, 12) [m^2].
     mean_pose_sigma : mapping of str to ndarray, shape (2, 2)
-        Sigma of every estimate at the mean pose [m^2], drawn true size in [um].
+        Sigma of every estimate at the mean pose [m^2], drawn true size in
+        [um]; may be empty (no analysis at the mean pose).
 
     Returns
     -------
@@ -179,7 +180,11 @@ def path_with_ellipses(
         dx, dy = ellipse_outline(sigma[0, 0], sigma[0, 1], sigma[1, 1])
         ax_mean.plot(dx * UM_PER_M, dy * UM_PER_M, color=colours.get(name, "tab:gray"), label=display_name(name))
     ax_mean.set(xlabel="Δx [µm]", ylabel="Δy [µm]", title="at the mean pose, true size", aspect="equal")
-    _legend_outside(ax_mean)
+    if mean_pose_sigma:
+        _legend_outside(ax_mean)
+    else:
+        ax_mean.text(0.5, 0.5, "no resolution analysis\nat the mean pose", ha="center", va="center",
+                     transform=ax_mean.transAxes, color="0.4")
     return figure, scale
 
 

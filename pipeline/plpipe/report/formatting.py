@@ -47,8 +47,8 @@ def latex_escape(text: str) -> str:
 
 
 def markdown_escape(text: str) -> str:
-    """Keep a cell on one line and its pipes from splitting the row."""
-    return text.replace("|", r"\|").replace("\r", " ").replace("\n", " ")
+    """Keep a cell on one line and its pipes (and backslashes) literal."""
+    return text.replace("\\", "\\\\").replace("|", r"\|").replace("\r", " ").replace("\n", " ")
 
 
 def _is_bool(value: object) -> bool:

@@ -11,8 +11,9 @@ Every file is written atomically; report.html is written last.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import jinja2
 import pandas as pd
@@ -73,6 +74,36 @@ def _truth_rows(frame: pd.DataFrame) -> list[dict[str, str]]:
     ]
 
 
+def page_html(inputs: ReportInputs, figures: Sequence[Mapping[str, Any]], truth: pd.DataFrame | None) -> str:
+    """The report page as text.
+
+    Parameters
+    ----------
+    inputs : ReportInputs
+        The experiment's data and documents.
+    figures : sequence of dict
+        ``{"id", "title", "caption", "svg"}`` of every figure in page order
+        (``svg`` a Markup ``<svg>`` element).
+    truth : DataFrame or None
+        The truth-error table (:func:`plpipe.report.truth.truth_error_table`).
+    """
+    return environment().get_template(TEMPLATE).render(
+        experiment=context.metadata_view(inputs.metadata, inputs.experiment),
+        check=inputs.check,
+        verdict=context.verdict(inputs.check),
+        means=context.means_rows(inputs.check),
+        true_range=context.true_range_text(inputs.check),
+        window=[format_fixed(float(v), 2) for v in inputs.check["window_s"]],
+        resolution=context.resolution_rows(inputs.check),
+        pose=context.resolution_note(inputs.check),
+        figures=figures,
+        diagnostics=context.diagnostics_view(inputs.rls_diagnostics),
+        truth=None if truth is None else _truth_rows(truth),
+        provenance=context.provenance_view(inputs.provenance),
+        version=plpipe.__version__,
+    )
+
+
 def render_report(inputs: ReportInputs, out_dir: Path) -> Path:
     """Write the report of one experiment and return the path of report.html.
 
@@ -99,21 +130,6 @@ def render_report(inputs: ReportInputs, out_dir: Path) -> Path:
     remove_stale(out_dir / "figures", FIGURE_NAMES, {f["id"] for f in shown}, FIGURE_SUFFIXES)
     remove_stale(out_dir / "tables", TABLE_NAMES, {t.name for t in tables}, tuple(TABLE_SUFFIX.values()))
     truth = next((t.frame for t in tables if t.name == "truth_errors"), None)
-    page = environment().get_template(TEMPLATE).render(
-        experiment=context.metadata_view(inputs.metadata, inputs.experiment),
-        check=inputs.check,
-        verdict=context.verdict(inputs.check),
-        means=context.means_rows(inputs.check),
-        true_range=context.true_range_text(inputs.check),
-        window=[format_fixed(float(v), 2) for v in inputs.check["window_s"]],
-        resolution=context.resolution_rows(inputs.check),
-        pose=context.mean_pose_text(inputs.check),
-        figures=shown,
-        diagnostics=context.diagnostics_view(inputs.rls_diagnostics),
-        truth=None if truth is None else _truth_rows(truth),
-        provenance=context.provenance_view(inputs.provenance),
-        version=plpipe.__version__,
-    )
     report = out_dir / REPORT_FILE
-    atomic_write_text(report, page)
+    atomic_write_text(report, page_html(inputs, shown, truth))
     return report

@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from plpipe.errors import InputError
@@ -92,6 +93,34 @@ def _resolution_mm(entry: Mapping[str, Any], where: str) -> tuple[float, float]:
     )
 
 
+def resolution_available(check: Mapping[str, Any]) -> bool:
+    """Whether a check holds a resolution analysis (the check stage stores None, or an
+    ``error`` entry, when the mean pose is out of reach of a chain)."""
+    resolution = check.get("resolution") if isinstance(check, Mapping) else None
+    return isinstance(resolution, Mapping) and "error" not in resolution
+
+
+def _resolution_rows(experiment: str, resolution: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """Rows of one experiment's resolution dict, the MLE last."""
+    systems = field(resolution, "systems", f"{experiment}.resolution")
+    entries = {name: _resolution_mm(systems[name], f"{experiment}.resolution.systems.{name}") for name in systems}
+    if not entries:
+        raise InputError("resolution dict lists no system", where=f"{experiment}.resolution.systems")
+    entries[MLE] = _resolution_mm(field(resolution, "mle", f"{experiment}.resolution"), f"{experiment}.resolution.mle")
+    reference_x, reference_y = next(iter(entries.values()))
+    return [
+        {
+            "experiment": experiment,
+            "system": name,
+            "res_x_mm": res_x,
+            "res_y_mm": res_y,
+            "ratio_x": res_x / reference_x,  # R_x (Eq. 27)
+            "ratio_y": res_y / reference_y,  # R_y (Eq. 28)
+        }
+        for name, (res_x, res_y) in entries.items()
+    ]
+
+
 def resolution_table(checks: Sequence[Mapping[str, Any]]) -> pd.DataFrame:
     """Table II across experiments, at each experiment's mean pose.
 
@@ -108,27 +137,17 @@ def resolution_table(checks: Sequence[Mapping[str, Any]]) -> pd.DataFrame:
         the projections of the resolution ellipse on x and y [mm] (Fig. 6)
         of every system and of the MLE, and their ratios to the reference
         system, the first one in config order (``R_x``, ``R_y``, Eq. 27-28;
-        1 for the reference itself).
+        1 for the reference itself). An experiment without a resolution
+        analysis (mean pose out of reach) gets NaN values for the systems of
+        its check.
     """
     rows = []
     for check in checks:
         experiment = field(check, "experiment", "")
-        resolution = field(check, "resolution", experiment)
-        systems = field(resolution, "systems", f"{experiment}.resolution")
-        entries = {name: _resolution_mm(systems[name], f"{experiment}.resolution.systems.{name}") for name in systems}
-        entries[MLE] = _resolution_mm(field(resolution, "mle", f"{experiment}.resolution"), f"{experiment}.resolution.mle")
-        if len(entries) < 2:
-            raise InputError("resolution dict lists no system", where=f"{experiment}.resolution.systems")
-        reference_x, reference_y = next(iter(entries.values()))
-        for name, (res_x, res_y) in entries.items():
-            rows.append(
-                {
-                    "experiment": experiment,
-                    "system": name,
-                    "res_x_mm": res_x,
-                    "res_y_mm": res_y,
-                    "ratio_x": res_x / reference_x,  # R_x (Eq. 27)
-                    "ratio_y": res_y / reference_y,  # R_y (Eq. 28)
-                }
-            )
+        if resolution_available(check):
+            rows += _resolution_rows(experiment, check["resolution"])
+        else:
+            names = systems_mle_last(field(check, "systems", experiment))
+            rows += [dict(experiment=experiment, system=name, **dict.fromkeys(RESOLUTION_COLUMNS[2:], np.nan))
+                     for name in names]
     return pd.DataFrame(rows, columns=list(RESOLUTION_COLUMNS))

@@ -1,0 +1,110 @@
+"""Report figures: paper colours, decimated series, dashed means, ellipse scale, SVG/PDF files."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from matplotlib.collections import PolyCollection
+from matplotlib.colors import to_rgba
+from matplotlib.lines import Line2D
+
+from plpipe.report import figures
+from plpipe.report.figure_files import inline_svg, save_figure
+
+MM_TOL = 1e-9  # [mm]
+
+
+def data_lines(ax) -> list[Line2D]:
+    """Lines that carry samples (not the horizontal mean or zero lines)."""
+    return [line for line in ax.get_lines() if line.get_linestyle() == "-" and len(line.get_xdata()) > 2]
+
+
+@pytest.fixture
+def weaving():
+    rng = np.random.default_rng(0)
+    t = np.linspace(0.0, 10.0, 100_000)
+    y = {"manipulator": 0.050 + rng.normal(0, 5e-6, t.size), "pl1": 0.0484 + rng.normal(0, 5e-6, t.size),
+         "pl2": np.full(t.size, 0.04861), "mle": np.full(t.size, 0.04903)}
+    y["pl1"][54_321] = 0.047  # a spike the envelope must keep
+    lo, hi = np.full(t.size, 0.04835), np.full(t.size, 0.04895)
+    means = {name: float(np.mean(values)) for name, values in y.items()}
+    return t, y, (t, lo, hi), means
+
+
+def test_y_over_time_uses_paper_colours_envelopes_and_dashed_means(weaving):
+    t, y, laser, means = weaving
+    figure = figures.y_over_time(t, y, laser, means, (0.04835, 0.04895), (1.0, 9.0), "before")
+    ax = figure.axes[0]
+    lines = {line.get_label(): line for line in data_lines(ax)}
+    assert list(lines) == ["Manipulator", "PL1", "PL2", "MLE"]
+    for label, colour in [("Manipulator", "black"), ("PL1", "tab:red"), ("PL2", "tab:blue"), ("MLE", "tab:purple")]:
+        assert to_rgba(lines[label].get_color()) == to_rgba(colour)
+        assert len(lines[label].get_xdata()) <= 2 * figures.DISPLAY_BUCKETS
+    assert np.min(lines["PL1"].get_ydata()) == pytest.approx(47.0, abs=MM_TOL)  # the spike survived
+    dashed = [line for line in ax.get_lines() if line.get_linestyle() == "--"]
+    levels = sorted(line.get_ydata()[0] for line in dashed)
+    expected = sorted([v * 1e3 for v in means.values()] + [48.35, 48.95])
+    np.testing.assert_allclose(levels, expected, atol=MM_TOL)
+    bands = [c for c in ax.collections if isinstance(c, PolyCollection)]
+    assert len(bands) == 1 and to_rgba(bands[0].get_facecolor()[0], 1.0) == to_rgba("tab:green")
+
+
+def test_bias_convergence_has_one_panel_per_system_in_mrad():
+    t = np.linspace(0.0, 1.0, 50)
+    biases = {"manipulator": {"Δθ1": 1e-3 * t, "Δθ2": -2e-3 * t}, "pl1": {"Δθ1": 5e-4 * t}}
+    figure = figures.bias_convergence(t, biases)
+    assert [ax.get_title() for ax in figure.axes] == ["Manipulator", "PL1"]
+    np.testing.assert_allclose(figure.axes[0].get_lines()[1].get_ydata(), -2.0 * t, atol=1e-12)
+
+
+def test_path_ellipses_are_magnified_by_the_reported_scale():
+    t = np.linspace(0.0, 1.0, 401)
+    x = 0.444 + 0.020 * np.sin(2 * np.pi * t)  # 40 mm wide
+    paths = {"manipulator": (x, np.full(t.size, 0.050)), "mle": (x, np.full(t.size, 0.048))}  # 2 mm apart
+    sxx, syy = (6e-6) ** 2, (1e-5) ** 2  # largest semi-axis 10 um
+    cov = {name: (np.full(t.size, sxx), np.zeros(t.size), np.full(t.size, syy)) for name in paths}
+    sigma = {name: np.array([[sxx, 0.0], [0.0, syy]]) for name in paths}
+    figure, scale = figures.path_with_ellipses(t, paths, cov, sigma)
+    assert scale == 20.0  # 0.1 * 2 mm / 10 um = 20, a nice value
+    ax_path, ax_mean = figure.axes[:2]
+    outlines = [line for line in ax_path.get_lines() if len(line.get_xdata()) == 73]
+    assert len(outlines) == 2 * figures.ELLIPSES_PER_PATH
+    first = outlines[0]
+    centre_x, centre_y = x[0] * 1e3, 50.0
+    assert np.max(first.get_ydata()) - centre_y == pytest.approx(scale * 1e-2, rel=2e-3)  # 20 x 10 um in mm
+    assert np.max(first.get_xdata()) - centre_x == pytest.approx(scale * 6e-3, rel=2e-3)
+    true_size = ax_mean.get_lines()[0]
+    assert np.max(true_size.get_ydata()) == pytest.approx(10.0, rel=2e-3)  # [um], unmagnified
+
+
+def test_truth_errors_figure_has_before_and_after_panels():
+    t = np.linspace(0.0, 1.0, 20)
+    before = {"manipulator": np.full(t.size, 1.3e-3), "mle": np.full(t.size, 3e-4)}
+    after = {"manipulator": np.full(t.size, 1e-6), "mle": np.zeros(t.size)}
+    figure = figures.truth_errors(t, before, after)
+    top, bottom = figure.axes[:2]
+    assert (top.get_title(), bottom.get_title()) == ("before bias removal", "after bias removal")
+    np.testing.assert_allclose(data_lines(top)[0].get_ydata(), 1300.0, atol=1e-9)  # [um]
+    np.testing.assert_allclose(data_lines(bottom)[0].get_ydata(), 1.0, atol=1e-9)
+
+
+def test_saved_figures_are_deterministic_svg_and_pdf(tmp_path, weaving):
+    t, y, laser, means = weaving
+    saved = [
+        save_figure(figures.y_over_time(t, y, laser, means, (0.0483, 0.0490), (0.0, 10.0), "x"), "fig", tmp_path / d)
+        for d in ("a", "b")
+    ]
+    assert saved[0].svg_path.read_bytes() == saved[1].svg_path.read_bytes()
+    assert saved[0].pdf_path.read_bytes()[:5] == b"%PDF-" and b"%%EOF" in saved[0].pdf_path.read_bytes()[-32:]
+    assert saved[0].svg_element.startswith("<svg") and "<metadata" not in saved[0].svg_element
+    assert not list(tmp_path.glob("*/.*.tmp"))  # atomic writes leave no temporary behind
+
+
+def test_inline_svg_drops_the_prolog_and_metadata_and_prefixes_ids():
+    document = (
+        '<?xml version="1.0"?>\n<!DOCTYPE svg>\n<svg a="1">\n <metadata>\n  <rdf:RDF/>\n </metadata>\n'
+        ' <g id="figure_1" clip-path="url(#p1)"><use xlink:href="#m2" grid="x"/></g>\n</svg>\n'
+    )
+    assert inline_svg(document, "f9") == (
+        '<svg a="1">\n <g id="f9-figure_1" clip-path="url(#f9-p1)"><use xlink:href="#f9-m2" grid="x"/></g>\n</svg>\n'
+    )

@@ -1,0 +1,66 @@
+"""ReportInputs checks its frames once, naming what is missing."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from plpipe.errors import InputError
+
+
+@pytest.mark.parametrize(
+    ("frame", "column", "where"),
+    [
+        ("ingest", "yr_hi", "ingest"),
+        ("positions", "pl2_syy", "positions"),
+        ("fused", "mle_y", "fused"),
+        ("bias", "mle_y_corr", "bias"),
+        ("truth", "y", "truth"),
+    ],
+)
+def test_a_missing_column_is_named(make_inputs, frame, column, where):
+    inputs = make_inputs(samples=40)
+    broken = getattr(inputs, frame).drop(columns=[column])
+    with pytest.raises(InputError, match=column) as caught:
+        dataclasses.replace(inputs, **{frame: broken})
+    assert caught.value.where == where
+
+
+def test_frames_of_different_length_are_refused(make_inputs):
+    inputs = make_inputs(samples=40)
+    with pytest.raises(InputError, match="differ in length"):
+        dataclasses.replace(inputs, bias=inputs.bias.iloc[:-1])
+
+
+def test_a_check_without_systems_is_refused(make_inputs):
+    inputs = make_inputs(samples=40)
+    with pytest.raises(InputError) as caught:
+        dataclasses.replace(inputs, check={k: v for k, v in inputs.check.items() if k != "systems"})
+    assert caught.value.where == "check.systems"
+    with pytest.raises(InputError, match="no system besides the MLE"):
+        dataclasses.replace(inputs, check={**inputs.check, "systems": {"mle": inputs.check["systems"]["mle"]}})
+
+
+def test_a_frame_must_be_a_dataframe(make_inputs):
+    inputs = make_inputs(samples=40)
+    with pytest.raises(InputError, match="expected a DataFrame"):
+        dataclasses.replace(inputs, fused={"t": np.zeros(40)})
+
+
+def test_series_come_in_config_order_with_the_mle_last(make_inputs):
+    inputs = make_inputs(samples=40)
+    assert inputs.systems == ("manipulator", "pl1", "pl2")
+    assert inputs.estimates == ("manipulator", "pl1", "pl2", "mle")
+    before, after = inputs.xy_before(), inputs.xy_after()
+    np.testing.assert_array_equal(before["mle"][1], inputs.fused["mle_y"].to_numpy())
+    np.testing.assert_array_equal(after["pl1"][0], inputs.bias["pl1_x_corr"].to_numpy())
+    assert inputs.covariances()["pl2"][2][0] == inputs.positions["pl2_syy"].iloc[0]
+
+
+def test_bias_columns_are_found_by_joint_number(make_inputs):
+    inputs = make_inputs(samples=40)
+    shuffled = inputs.bias[["t", "pl1_bias3", "pl1_bias1", "pl1_bias2", *[c for c in inputs.bias if "corr" in c]]]
+    columns = dataclasses.replace(inputs, bias=shuffled.assign(pl10_bias1=0.0)).bias_columns()
+    assert columns == {"pl1": ["pl1_bias1", "pl1_bias2", "pl1_bias3"]}

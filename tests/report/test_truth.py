@@ -1,0 +1,50 @@
+"""Errors against the simulated truth: interpolation, statistics, table."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from plpipe.errors import InputError
+from plpipe.report.truth import TRUTH_COLUMNS, error_statistics, truth_error_table, truth_on_samples
+
+UM_TOL = 1e-9  # [um]
+
+
+def test_truth_is_interpolated_linearly_and_nan_outside():
+    truth_t = np.array([0.0, 1.0, 3.0])
+    x, y = truth_on_samples(np.array([-0.5, 0.0, 0.5, 2.0, 3.0, 3.5]), truth_t, np.array([0.0, 2.0, 6.0]), np.array([1.0, 1.0, -1.0]))
+    np.testing.assert_allclose(x, [np.nan, 0.0, 1.0, 4.0, 6.0, np.nan])
+    np.testing.assert_allclose(y, [np.nan, 1.0, 1.0, 0.0, -1.0, np.nan])
+
+
+@pytest.mark.parametrize("truth_t", [np.array([0.0]), np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0])])
+def test_truth_times_must_increase(truth_t):
+    with pytest.raises(InputError, match="strictly increasing"):
+        truth_on_samples(np.array([0.0]), truth_t, np.zeros(truth_t.size), np.zeros(truth_t.size))
+
+
+def test_error_statistics_closed_form():
+    ex = np.array([3.0, -1.0, np.nan, 1.0])
+    ey = np.array([4.0, 1.0, 5.0, -1.0])
+    mean_ex, mean_ey, rms = error_statistics(ex, ey)  # the NaN sample is left out of all three
+    assert mean_ex == pytest.approx(1.0, abs=1e-15)
+    assert mean_ey == pytest.approx(4.0 / 3.0, abs=1e-15)
+    assert rms == pytest.approx(np.sqrt((25.0 + 2.0 + 2.0) / 3.0), abs=1e-15)
+    assert all(np.isnan(error_statistics(np.array([np.nan]), np.array([1.0]))))
+
+
+def test_table_rows_in_micrometres():
+    rng = np.random.default_rng(0)
+    true_x, true_y = rng.normal(0.4, 0.01, 50), rng.normal(0.05, 0.001, 50)
+    offset = {"manipulator": (0.0, 1.3e-3), "mle": (2e-6, -1e-6)}
+    before = {n: (true_x + dx, true_y + dy) for n, (dx, dy) in offset.items()}
+    after = {n: (true_x, true_y + 1e-6) for n in offset}
+    table = truth_error_table("e1", before, after, (true_x, true_y)).set_index("system")
+    assert tuple(truth_error_table("e1", before, after, (true_x, true_y)).columns) == TRUTH_COLUMNS
+    assert table.loc["manipulator", "mean_ey_before_um"] == pytest.approx(1300.0, abs=UM_TOL)
+    assert table.loc["manipulator", "rms_before_um"] == pytest.approx(1300.0, abs=UM_TOL)
+    assert table.loc["mle", "rms_before_um"] == pytest.approx(np.hypot(2.0, 1.0), abs=UM_TOL)
+    assert table.loc["mle", "mean_ex_after_um"] == pytest.approx(0.0, abs=UM_TOL)
+    assert table.loc["mle", "rms_after_um"] == pytest.approx(1.0, abs=UM_TOL)
+    assert list(table["experiment"]) == ["e1", "e1"]
