@@ -127,6 +127,16 @@ def test_resolution_covariance_equals_explicit_product():
     np.testing.assert_allclose(syy, explicit[:, 1, 1], rtol=1e-12)
 
 
+def test_wrap_angle_never_returns_minus_pi():
+    # pi - a is a tiny negative number here, which np.mod rounds up to exactly 2 pi
+    assert wrap_angle(np.array([np.pi + 4e-16]))[0] > -np.pi
+    theta = np.array([[0.25, 2.0, np.pi]])
+    links = np.array([0.5, 0.234375, 0.1875])
+    x, y, phi = forward_kinematics(theta, links, (0.0, 1.0), 1.0)
+    solved = inverse_kinematics(x, y, phi, links, (0.0, 1.0), 1.0, 1)
+    assert np.all((solved > -np.pi) & (solved <= np.pi))
+
+
 def test_wrap_angle_range():
     wrapped = wrap_angle(np.array([np.pi, -np.pi, 3 * np.pi, 0.5, -0.5 - 2 * np.pi]))
     np.testing.assert_allclose(wrapped, [np.pi, np.pi, np.pi, 0.5, -0.5], rtol=0, atol=ANGLE_TOL)

@@ -36,7 +36,9 @@ def wrap_angle(angle: np.ndarray) -> np.ndarray:
     ndarray
         The same angles in (-pi, pi] [rad]; -pi maps to +pi.
     """
-    return np.pi - np.mod(np.pi - np.asarray(angle, dtype=float), 2.0 * np.pi)
+    wrapped = np.pi - np.mod(np.pi - np.asarray(angle, dtype=float), 2.0 * np.pi)
+    # np.mod can round a tiny negative argument up to exactly 2 pi, giving -pi: fold it back
+    return np.where(wrapped <= -np.pi, wrapped + 2.0 * np.pi, wrapped)
 
 
 def _check_chain(link_lengths: np.ndarray, elbow: int) -> None:
