@@ -32,6 +32,7 @@ Vector layout of the design ``z``: ``[alpha, block_1, ..., block_m]``,
 from __future__ import annotations
 
 from collections.abc import Sequence
+import dataclasses
 from dataclasses import dataclass
 from enum import Enum
 
@@ -46,10 +47,10 @@ from plpipe.errors import ConfigError, NumericalError, PlpipeError
 
 EQUALITY_TOLERANCE = 1e-6  # [m] or [rad]: largest accepted residual of an equality constraint
 INEQUALITY_TOLERANCE_M = 1e-6  # [m/rad] accepted violation of the singular-value floor
-SLSQP_MAX_ITERATIONS = 500  # [1]
-SLSQP_FTOL = 1e-12  # [1] SLSQP stopping tolerance on the objective
+SLSQP_MAX_ITERATIONS = 200  # [1]; the paper's problem converges in 20-120
+SLSQP_FTOL = 1e-12  # [1] SLSQP stopping tolerance on the scaled objective
 ELBOW_JOINT = 1  # index of theta_2, whose sign is the elbow branch
-TOOL_LINK = -1  # index of the last link (tool) in a chain
+MM_PER_M = 1e3  # [mm/m]
 
 
 class DesignScope(Enum):
@@ -956,11 +957,11 @@ def comparison_vector(context: DesignContext) -> np.ndarray:
     return z
 
 
-def within_bounds(z: np.ndarray, context: DesignContext, floor: bool = True) -> bool:
-    """Whether z meets its bounds and, if ``floor``, the singular-value floor (within the tolerances)."""
+def within_bounds(z: np.ndarray, context: DesignContext) -> bool:
+    """Whether z meets its bounds and the singular-value floor (within the tolerances)."""
     low, high = np.array(design_bounds(context), dtype=float).T
     inside = np.all((np.isnan(low) | (z >= low - EQUALITY_TOLERANCE)) & (np.isnan(high) | (z <= high + EQUALITY_TOLERANCE)))
-    return bool(inside and (not floor or np.all(singularity_margins(z, context) >= -INEQUALITY_TOLERANCE_M)))
+    return bool(inside and np.all(singularity_margins(z, context) >= -INEQUALITY_TOLERANCE_M))
 
 
 def score(z: np.ndarray, context: DesignContext) -> DesignPoint:
@@ -984,16 +985,33 @@ def score(z: np.ndarray, context: DesignContext) -> DesignPoint:
     )
 
 
-def _run_slsqp(z0: np.ndarray, context: DesignContext, floor: bool = True):
-    """One SLSQP run with analytic gradients from z0, with or without the singular-value floor."""
-    constraints = [{"type": "eq", "fun": equality_constraints, "jac": equality_jacobian, "args": (context,)}]
-    if floor:
-        constraints.append({"type": "ineq", "fun": singularity_margins, "jac": singularity_margin_jacobian, "args": (context,)})
+def _scaled_objective(z: np.ndarray, context: DesignContext, scale: float) -> float:
+    """``scale * I``: SLSQP converges cleanly on an objective of order 1."""
+    return scale * evaluation_function(z, context)
+
+
+def _scaled_gradient(z: np.ndarray, context: DesignContext, scale: float) -> np.ndarray:
+    """``scale * dI/dz``."""
+    return scale * evaluation_gradient(z, context)
+
+
+def _run_slsqp(z0: np.ndarray, context: DesignContext):
+    """One SLSQP run with analytic gradients from z0.
+
+    The objective is divided by ``max(1, |I(z0)|)`` (equality residuals are
+    in metres, of order 1 at worst; without this SLSQP stalls on a line
+    search with residuals near 1e-7).
+    """
+    scale = 1.0 / max(1.0, abs(evaluation_function(z0, context)))
+    constraints = [
+        {"type": "eq", "fun": equality_constraints, "jac": equality_jacobian, "args": (context,)},
+        {"type": "ineq", "fun": singularity_margins, "jac": singularity_margin_jacobian, "args": (context,)},
+    ]
     return minimize(
-        evaluation_function,
+        _scaled_objective,
         z0,
-        args=(context,),
-        jac=evaluation_gradient,
+        args=(context, scale),
+        jac=_scaled_gradient,
         method="SLSQP",
         bounds=design_bounds(context),
         constraints=constraints,
@@ -1001,32 +1019,56 @@ def _run_slsqp(z0: np.ndarray, context: DesignContext, floor: bool = True):
     )
 
 
-def _feasible(z: np.ndarray, context: DesignContext, floor: bool = True) -> bool:
-    """Whether z meets the equality constraints and the bounds within the tolerances."""
-    return bool(np.max(np.abs(equality_constraints(z, context))) <= EQUALITY_TOLERANCE and within_bounds(z, context, floor))
+def _feasible(z: np.ndarray, context: DesignContext) -> bool:
+    """Whether z meets the equality constraints, the bounds and the floor within the tolerances."""
+    return bool(np.max(np.abs(equality_constraints(z, context))) <= EQUALITY_TOLERANCE and within_bounds(z, context))
 
 
-def _infeasible_error(z0: np.ndarray, context: DesignContext) -> NumericalError:
-    """An error naming what excludes every design: the singular-value floor, or a PL's bounds.
+def _residual_objective(z: np.ndarray, context: DesignContext) -> float:
+    """Half the squared equality residuals, in [mm^2] so that SLSQP's tolerance means sub-micrometre."""
+    residual = MM_PER_M * equality_constraints(z, context)
+    return 0.5 * float(residual @ residual)
 
-    SLSQP runs again from z0 without the floor: if that design is feasible,
-    the floor is to blame, else the PL with the largest residual.
-    """
-    relaxed = _run_slsqp(z0, context, floor=False).x
-    floor = context.problem.singular_value_floor_m
-    if _feasible(relaxed, context, floor=False):
-        return NumericalError(
-            f"no design within the bounds keeps sigma_min(J) >= {floor} m/rad "
-            f"(without the floor the optimum has {smallest_singular_values(relaxed, context).min():.4g})",
-            where="bounds.singular_value_floor_m",
-        )
-    residuals = np.abs(equality_constraints(relaxed, context)).reshape(context.layout.pls, -1).max(axis=1)
-    worst = int(np.argmax(residuals))
-    return NumericalError(
-        f"no design within the bounds of PL '{context.problem.pls[worst].name}' reaches the pose with sum of links L "
-        f"(residual {residuals[worst]:.3g}); widen its link_range_m, base region, length_sum_m or bounds.joint_margin_rad",
-        where=f"pl[{worst}]",
+
+def _residual_gradient(z: np.ndarray, context: DesignContext) -> np.ndarray:
+    """Gradient of :func:`_residual_objective`: ``1e6 c^T dc/dz``."""
+    return MM_PER_M**2 * equality_constraints(z, context) @ equality_jacobian(z, context)
+
+
+def _least_residual(context: DesignContext, floor: bool) -> float:
+    """Smallest largest-equality-residual SLSQP finds within the bounds (and the floor) [m]."""
+    constraints = [{"type": "ineq", "fun": singularity_margins, "jac": singularity_margin_jacobian, "args": (context,)}] if floor else []
+    run = minimize(
+        _residual_objective, initial_vector(context), args=(context,), jac=_residual_gradient, method="SLSQP",
+        bounds=design_bounds(context), constraints=constraints, options={"maxiter": SLSQP_MAX_ITERATIONS, "ftol": SLSQP_FTOL},
     )
+    if floor and not np.all(singularity_margins(run.x, context) >= -INEQUALITY_TOLERANCE_M):
+        return np.inf
+    return float(np.max(np.abs(equality_constraints(run.x, context))))
+
+
+def check_feasible(context: DesignContext) -> None:
+    """Raise NumericalError naming what excludes every design: a PL's bounds, or the singular-value floor.
+
+    The constraints and bounds are separate for every PL, so each PL's
+    feasibility is tested alone (least squares of its equality residuals
+    within its bounds), with and then without the floor.
+    """
+    problem = context.problem
+    for index, spec in enumerate(problem.pls):
+        alone = prepare(dataclasses.replace(problem, pls=(spec,), comparison=None))
+        if _least_residual(alone, floor=True) <= EQUALITY_TOLERANCE:
+            continue
+        if _least_residual(alone, floor=False) <= EQUALITY_TOLERANCE:
+            raise NumericalError(
+                f"no design of PL '{spec.name}' within its bounds keeps sigma_min(J) >= {problem.singular_value_floor_m} m/rad",
+                where="bounds.singular_value_floor_m",
+            )
+        raise NumericalError(
+            f"no design of PL '{spec.name}' within its bounds reaches the pose with its links summing to L; "
+            "widen its link_range_m, base region or length_sum_m, or lower bounds.joint_margin_rad",
+            where=f"pl[{index}]",
+        )
 
 
 def optimise_design(problem: DesignProblem) -> DesignResult:
@@ -1063,8 +1105,9 @@ def optimise_design(problem: DesignProblem) -> DesignResult:
     runs = {name: _run_slsqp(z0, context) for name, z0 in starts.items()}
     feasible = {name: run for name, run in runs.items() if _feasible(run.x, context)}
     if not feasible:
-        raise _infeasible_error(starts["initial"], context)
-    start = min(feasible, key=lambda name: feasible[name].fun)
+        check_feasible(context)
+        raise NumericalError("SLSQP found no feasible design although every PL has one alone; try another initial guess", where="pl")
+    start = min(feasible, key=lambda name: evaluation_function(feasible[name].x, context))
     best = feasible[start]
     return DesignResult(
         initial=score(starts["initial"], context),

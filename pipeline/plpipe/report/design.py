@@ -93,11 +93,11 @@ def _new_figure(height_in: float, columns: int = 1, rows: int = 1) -> tuple[Figu
 
 
 def svg_element(figure: Figure, name: str) -> Markup:
-    """The figure as an inline ``<svg>`` element, ids salted with ``name``."""
+    """The figure as an inline ``<svg>`` element, its ids prefixed with ``name``."""
     buffer = io.BytesIO()
-    with matplotlib.rc_context({"svg.fonttype": "none", "svg.hashsalt": name}):
+    with matplotlib.rc_context({"svg.fonttype": "none", "svg.hashsalt": "plpipe"}):  # salt: stable ids
         figure.savefig(buffer, format="svg", metadata={"Date": None})
-    return Markup(inline_svg(buffer.getvalue().decode("utf-8")))
+    return Markup(inline_svg(buffer.getvalue().decode("utf-8"), name))
 
 
 def _normalised(analysis: ResolutionAnalysis, resolution_rad: float) -> dict[str, tuple[float, float, float]]:
