@@ -56,7 +56,8 @@ MEANS_LATEX = (
     "\\end{tabular}\n"
 )
 MEANS_MARKDOWN_1 = (
-    "| experiment | system | mean_y_before_mm | mean_y_after_mm | true_lo_mm | true_hi_mm | inside_before | inside_after |\n"
+    "| experiment | system | mean_y_before_mm | mean_y_after_mm | true_lo_mm | true_hi_mm "
+    "| inside_before | inside_after |\n"
     "| :--- | :--- | ---: | ---: | ---: | ---: | :---: | :---: |\n"
     "| e1 | manipulator | 50.0 | 48.7 | 48.3 | 49.0 | no | yes |\n"
     "| e1 | mle | 48.4 | 48.7 | 48.3 | 49.0 | yes | yes |\n"

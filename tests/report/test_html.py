@@ -19,7 +19,8 @@ URL_ATTRIBUTES = {"src", "href", "xlink:href", "srcset", "action", "formaction",
                   "cite", "longdesc", "manifest", "ping", "rdf:resource"}
 FORBIDDEN_ELEMENTS = {"script", "link", "iframe", "object", "embed", "base", "frame", "audio", "video", "source"}
 TABLE_III_MD = (
-    "| experiment | system | mean_y_before_mm | mean_y_after_mm | true_lo_mm | true_hi_mm | inside_before | inside_after |\n"
+    "| experiment | system | mean_y_before_mm | mean_y_after_mm | true_lo_mm | true_hi_mm "
+    "| inside_before | inside_after |\n"
     "| :--- | :--- | ---: | ---: | ---: | ---: | :---: | :---: |\n"
     "| demo-weaving | manipulator | 50.00 | 48.70 | 48.35 | 48.95 | no | yes |\n"
     "| demo-weaving | pl1 | 48.40 | 48.70 | 48.35 | 48.95 | yes | yes |\n"

@@ -34,11 +34,28 @@ def test_frames_of_different_length_are_refused(make_inputs):
         dataclasses.replace(inputs, bias=inputs.bias.iloc[:-1])
 
 
-def test_a_check_without_systems_is_refused(make_inputs):
+@pytest.mark.parametrize("key", ["experiment", "samples", "window_s", "true_range_m", "systems", "passed"])
+def test_a_check_without_a_required_key_is_refused(make_inputs, key):
     inputs = make_inputs(samples=40)
     with pytest.raises(InputError) as caught:
-        dataclasses.replace(inputs, check={k: v for k, v in inputs.check.items() if k != "systems"})
-    assert caught.value.where == "check.systems"
+        dataclasses.replace(inputs, check={k: v for k, v in inputs.check.items() if k != key})
+    assert caught.value.where == f"check.{key}"
+
+
+def test_a_check_without_the_mle_or_a_mean_is_refused(make_inputs):
+    inputs = make_inputs(samples=40)
+    systems = {k: v for k, v in inputs.check["systems"].items() if k != "mle"}
+    with pytest.raises(InputError) as caught:
+        dataclasses.replace(inputs, check={**inputs.check, "systems": systems})
+    assert caught.value.where == "check.systems.mle"
+    pl1 = {k: v for k, v in inputs.check["systems"]["pl1"].items() if k != "inside_after"}
+    with pytest.raises(InputError) as caught:
+        dataclasses.replace(inputs, check={**inputs.check, "systems": {**inputs.check["systems"], "pl1": pl1}})
+    assert caught.value.where == "check.systems.pl1.inside_after"
+
+
+def test_a_check_with_only_the_mle_is_refused(make_inputs):
+    inputs = make_inputs(samples=40)
     with pytest.raises(InputError, match="no system besides the MLE"):
         dataclasses.replace(inputs, check={**inputs.check, "systems": {"mle": inputs.check["systems"]["mle"]}})
 

@@ -13,7 +13,8 @@ UM_TOL = 1e-9  # [um]
 
 def test_truth_is_interpolated_linearly_and_nan_outside():
     truth_t = np.array([0.0, 1.0, 3.0])
-    x, y = truth_on_samples(np.array([-0.5, 0.0, 0.5, 2.0, 3.0, 3.5]), truth_t, np.array([0.0, 2.0, 6.0]), np.array([1.0, 1.0, -1.0]))
+    samples = np.array([-0.5, 0.0, 0.5, 2.0, 3.0, 3.5])
+    x, y = truth_on_samples(samples, truth_t, np.array([0.0, 2.0, 6.0]), np.array([1.0, 1.0, -1.0]))
     np.testing.assert_allclose(x, [np.nan, 0.0, 1.0, 4.0, 6.0, np.nan])
     np.testing.assert_allclose(y, [np.nan, 1.0, 1.0, 0.0, -1.0, np.nan])
 

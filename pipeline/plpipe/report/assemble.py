@@ -44,8 +44,8 @@ def truth_positions(inputs: ReportInputs) -> XY | None:
     """Simulated true position at the sample times [m], or None without truth."""
     if inputs.truth is None:
         return None
-    truth = inputs.truth
-    return truth_on_samples(inputs.t, truth["t"].to_numpy(float), truth["x"].to_numpy(float), truth["y"].to_numpy(float))
+    truth_t, truth_x, truth_y = (inputs.truth[c].to_numpy(dtype=float) for c in ("t", "x", "y"))
+    return truth_on_samples(inputs.t, truth_t, truth_x, truth_y)
 
 
 def colour_key(names: tuple[str, ...]) -> str:
@@ -68,7 +68,8 @@ def _y_figure(inputs: ReportInputs, when: str) -> FigureSpec:
     means = {name: float(check["systems"][name][f"mean_y_{when}_m"]) for name in inputs.estimates}
     window = tuple(float(v) for v in check["window_s"])
     laser = tuple(inputs.ingest[c].to_numpy(float) for c in ("t", "yr_lo", "yr_hi"))
-    paper, action = ("Fig. 9", "before") if when == "before" else ("Fig. 10", "after")
+    number, action = (9, "before") if when == "before" else (10, "after")
+    paper = f"Fig. {number}"
     figure = figures.y_over_time(
         inputs.t, {n: xy[1] for n, xy in positions.items()}, laser, means,
         tuple(float(v) for v in check["true_range_m"]), window, f"{action} bias removal",
@@ -80,7 +81,7 @@ def _y_figure(inputs: ReportInputs, when: str) -> FigureSpec:
         f"estimate over the check window t = {format_fixed(window[0], 2)} to {format_fixed(window[1], 2)} s "
         f"(grey: outside the window). {_decimation_note(inputs.t.size)}"
     )
-    return FigureSpec(f"fig{9 if when == 'before' else 10}_y_{when}", f"y {action} bias removal ({paper})", caption, figure)
+    return FigureSpec(f"fig{number}_y_{when}", f"y {action} bias removal ({paper})", caption, figure)
 
 
 def _bias_figure(inputs: ReportInputs) -> FigureSpec | None:
@@ -131,7 +132,8 @@ def _truth_figure(inputs: ReportInputs, truth_xy: XY) -> FigureSpec:
         "Error of y against the simulated truth (truth.parquet) before (top) and after (bottom) bias removal, "
         f"{colour_key(inputs.estimates)}. {_decimation_note(inputs.t.size)}"
     )
-    return FigureSpec("truth_errors", "Errors against the truth", caption, figures.truth_errors(inputs.t, before, after))
+    figure = figures.truth_errors(inputs.t, before, after)
+    return FigureSpec("truth_errors", "Errors against the truth", caption, figure)
 
 
 def report_figures(inputs: ReportInputs, truth_xy: XY | None) -> Iterator[FigureSpec]:

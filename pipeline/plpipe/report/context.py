@@ -163,11 +163,8 @@ def provenance_view(provenance: Mapping[str, Any]) -> dict[str, Any]:
         (key, value_text(value, PRECISE_DIGITS)) for key, value in provenance.items()
         if key not in PROVENANCE_KEYS + ("inputs",)
     ]
-    files = [
-        {"path": value_text(item.get("path")), "sha256": value_text(item.get("sha256")), "bytes": value_text(item.get("bytes"))}
-        for item in inputs
-        if isinstance(item, Mapping)
-    ]
+    fields = ("path", "sha256", "bytes")
+    files = [{key: value_text(item.get(key)) for key in fields} for item in inputs if isinstance(item, Mapping)]
     return {"entries": known + other, "inputs": files}
 
 

@@ -53,9 +53,10 @@ def _first_extreme_index(y: np.ndarray, starts: np.ndarray, extreme: np.ufunc) -
     """Index of the first sample equal to each bucket's extreme (NaN ignored; n if all NaN)."""
     n = y.size
     value = extreme.reduceat(y, starts)  # bucket min or max, NaN-aware (fmin / fmax)
-    counts = np.diff(np.append(starts, n))
-    hit = y == np.repeat(value, counts)
-    return np.minimum.reduceat(np.where(hit, np.arange(n), n), starts)
+    ends = np.append(starts[1:], n)
+    hits = np.flatnonzero(y == np.repeat(value, ends - starts))  # samples equal to their bucket's extreme
+    first = np.append(hits, n)[np.searchsorted(hits, starts)]  # first hit at or after each bucket start
+    return np.where(first < ends, first, n)  # a hit beyond the bucket means the bucket is all NaN
 
 
 def envelope_indices(t: np.ndarray, y: np.ndarray, buckets: int) -> np.ndarray:

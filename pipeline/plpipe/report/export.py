@@ -51,7 +51,9 @@ def check_files(processed_dir: Path) -> list[Path]:
         return [own]
     found = sorted(processed_dir.glob(f"*/{CHECK_FILE}"))
     if not found:
-        raise InputError(f"no {CHECK_FILE} here nor in any experiment folder below (run `plpipe check` first)", file=processed_dir)
+        raise InputError(
+            f"no {CHECK_FILE} here nor in any experiment folder below (run `plpipe check` first)", file=processed_dir
+        )
     return found
 
 

@@ -17,6 +17,8 @@ from plpipe.report.tables import systems_mle_last
 
 XY = tuple[np.ndarray, np.ndarray]  # x and y columns [m]
 COVARIANCE = ("sxx", "sxy", "syy")  # entries of the 2x2 resolution covariance (Eq. 5) [m^2]
+CHECK_KEYS = ("experiment", "samples", "window_s", "true_range_m", "systems", "passed")
+ESTIMATE_KEYS = ("mean_y_before_m", "mean_y_after_m", "inside_before", "inside_after")
 
 
 def _require_columns(frame: pd.DataFrame | None, columns: list[str], name: str) -> None:
@@ -67,10 +69,15 @@ class ReportInputs:
     truth: pd.DataFrame | None = None
 
     def __post_init__(self) -> None:
-        required_field(self.check, "systems", "check")
+        for key in CHECK_KEYS:
+            required_field(self.check, key, "check")
         systems = self.systems
         if not systems:
             raise InputError("check lists no system besides the MLE", where="check.systems")
+        for name in self.estimates:
+            entry = required_field(self.check["systems"], name, "check.systems")
+            for key in ESTIMATE_KEYS:
+                required_field(entry, key, f"check.systems.{name}")
         _require_columns(self.ingest, ["t", "yr_lo", "yr_hi"], "ingest")
         position_columns = [f"{s}_{q}" for s in systems for q in ("x", "y", *COVARIANCE)]
         _require_columns(self.positions, ["t", *position_columns], "positions")
@@ -114,8 +121,10 @@ class ReportInputs:
 
     def xy_after(self) -> dict[str, XY]:
         """Position of every estimate after bias removal (Eq. 35) [m]."""
-        corrected = {name: (f"{name}_x_corr", f"{name}_y_corr") for name in self.estimates}
-        return {name: (self.bias[x].to_numpy(dtype=float), self.bias[y].to_numpy(dtype=float)) for name, (x, y) in corrected.items()}
+        def corrected(name: str, quantity: str) -> np.ndarray:
+            return self.bias[f"{name}_{quantity}_corr"].to_numpy(dtype=float)
+
+        return {name: (corrected(name, "x"), corrected(name, "y")) for name in self.estimates}
 
     def covariances(self) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
         """``(sxx, sxy, syy)`` of every estimate at every sample (Eq. 5, 12) [m^2]."""

@@ -1,0 +1,99 @@
+"""The report in a real browser: headless Chromium takes a screenshot and dumps the DOM.
+
+Chromium comes from Debian's ``chromium`` package (``.ci/run`` installs it).
+Without it the test fails when ``CI`` is set and is skipped otherwise.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from html_tree import parse
+from matplotlib.image import imread
+
+from plpipe.report.assemble import FIGURE_NAMES
+from plpipe.report.html import render_report
+
+pytestmark = pytest.mark.browser
+
+CHROMIUM = Path("/usr/bin/chromium")
+FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+         "--disable-background-networking", "--disable-component-update", "--disable-sync")
+WINDOW = "--window-size=1400,3000"
+TIMEOUT_S = 120  # a cold start on a busy machine
+PASS_GREEN = (0x1B, 0x7F, 0x3B)  # --pass in report.css: the PASSED badge
+
+
+def chromium() -> Path:
+    """The browser, or fail (CI) / skip (elsewhere) with the reason."""
+    found = CHROMIUM if CHROMIUM.is_file() else (Path(p) if (p := shutil.which("chromium")) else None)
+    if found is None:
+        reason = "headless Chromium not found at /usr/bin/chromium (apt-get install -y chromium)"
+        if os.environ.get("CI"):
+            pytest.fail(reason)
+        pytest.skip(reason)
+    return found
+
+
+def run_chromium(browser: Path, profile: Path, *arguments: str) -> subprocess.CompletedProcess:
+    command = [str(browser), *FLAGS, f"--user-data-dir={profile}", *arguments]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=TIMEOUT_S, check=False)
+    assert result.returncode == 0, result.stderr[-2000:]
+    return result
+
+
+@pytest.fixture(scope="module")
+def page(tmp_path_factory) -> tuple[Path, Path]:
+    """(browser, report.html) of the fixture experiment."""
+    from report_fixtures import build_inputs
+
+    browser = chromium()
+    report = render_report(build_inputs(), tmp_path_factory.mktemp("browser-report"))
+    return browser, report
+
+
+def test_screenshot_shows_a_styled_page_with_figures(page, tmp_path):
+    browser, report = page
+    shot = tmp_path / "report.png"
+    run_chromium(browser, tmp_path / "profile", f"--screenshot={shot}", WINDOW, report.as_uri())
+    assert shot.stat().st_size > 50_000  # bytes: a blank page compresses to a few kB
+    pixels = np.round(imread(shot)[..., :3] * 255).astype(np.uint32)
+    assert pixels.shape[:2] == (3000, 1400)
+    packed = (pixels[..., 0] << 16) | (pixels[..., 1] << 8) | pixels[..., 2]  # one integer per RGB colour
+    colours, counts = np.unique(packed, return_counts=True)
+    assert len(colours) > 50  # text, tables, plot lines, bands
+    assert counts.max() < 0.8 * counts.sum()  # no single colour fills the page
+    assert (PASS_GREEN[0] << 16 | PASS_GREEN[1] << 8 | PASS_GREEN[2]) in colours  # the verdict badge, styled by the CSS
+
+
+def test_dom_holds_the_verdict_table_iii_and_inline_figures(page, tmp_path):
+    browser, report = page
+    dom = run_chromium(browser, tmp_path / "profile", "--dump-dom", report.as_uri()).stdout
+    tree = parse(dom)
+    verdict = tree.by_id("verdict")
+    assert verdict.attrs["class"] == "verdict passed" and "PASSED" in verdict.text()
+    rows = {row[0]: row[1:] for row in tree.by_id("table-iii").rows()[2:]}
+    assert [rows[name][0] for name in ("Manipulator", "PL1", "PL2", "MLE")] == ["50.00", "48.40", "48.61", "49.03"]
+    assert rows["True value range"] == ["48.35 ~ 48.95", "48.35 ~ 48.95"]
+    for name in FIGURE_NAMES:
+        figure = tree.by_id(f"fig-{name}")
+        inline_images = [i for i in figure.find_all("img") if i.attrs.get("src", "").startswith("data:")]
+        assert figure.find_all("svg") or inline_images
+    assert not tree.find_all("script")
+
+
+@pytest.mark.parametrize(("ci", "outcome"), [("1", pytest.fail.Exception), (None, pytest.skip.Exception)])
+def test_missing_chromium_fails_on_ci_and_skips_elsewhere(monkeypatch, tmp_path, ci, outcome):
+    monkeypatch.setattr(f"{__name__}.CHROMIUM", tmp_path / "no-chromium")
+    monkeypatch.setattr(shutil, "which", lambda name: None)
+    if ci is None:
+        monkeypatch.delenv("CI", raising=False)
+    else:
+        monkeypatch.setenv("CI", ci)
+    with pytest.raises(outcome, match="headless Chromium not found"):
+        chromium()
