@@ -165,22 +165,6 @@ for _name in STAGE_HELP:
     _stage_command(_name)
 
 
-def _summary(result: Any) -> str:
-    """Table III rows of one experiment and where its report is."""
-    from plpipe.stages import check, report
-
-    document = check.load(result.context)
-    lo, hi = (1000 * v for v in document["true_range_m"])
-    lines = [f"{document['experiment']}: {'PASSED' if document['passed'] else 'FAILED'} (true range {lo:.2f} .. {hi:.2f} mm, {document['samples']} samples)"]
-    lines.append(f"  {'':<14}{'before [mm]':>12}{'':>4}{'after [mm]':>12}")
-    for system, entry in document["systems"].items():
-        before = f"{1000 * entry['mean_y_before_m']:12.2f}{'  in' if entry['inside_before'] else ' out'}"
-        after = f"{1000 * entry['mean_y_after_m']:12.2f}{'  in' if entry['inside_after'] else ' out'}"
-        lines.append(f"  {system:<14}{before}{after}")
-    lines.append(f"  report: {result.context.reports / report.OUTPUT}")
-    return "\n".join(lines)
-
-
 @main.command()
 @experiment_options
 @click.argument("experiment_dirs", nargs=-1, required=True, type=click.Path(file_okay=False, path_type=Path))
@@ -204,10 +188,12 @@ def run(experiment_dirs: tuple[Path, ...], strict: bool, **kwargs: Any) -> None:
         result = run_one(folder, options)
         if options.dry_run:
             continue
-        from plpipe.stages import check
+        from plpipe.report.summary import format_check_summary
+        from plpipe.stages import check, report
 
-        failed |= not check.load(result.context)["passed"]
-        click.echo(_summary(result))
+        document = check.load(result.context)
+        failed |= not document["passed"]
+        click.echo(format_check_summary(document, result.context.reports / report.OUTPUT))
     if strict and failed:
         sys.exit(EXIT_FAILED)
 
