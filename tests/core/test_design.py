@@ -394,7 +394,7 @@ def test_unreachable_base_region_names_the_pl():
     [
         ({"alpha_range": (5.0, 4.0)}, "bounds.alpha"),
         ({"alpha_range": (-1.0, 4.0)}, "bounds.alpha"),
-        ({"alpha_initial": 20.0}, "reference.alpha_initial"),
+        ({"alpha_initial": 40.0}, "reference.alpha_initial"),
         ({"reference_covariance": ((1.0, 2.0), (2.0, 1.0))}, "reference.sigma_r"),
         ({"joint_margin_rad": 2.0}, "bounds.joint_margin_rad"),
     ],

@@ -47,10 +47,11 @@ from plpipe.errors import ConfigError, NumericalError, PlpipeError
 
 EQUALITY_TOLERANCE = 1e-6  # [m] or [rad]: largest accepted residual of an equality constraint
 INEQUALITY_TOLERANCE_M = 1e-6  # [m/rad] accepted violation of the singular-value floor
-SLSQP_MAX_ITERATIONS = 200  # [1]; the paper's problem converges in 20-120
+SLSQP_MAX_ITERATIONS = 1000  # [1]; the paper's problem converges in 20-120, an active alpha bound may take 600
+FEASIBILITY_MAX_ITERATIONS = 200  # [1] of the per-PL least-squares feasibility test (converges in < 50)
+FEASIBILITY_FTOL = 1e-20  # [m^2] its tolerance on half the squared residuals: residuals below 1e-9 m
 SLSQP_FTOL = 1e-12  # [1] SLSQP stopping tolerance on the scaled objective
 ELBOW_JOINT = 1  # index of theta_2, whose sign is the elbow branch
-MM_PER_M = 1e3  # [mm/m]
 
 
 class DesignScope(Enum):
@@ -1025,26 +1026,33 @@ def _feasible(z: np.ndarray, context: DesignContext) -> bool:
 
 
 def _residual_objective(z: np.ndarray, context: DesignContext) -> float:
-    """Half the squared equality residuals, in [mm^2] so that SLSQP's tolerance means sub-micrometre."""
-    residual = MM_PER_M * equality_constraints(z, context)
+    """Half the squared equality residuals [m^2]."""
+    residual = equality_constraints(z, context)
     return 0.5 * float(residual @ residual)
 
 
 def _residual_gradient(z: np.ndarray, context: DesignContext) -> np.ndarray:
-    """Gradient of :func:`_residual_objective`: ``1e6 c^T dc/dz``."""
-    return MM_PER_M**2 * equality_constraints(z, context) @ equality_jacobian(z, context)
+    """Gradient of :func:`_residual_objective`: ``c^T dc/dz`` [m]."""
+    return equality_constraints(z, context) @ equality_jacobian(z, context)
 
 
 def _least_residual(context: DesignContext, floor: bool) -> float:
-    """Smallest largest-equality-residual SLSQP finds within the bounds (and the floor) [m]."""
+    """Smallest largest-equality-residual SLSQP finds within the bounds (and the floor) [m].
+
+    Least squares of the equality residuals, from the initial design and
+    from the comparison design when there is one.
+    """
     constraints = [{"type": "ineq", "fun": singularity_margins, "jac": singularity_margin_jacobian, "args": (context,)}] if floor else []
-    run = minimize(
-        _residual_objective, initial_vector(context), args=(context,), jac=_residual_gradient, method="SLSQP",
-        bounds=design_bounds(context), constraints=constraints, options={"maxiter": SLSQP_MAX_ITERATIONS, "ftol": SLSQP_FTOL},
-    )
-    if floor and not np.all(singularity_margins(run.x, context) >= -INEQUALITY_TOLERANCE_M):
-        return np.inf
-    return float(np.max(np.abs(equality_constraints(run.x, context))))
+    starts = [initial_vector(context)] + ([] if context.problem.comparison is None else [comparison_vector(context)])
+    best = np.inf
+    for z0 in starts:
+        run = minimize(
+            _residual_objective, z0, args=(context,), jac=_residual_gradient, method="SLSQP", bounds=design_bounds(context),
+            constraints=constraints, options={"maxiter": FEASIBILITY_MAX_ITERATIONS, "ftol": FEASIBILITY_FTOL},
+        )
+        if within_bounds(run.x, context) or not floor:
+            best = min(best, float(np.max(np.abs(equality_constraints(run.x, context)))))
+    return best
 
 
 def check_feasible(context: DesignContext) -> None:
@@ -1053,10 +1061,17 @@ def check_feasible(context: DesignContext) -> None:
     The constraints and bounds are separate for every PL, so each PL's
     feasibility is tested alone (least squares of its equality residuals
     within its bounds), with and then without the floor.
+
+    Raises
+    ------
+    NumericalError
+        Naming ``bounds.singular_value_floor_m`` when only the floor excludes
+        a PL's designs, else ``pl[i]``.
     """
     problem = context.problem
     for index, spec in enumerate(problem.pls):
-        alone = prepare(dataclasses.replace(problem, pls=(spec,), comparison=None))
+        comparison = None if problem.comparison is None else (problem.comparison[index],)
+        alone = prepare(dataclasses.replace(problem, pls=(spec,), comparison=comparison))
         if _least_residual(alone, floor=True) <= EQUALITY_TOLERANCE:
             continue
         if _least_residual(alone, floor=False) <= EQUALITY_TOLERANCE:
@@ -1090,11 +1105,12 @@ def optimise_design(problem: DesignProblem) -> DesignResult:
     Raises
     ------
     ConfigError, NumericalError, OutOfReachError
-        Inconsistent or infeasible set-up (see :func:`prepare`), an initial
-        posture out of reach, or no start reaching a feasible design (names
-        the violated bound).
+        Inconsistent or infeasible set-up (see :func:`prepare` and
+        :func:`check_feasible`), an initial posture out of reach, or no start
+        reaching a feasible design.
     """
     context = prepare(problem)
+    check_feasible(context)
     starts = {"initial": initial_vector(context)}
     comparison = None
     if problem.comparison is not None:
@@ -1105,7 +1121,6 @@ def optimise_design(problem: DesignProblem) -> DesignResult:
     runs = {name: _run_slsqp(z0, context) for name, z0 in starts.items()}
     feasible = {name: run for name, run in runs.items() if _feasible(run.x, context)}
     if not feasible:
-        check_feasible(context)
         raise NumericalError("SLSQP found no feasible design although every PL has one alone; try another initial guess", where="pl")
     start = min(feasible, key=lambda name: evaluation_function(feasible[name].x, context))
     best = feasible[start]
