@@ -230,7 +230,7 @@ def table_ii_rows(report: DesignReport) -> tuple[list[str], list[list[str]]]:
 def objective_rows(report: DesignReport) -> tuple[list[str], list[list[str]]]:
     """Terms of Eq. 13 and the constraint residuals of every design point."""
     names = [display_name(pl.name) for pl in report.result.optimum.pls]
-    header = ["Design", "alpha", "I1", "I2"] + [f"I({n})" for n in names] + ["I", "ee error [m]", "length-sum error [m]"]
+    header = ["Design", "alpha", "I1", "I2"] + [f"I{3 + i} ({n})" for i, n in enumerate(names)] + ["I", "ee error [m]", "length-sum error [m]"]
     header += [f"sigma_min {n} [m/rad]" for n in names]
     rows = []
     for key in report.points:
