@@ -1,0 +1,91 @@
+"""Stage bias on simulated logs: injected biases are removed, engines and modes agree."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from plpipe.core.simulate import MANIPULATOR, GravityDeflection
+from plpipe.io.parquet import read_table
+from plpipe.stages.context import RunOptions
+from plpipe.stages.pipeline import run_experiment
+from plpipe.stages.simulate import simulate_experiment
+
+MANIPULATOR_BIAS_RAD = (4e-4, -3e-4, 2e-4)  # a homing error of the manipulator's encoders [rad]
+
+
+@pytest.fixture(scope="module")
+def constant_bias_experiment(tmp_path_factory):
+    """The paper's set-up with constant joint biases only: no deflection."""
+    setup = {
+        "reference": dataclasses.replace(MANIPULATOR, homing_bias_rad=MANIPULATOR_BIAS_RAD),
+        "deflection": GravityDeflection(link_end_masses_kg=(0.0, 0.0, 0.0)),
+    }
+    return simulate_experiment(tmp_path_factory.mktemp("sim") / "exp", seed=1, duration_s=8.0, rate_hz=200.0, **setup)
+
+
+def run_bias(folder, root, **options):
+    result = run_experiment(folder, RunOptions(processed_root=root / "p", reports_root=root / "r", **options), until="check")
+    return result.context.processed
+
+
+TRUTH_TOL_M = 10e-6  # corrected mean y against the true mean (the laser interval is 600 um wide) [m]
+
+
+def test_constant_biases_are_removed_and_systems_agree(constant_bias_experiment, tmp_path):
+    processed = run_bias(constant_bias_experiment, tmp_path)
+    corrected = read_table(processed / "bias.parquet")
+    positions = read_table(processed / "positions.parquet")
+    late = slice(len(corrected) // 2, None)  # after the estimate has settled
+    for system in ("pl1", "pl2"):
+        for axis, cov in (("x", "sxx"), ("y", "syy")):
+            # the two chains' resolutions along the axis (Fig. 6 projections), added [m]
+            resolution = (np.sqrt(positions[f"manipulator_{cov}"]) + np.sqrt(positions[f"{system}_{cov}"]))[late].mean()
+            before = (positions[f"{system}_{axis}"] - positions[f"manipulator_{axis}"])[late]
+            after = (corrected[f"{system}_{axis}_corr"] - corrected[f"manipulator_{axis}_corr"])[late]
+            assert before.abs().mean() > 2 * resolution  # the biases were visible
+            assert np.sqrt((after**2).mean()) <= resolution  # and the corrected chains agree within resolution
+    check = json.loads((processed / "check.json").read_text())
+    assert check["passed"] is True
+
+
+def test_corrected_positions_meet_the_truth(constant_bias_experiment, tmp_path):
+    processed = run_bias(constant_bias_experiment, tmp_path)
+    corrected = read_table(processed / "bias.parquet")
+    positions = read_table(processed / "positions.parquet")
+    truth = pq.read_table(constant_bias_experiment / "truth.parquet", columns=["y"]).column("y").to_numpy()
+    late = slice(len(corrected) // 2, None)
+    for name in ("manipulator", "pl1", "pl2", "mle"):
+        assert abs((corrected[f"{name}_y_corr"] - truth)[late].mean()) < TRUTH_TOL_M
+    before = abs((positions["manipulator_y"] - truth)[late].mean())
+    assert before > 4 * TRUTH_TOL_M  # the injected biases moved the manipulator's y by more
+
+
+def test_fast_engine_agrees_with_filterpy_through_the_stage(constant_bias_experiment, tmp_path):
+    fast = read_table(run_bias(constant_bias_experiment, tmp_path / "fast", engine="fast") / "bias.parquet")
+    slow = read_table(run_bias(constant_bias_experiment, tmp_path / "filterpy", engine="filterpy") / "bias.parquet")
+    columns = [c for c in fast.columns if "_bias" in c]
+    np.testing.assert_allclose(fast[columns].to_numpy(), slow[columns].to_numpy(), rtol=0, atol=1e-10)
+    np.testing.assert_allclose(fast["mle_y_corr"], slow["mle_y_corr"], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("forgetting_factor", [1.0, 0.9999])
+def test_offline_mode_corrects_every_sample_with_the_final_estimate(constant_bias_experiment, tmp_path, forgetting_factor):
+    online = read_table(run_bias(constant_bias_experiment, tmp_path / "on", mode="online", forgetting_factor=forgetting_factor) / "bias.parquet")
+    offline = read_table(run_bias(constant_bias_experiment, tmp_path / "off", mode="offline", forgetting_factor=forgetting_factor) / "bias.parquet")
+    columns = [c for c in online.columns if "_bias" in c]
+    np.testing.assert_allclose(offline[columns].to_numpy(), np.tile(online[columns].to_numpy()[-1], (len(online), 1)), rtol=0, atol=1e-15)
+    assert not np.allclose(online[columns].to_numpy()[0], online[columns].to_numpy()[-1])
+
+
+def test_diagnostics_are_stored_in_the_metadata(constant_bias_experiment, tmp_path):
+    processed = run_bias(constant_bias_experiment, tmp_path)
+    meta = json.loads(pq.read_metadata(processed / "bias.parquet").metadata[b"plpipe"])
+    diagnostics = meta["diagnostics"]
+    assert diagnostics["samples"] == 1600 and len(diagnostics["labels"]) == 9
+    assert diagnostics["labels"][0] == "manipulator_bias1"
+    assert np.isfinite(diagnostics["condition_number"]) and diagnostics["windup"] is False
+    assert meta["rls"]["lambda"] == 0.999999 and meta["rls"]["mode"] == "online"
+    assert meta["provenance"]["config_hash"]
