@@ -84,14 +84,14 @@ def independent_terms(z, context):
     sigma_r_inv = np.linalg.inv(np.array(problem.reference_covariance))
     i1 = []
     for s in range(layout.poses):
-        theta0 = inverse_kinematics(context.x[s], context.y[s], context.phi[s], manipulator.links_m, manipulator.base_m, manipulator.base_angle_rad, manipulator.elbow)
+        theta0 = inverse_kinematics(context.x[s], context.y[s], problem.pose.phi_rad, manipulator.links_m, manipulator.base_m, manipulator.base_angle_rad, manipulator.elbow)
         j0 = position_jacobian(theta0, manipulator.links_m, manipulator.base_angle_rad)[0]
         information = manipulator.weight * np.linalg.inv(j0 @ j0.T)
         for i, spec in enumerate(problem.pls):
             j = position_jacobian(theta[i, s:s + 1], links[i])[0]
             information += (manipulator.resolution_rad / spec.resolution_rad) ** 2 * np.linalg.inv(j @ j.T)
         i1.append(np.linalg.norm(alpha**2 * sigma_r_inv - information, "fro") ** 2)
-    theta0 = inverse_kinematics(context.x[0], context.y[0], context.phi[0], manipulator.links_m, manipulator.base_m, manipulator.base_angle_rad, manipulator.elbow)
+    theta0 = inverse_kinematics(context.x[0], context.y[0], problem.pose.phi_rad, manipulator.links_m, manipulator.base_m, manipulator.base_angle_rad, manipulator.elbow)
     q = joint_positions(theta0, manipulator.links_m, manipulator.base_m, manipulator.base_angle_rad)[0]
     shape = []
     for i in range(layout.pls):
@@ -294,6 +294,17 @@ def test_weave_resolution_at_the_centre_equals_table_ii(paper_result):
     assert weave.x_m[[0, middle, -1]] == pytest.approx([0.424, 0.444, 0.464], abs=1e-12)
     assert weave.manipulator[middle] == pytest.approx([6.0060e-6, 9.7974e-6], abs=1e-10)  # Table II, manipulator column
     assert weave.mle[middle] == pytest.approx([centre.mle.resolution_x_m, centre.mle.resolution_y_m], rel=1e-12)
+
+
+def test_weave_postures_keep_one_tool_angle_when_theta_1_crosses_pi():
+    # a base at (0.9, -0.098) m puts link 1 at theta_1 = pi at the centre: wrapped IK jumps by 2 pi across the weave
+    base = (0.9, -0.098)
+    raw = inverse_kinematics(0.444 + np.array([0.0, -0.02, 0.02]), 0.05, -1.571, (0.5, 0.45, 0.3), base, 0.0, -1)
+    assert np.ptp(raw.sum(axis=-1)) == pytest.approx(2 * np.pi, abs=1e-9)
+    spec = dataclasses.replace(paper_problem().pls[0], base_x_range_m=(0.85, 0.95), base_y_range_m=(-0.15, -0.05), initial=PlGeometry((0.5, 0.45, 0.3), base, -1.571))
+    context = prepare(with_scope(paper_problem(pls=(spec,), comparison=None), DesignScope.WEAVE))
+    residuals = equality_constraints(initial_vector(context), context)  # 3 poses: ee (6), length (1), tool (2)
+    np.testing.assert_allclose(residuals[7:], 0.0, atol=1e-12)
 
 
 # --- invariance and layout ------------------------------------------------------------------------

@@ -31,8 +31,8 @@ Vector layout of the design ``z``: ``[alpha, block_1, ..., block_m]``,
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import Enum
 
@@ -268,8 +268,9 @@ class DesignContext:
     ----------
     problem : DesignProblem
     layout : VectorLayout
-    x, y, phi : ndarray, shape (S,)
-        Design poses [m, m, rad]; index 0 is the centre.
+    x, y : ndarray, shape (S,)
+        Design positions [m]; index 0 is the centre. The posture angle is
+        the pose's at every design pose.
     manipulator_information : ndarray, shape (S, 2, 2)
         ``n (J_0 J_0^T)^-1`` at every pose [rad^2/m^2].
     manipulator_joints : ndarray, shape (k + 1, 2)
@@ -284,7 +285,6 @@ class DesignContext:
     layout: VectorLayout
     x: np.ndarray
     y: np.ndarray
-    phi: np.ndarray
     manipulator_information: np.ndarray
     manipulator_joints: np.ndarray
     reference_information: np.ndarray
@@ -504,7 +504,6 @@ def prepare(problem: DesignProblem) -> DesignContext:
         layout=VectorLayout(len(problem.pls), len(manipulator.links_m), x.size),
         x=x,
         y=y,
-        phi=phi,
         manipulator_information=manipulator.weight * np.linalg.inv(jacobian_gram(jacobian0)),  # n (J0 J0^T)^-1
         manipulator_joints=joints0,
         reference_information=np.linalg.inv(np.asarray(problem.reference_covariance, dtype=float)),
@@ -677,6 +676,11 @@ def fused_information(z: np.ndarray, context: DesignContext) -> np.ndarray:
     """
     _, links, _, theta = context.layout.split(z)
     _, information = _informations(links, theta)
+    return _fuse(information, context)
+
+
+def _fuse(information: np.ndarray, context: DesignContext) -> np.ndarray:
+    """``M_s`` from the PLs' ``(J J^T)^-1`` (m, S, 2, 2): add ``rho_i^2`` times each to the manipulator's."""
     return context.manipulator_information + np.einsum("i,isab->sab", context.resolution_weights, information)
 
 
@@ -738,8 +742,7 @@ def evaluation_gradient(z: np.ndarray, context: DesignContext) -> np.ndarray:
     layout, problem = context.layout, context.problem
     alpha, links, base, theta = layout.split(z)
     jacobians, information = _informations(links, theta)
-    fused = context.manipulator_information + np.einsum("i,isab->sab", context.resolution_weights, information)
-    error = alpha * alpha * context.reference_information - fused  # E_s
+    error = alpha * alpha * context.reference_information - _fuse(information, context)  # E_s
     grad_alpha = 4.0 * alpha * np.mean(np.einsum("sab,ab->s", error, context.reference_information))  # 2 alpha dI1/dbeta
     grad_alpha -= 2.0 * problem.weights.alpha * alpha  # dI2/dalpha
     scale = 4.0 * context.resolution_weights / layout.poses
@@ -903,7 +906,8 @@ def postures(geometries: Sequence[PlGeometry], context: DesignContext, key: str)
     Returns
     -------
     ndarray, shape (m, S, k)
-        [rad].
+        [rad], unwrapped along the poses so that ``sum theta`` is the same at
+        every pose (the rigid-tool constraint holds exactly).
 
     Raises
     ------
@@ -916,7 +920,7 @@ def postures(geometries: Sequence[PlGeometry], context: DesignContext, key: str)
             angles.append(inverse_kinematics(context.x, context.y, np.full_like(context.x, geometry.phi_rad), geometry.links_m, geometry.base_m, 0.0, geometry.elbow))
         except PlpipeError as error:
             raise _wrap_chain_error(error, f"pl[{index}].{key}", f"PL '{context.problem.pls[index].name}' cannot hold that posture") from error
-    return np.stack(angles)
+    return np.unwrap(np.stack(angles), axis=1)
 
 
 def optimal_alpha(z: np.ndarray, context: DesignContext) -> float:
