@@ -85,7 +85,7 @@ def test_export_of_nothing_is_an_error(tmp_path):
     assert result.exit_code == 2 and "check.json" in result.output
 
 
-@pytest.mark.parametrize("command", ["run", "bias", "check", "report", "export", "batch", "resolution"])
+@pytest.mark.parametrize("command", ["run", "bias", "check", "report", "export", "batch", "resolution", "design"])
 def test_every_command_has_help_with_example(command):
     result = CliRunner().invoke(main, [command, "--help"])
     assert result.exit_code == 0 and "Example:" in result.output

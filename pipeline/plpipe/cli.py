@@ -354,3 +354,32 @@ def batch(raw_root: Path, jobs: int | None, quiet: int, verbose: int, **kwargs: 
         click.echo(f"{summary['succeeded']} of {summary['experiments']} experiments succeeded, {summary['checks_failed']} check(s) failed; {index}")
     if summary["failed"]:
         sys.exit(EXIT_FAILED)
+
+
+@main.command()
+@click.option("--config", "config_path", type=click.Path(dir_okay=False, path_type=Path), default=None, help="DESIGN.toml; default: the paper's set-up (Table I manipulator, Eq. 20-24).")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None, help="Write the design report (HTML) and an experiment.toml fragment here.")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
+@handle_errors
+def design(config_path: Path | None, out_dir: Path | None, as_json: bool) -> None:
+    """Optimal design of the passive link systems (paper Section III, Eq. 13-19).
+
+    Minimises the evaluation function of Eq. 13-17 under the constraints
+    (each PL's end-effector at the manipulator's, each PL's link lengths
+    summing to L) and configurable bounds, with SLSQP and analytic gradients.
+    Reports the fused resolution at the design pose and over the weaving
+    range of Eq. 29, and scores the paper's Table I design by the same
+    function.
+
+    \b
+    Example:
+      plpipe design --json
+      plpipe design --config my-design.toml --out design-report
+    """
+    from plpipe.stages.design import format_design_summary, run_design
+
+    result = run_design(config_path, out_dir)
+    if as_json:
+        emit_json(result)
+    else:
+        click.echo(format_design_summary(result))
