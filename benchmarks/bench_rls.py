@@ -65,9 +65,9 @@ def build_problem(samples: int) -> tuple[np.ndarray, np.ndarray]:
 def _timed(H: np.ndarray, z: np.ndarray, forgetting_factor: float, engine: RlsEngine) -> tuple[float, np.ndarray]:
     """Wall time [s] of one rls_update over all of H, and the Theta history."""
     state = rls_initial_state(np.full(H.shape[2], PRIOR_VARIANCE))
-    start = time.perf_counter()
+    start = time.process_time()
     _, history = rls_update(state, H, z, forgetting_factor, engine)
-    return time.perf_counter() - start, history
+    return time.process_time() - start, history
 
 
 def _fast_peak_memory(H: np.ndarray, z: np.ndarray) -> int:

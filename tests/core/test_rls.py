@@ -145,8 +145,14 @@ def test_filterpy_engine_is_the_literal_recursion(excited, lam):
     np.testing.assert_allclose(result.theta_history, expected, rtol=0, atol=1e-12)  # [rad]
     np.testing.assert_allclose(result.covariance_final, P, rtol=1e-8, atol=1e-14)  # [rad^2]
     count = np.arange(1, 1501)  # diag(P) is probed every GROWTH_PROBE_STRIDE samples, at trace block ends and at the end
-    probed = (count % rls.GROWTH_PROBE_STRIDE == 0) | (count % rls.trace_stride_for(1500) == 0) | (count == 1500)
-    assert result.diagnostics.peak_variance_growth == pytest.approx((variances[probed] / p0).max(), rel=1e-8)
+    stride = rls.trace_stride_for(1500)
+    probed = (count % rls.GROWTH_PROBE_STRIDE == 0) | (count % stride == 0) | (count == 1500)
+    growth = np.where(probed, (variances / p0).max(axis=1), 0.0)
+    diagnostics = result.diagnostics
+    assert diagnostics.peak_variance_growth == pytest.approx(growth.max(), rel=1e-8)
+    assert diagnostics.peak_variance_growth_sample == int(np.argmax(growth))
+    assert diagnostics.peak_variance_growth_label == f"unknown{int(np.argmax(variances[np.argmax(growth)]))}"
+    np.testing.assert_allclose(diagnostics.trace_variance_growth, np.maximum.reduceat(growth, np.arange(0, 1500, stride)), rtol=1e-8)
 
 
 @pytest.mark.parametrize("lam", LAMBDAS)
@@ -206,6 +212,26 @@ def test_any_chunking_gives_the_same_history(excited, cuts, lam):
     np.testing.assert_allclose(np.concatenate(pieces), whole, rtol=0, atol=1e-13)
 
 
+@settings(max_examples=15, deadline=None)
+@given(a=st.floats(-10, 10), b=st.floats(-10, 10), lam=st.sampled_from(LAMBDAS), engine=st.sampled_from(ENGINES))
+def test_estimate_is_linear_in_the_position_differences(excited, a, b, lam, engine):
+    # Theta_0 = 0 and a fixed H: Theta(a z1 + b z2) = a Theta(z1) + b Theta(z2)
+    _, H, z = excited
+    H, z1 = H[:300], z[:300]
+    z2 = np.random.default_rng(2).normal(scale=1e-3, size=z1.shape)
+    p0 = np.full(9, P0)
+    theta = [rls.rls_bias(H, zz, lam, p0, engine=engine).theta_history for zz in (z1, z2, a * z1 + b * z2)]
+    np.testing.assert_allclose(theta[2], a * theta[0] + b * theta[1], rtol=0, atol=1e-11 * (1 + abs(a) + abs(b)))
+
+
+def test_order_of_the_other_systems_does_not_matter(excited):
+    _, H, z = excited
+    swapped = synthetic(3000, chains=PAPER_CHAINS[::2] + PAPER_CHAINS[1:2], biases=BIASES[::2] + BIASES[1:2])
+    theta = rls.rls_bias(H, z, PAPER_LAMBDA, np.full(9, P0)).theta_history
+    theta_swapped = rls.rls_bias(swapped[1], swapped[2], PAPER_LAMBDA, np.full(9, P0)).theta_history
+    np.testing.assert_allclose(theta_swapped, theta[:, [0, 1, 2, 6, 7, 8, 3, 4, 5]], rtol=0, atol=1e-12)
+
+
 # --- recovery of injected biases (Eq. 35) ---------------------------------------------------
 
 
@@ -217,7 +243,7 @@ def test_recovers_injected_biases_and_the_systems_agree():
     # the weakest PL direction (information 1e-3 of the largest) it leaves ~4e-6 rad; quantisation adds ~1e-7
     np.testing.assert_allclose(result.theta_final, np.ravel(PL_ONLY_BIASES), rtol=0, atol=1e-5)
     weak = result.diagnostics.weak_directions  # only the directions the pinned manipulator holds
-    assert weak and all(d.held_by_prior for d in weak)
+    assert weak and all(d.held_by_prior and d.prior_information > 1e12 for d in weak)
     assert not any("bias direction" in w for w in result.diagnostics.warnings)
     corrected = [a + d for a, d in zip(angles, rls.split_unknowns(rls.apply_mode(result.theta_history, "offline"), JOINTS))]
     xy = positions_of(PAPER_CHAINS, corrected)
@@ -275,6 +301,8 @@ def test_paper_set_up_reports_the_common_offset_as_weak(excited):
     assert not weakest.unobservable and weakest.relative < rls.WEAK_DIRECTION_RATIO
     largest = {LABELS[j] for j in np.argsort(np.abs(weakest.components))[-3:]}
     assert largest == {"manipulator_bias1", "pl1_bias1", "pl2_bias1"}  # the bases are only ~3 cm apart
+    with_prior = weighted_information(H, PAPER_LAMBDA) + PAPER_LAMBDA**3000 / P0 * np.eye(9)
+    assert diagnostics.condition_number_with_prior == pytest.approx(np.linalg.cond(with_prior), rel=1e-6)
     assert diagnostics.condition_number_with_prior < diagnostics.condition_number
 
 

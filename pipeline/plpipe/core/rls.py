@@ -67,7 +67,7 @@ CONVERGENCE_TOLERANCE_RAD = 1e-6  # [rad] default settling band around the final
 TRACE_POINTS = 200  # [1] points of the convergence trace of a whole log
 FAST_BLOCK_SAMPLES = 8192  # [1] samples per vectorised block: (p, p, block) temporaries stay cache-sized
 DEFAULT_CHUNK_SAMPLES = 262_144  # [1] samples per rls_update call in rls_bias
-GROWTH_PROBE_STRIDE = 8  # [1] diag(P) is evaluated every this many samples (and at trace block ends)
+GROWTH_PROBE_STRIDE = 16  # [1] diag(P) is evaluated every this many samples (and at trace block ends)
 LARGEST_COMPONENTS = 3  # [1] eigenvector components named in a weak-direction warning
 
 
@@ -383,46 +383,43 @@ def rls_initial_state(prior_variance: np.ndarray, trace_stride: int = 1000) -> R
 # --- the two engines ---------------------------------------------------------------------
 
 
-def _entry_rows(H_t: np.ndarray) -> list[tuple[int, int]]:
-    """For each packed entry (pairs i <= j of H^T H row-major, then H^T z): the rows r that can contribute.
+def _contributing_rows(H_t: np.ndarray) -> list[tuple[int, int]]:
+    """For each packed entry (pairs i <= j of H^T H row-major, then H^T z): the rows ``[lo, hi)`` that can contribute.
 
     Column i of H is zero outside rows ``[first_i, last_i]`` in this block, so
-    ``sum_r H_ri H_rj`` only needs the overlap of two such ranges (empty for
-    systems that share no equation, e.g. the J_1 and J_2 columns of Eq. 32).
+    ``sum_r H_ri H_rj`` needs only the overlap of two such ranges, which is
+    empty for systems that share no equation (the J_1 and J_2 columns of Eq. 32).
     """
     nonzero = np.any(H_t != 0.0, axis=2)  # (q, p): row r of column i is non-zero somewhere in the block
     used = nonzero.any(axis=0)
     first = np.where(used, np.argmax(nonzero, axis=0), nonzero.shape[0])
-    last = np.where(used, nonzero.shape[0] - np.argmax(nonzero[::-1], axis=0), 0)  # one past the last
+    stop = np.where(used, nonzero.shape[0] - np.argmax(nonzero[::-1], axis=0), 0)
     rows, cols = np.triu_indices(H_t.shape[1])
-    pairs = [(max(first[i], first[j]), min(last[i], last[j])) for i, j in zip(rows, cols)]
-    return pairs + [(first[i], last[i]) for i in range(H_t.shape[1])]
+    pairs = [(max(first[i], first[j]), min(stop[i], stop[j])) for i, j in zip(rows, cols)]
+    return pairs + [(first[i], stop[i]) for i in range(H_t.shape[1])]
 
 
 def _weighted_sums(H_t: np.ndarray, z_t: np.ndarray, carry: np.ndarray, lam: float) -> np.ndarray:
     """Running sums ``y_n = lambda y_{n-1} + x_n`` of the entries of H_n^T H_n (packed) and H_n^T z_n.
 
     H_t has shape (q, p, m) and z_t (q, m), samples last; ``carry`` (packed,
-    shape (p (p + 1) / 2 + p,)) is y_0. Entries that are structurally zero in
-    the block and zero in the carry stay zero and are skipped.
+    shape (p (p + 1) / 2 + p,)) is y_0.
 
     Returns
     -------
     ndarray, shape (p (p + 1) / 2 + p, m)
-        S_n (packed upper triangle, row-major) then b_n, after each sample.
+        S_n (upper triangle, row-major) then b_n, after each sample.
     """
     rows, cols = np.triu_indices(H_t.shape[1])
     factors = [(H_t[:, i], H_t[:, j]) for i, j in zip(rows, cols)] + [(H_t[:, i], z_t) for i in range(H_t.shape[1])]
-    ranges = _entry_rows(H_t)
-    active = [k for k, (lo, hi) in enumerate(ranges) if lo < hi or carry[k] != 0.0]
-    products = np.zeros((len(active), H_t.shape[2]))
-    for out, k in zip(products, active):
-        (lo, hi), (left, right) = ranges[k], factors[k]
+    products = np.empty((len(factors), H_t.shape[2]))
+    for out, (left, right), (lo, hi) in zip(products, factors, _contributing_rows(H_t)):
         if lo < hi:
             np.einsum("rm,rm->m", left[lo:hi], right[lo:hi], out=out)  # (H^T H)_ij = sum_r H_ri H_rj, (H^T z)_i
-    sums = np.zeros((len(ranges), H_t.shape[2]))
+        else:
+            out[:] = 0.0
     # lfilter with a = [1, -lambda]: y_n = x_n + s_n, s_{n+1} = lambda y_n, s_1 = lambda y_0
-    sums[active], _ = lfilter([1.0], [1.0, -lam], products, axis=-1, zi=lam * carry[active, None])
+    sums, _ = lfilter([1.0], [1.0, -lam], products, axis=-1, zi=lam * carry[:, None])
     return sums
 
 
@@ -564,28 +561,32 @@ def _probes(first_sample: int, samples: int, trace_stride: int) -> np.ndarray:
 def _solve_block(
     state: RlsState, H: np.ndarray, z: np.ndarray, lam: float, engine: RlsEngine, probes: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Last weighted sums (the next carry), prior weights (and where floored), Theta history and probe variances of one block.
+    """Last weighted sums (the next carry), prior weights (and where floored), Theta history and probe variances.
 
-    Non-finite data surface here (NaN spreads through the sums); they are
-    then located in H and z for the error message.
+    Non-finite data surface here (NaN spreads through the sums, numpy's
+    warnings about it are silenced); they are then located in H and z for
+    the error message.
     """
     weights, floored = _prior_weights(state.prior_weight, lam, H.shape[0])
-    sums = _weighted_sums(np.ascontiguousarray(H.transpose(1, 2, 0)), np.ascontiguousarray(z.T), _packed(state), lam)
-    carry = sums[:, -1].copy()  # the FAST solve overwrites the sums
-    try:
-        if engine is RlsEngine.FAST:
-            theta, variance = _fast_solve(sums, weights, state.prior_variance, probes, state.samples)
-        else:
-            theta, variance = _filterpy_run(state, H, z, lam, weights, floored, probes)
-        bad = np.zeros(H.shape[0], dtype=bool)
-        bad[probes] = ~np.isfinite(variance).all(axis=1)
-        bad |= ~np.isfinite(theta).all(axis=1)
-        if np.any(bad):
-            raise NumericalError("the RLS estimate is not finite (regressors too large?)", where=f"sample {state.samples + int(np.argmax(bad))}")
-    except NumericalError:
-        _check_finite(H, "H", state.samples)  # a bad input explains it better
-        _check_finite(z, "z", state.samples)
-        raise
+    with np.errstate(invalid="ignore", over="ignore"):
+        sums = _weighted_sums(np.ascontiguousarray(H.transpose(1, 2, 0)), np.ascontiguousarray(z.T), _packed(state), lam)
+        carry = sums[:, -1].copy()  # the FAST solve overwrites the sums
+        try:
+            if engine is RlsEngine.FAST:
+                theta, variance = _fast_solve(sums, weights, state.prior_variance, probes, state.samples)
+            else:
+                theta, variance = _filterpy_run(state, H, z, lam, weights, floored, probes)
+            bad = np.zeros(H.shape[0], dtype=bool)
+            bad[probes] = ~np.isfinite(variance).all(axis=1)
+            bad |= ~np.isfinite(theta).all(axis=1)
+            if np.any(bad):
+                raise NumericalError(
+                    "the RLS estimate is not finite (regressors too large?)", where=f"sample {state.samples + int(np.argmax(bad))}"
+                )
+        except NumericalError:
+            _check_finite(H, "H", state.samples)  # a bad input explains it better
+            _check_finite(z, "z", state.samples)
+            raise
     return carry, weights, floored, theta, variance
 
 
@@ -593,22 +594,26 @@ def _advance(state: RlsState, H: np.ndarray, z: np.ndarray, lam: float, engine: 
     """One block of samples: the new state and Theta after each sample (m, p)."""
     probes = _probes(state.samples, H.shape[0], state.trace.stride)
     carry, weights, floored, theta, variance = _solve_block(state, H, z, lam, engine, probes)
-    growth = np.zeros((H.shape[0], state.unknowns))
-    growth[probes] = variance / state.prior_variance  # P_jj / P0_jj, zero between probes
-    peak = np.unravel_index(int(np.argmax(growth)), growth.shape)
-    better_peak = bool(growth[peak] > state.peak_growth)
+    growth = variance / state.prior_variance  # P_jj / P0_jj at the probes
+    per_sample = np.zeros(H.shape[0])
+    per_sample[probes] = growth.max(axis=1, initial=0.0)
+    peak = np.unravel_index(int(np.argmax(growth)), growth.shape) if probes.size else (0, 0)
+    better_peak = bool(probes.size and growth[peak] > state.peak_growth)
     information, information_vector = _unpacked(carry, state.unknowns)
+    floor_sample = state.floor_sample
+    if floor_sample is None and floored.any():
+        floor_sample = state.samples + int(np.argmax(floored))
     new_state = RlsState(
         prior_variance=state.prior_variance,
         information=_frozen(information),
         information_vector=_frozen(information_vector),
         theta=_frozen(theta[-1]),
-        trace=_extend_trace(state.trace, state.samples, theta, growth.max(axis=1)),
+        trace=_extend_trace(state.trace, state.samples, theta, per_sample),
         samples=state.samples + H.shape[0],
         prior_weight=float(weights[-1]),
-        floor_sample=state.floor_sample if state.floor_sample is not None or not floored.any() else state.samples + int(np.argmax(floored)),
+        floor_sample=floor_sample,
         peak_growth=float(growth[peak]) if better_peak else state.peak_growth,
-        peak_growth_sample=state.samples + int(peak[0]) if better_peak else state.peak_growth_sample,
+        peak_growth_sample=state.samples + int(probes[peak[0]]) if better_peak else state.peak_growth_sample,
         peak_growth_unknown=int(peak[1]) if better_peak else state.peak_growth_unknown,
     )
     return new_state, theta
@@ -659,12 +664,11 @@ def rls_update(
     lam = check_forgetting_factor(forgetting_factor)
     engine = _as_enum(RlsEngine, engine, "engine")
     H, z = _check_chunk(H_chunk, z_chunk, state.unknowns)
-    history = [np.empty((0, state.unknowns))]
+    history = np.empty((H.shape[0], state.unknowns))
     for start in range(0, H.shape[0], FAST_BLOCK_SAMPLES):
         block = slice(start, start + FAST_BLOCK_SAMPLES)
-        state, theta = _advance(state, H[block], z[block], lam, engine)
-        history.append(theta)
-    return state, np.concatenate(history)
+        state, history[block] = _advance(state, H[block], z[block], lam, engine)
+    return state, history
 
 
 # --- diagnostics -------------------------------------------------------------------------
@@ -840,8 +844,8 @@ def _warnings(diagnostics: dict[str, Any], state: RlsState, labels: Sequence[str
         messages.append(
             f"covariance wind-up: the variance of {diagnostics['peak_variance_growth_label']} grew to "
             f"{diagnostics['peak_variance_growth']:.3g} x its prior at sample {diagnostics['peak_variance_growth_sample']} "
-            f"(forgetting factor {diagnostics['forgetting_factor']:g} with poor excitation); P is bounded at "
-            f"{COVARIANCE_CAP:g} x P0" + ("" if floor is None else f", reached from sample {floor} on")
+            f"(forgetting factor {diagnostics['forgetting_factor']:g} with poor excitation); P is kept below "
+            f"{COVARIANCE_CAP:g} x P0" + ("" if floor is None else f" by holding the prior's weight from sample {floor} on")
         )
     for direction in (d for d in diagnostics["weak_directions"] if not d.held_by_prior):
         kind = "unobservable" if direction.unobservable else "weakly excited"
@@ -895,6 +899,8 @@ def rls_diagnostics(
     scale = np.sqrt(state.prior_variance)
     with_prior = state.information_with_prior()
     final_growth = np.diag(state.covariance()) / state.prior_variance  # the last sample counts as a probe
+    trace_growth = state.trace.growth.copy()
+    trace_growth[-1] = max(trace_growth[-1], final_growth.max())
     if final_growth.max() > state.peak_growth:
         peak = (float(final_growth.max()), state.samples - 1, int(np.argmax(final_growth)))
     else:
@@ -918,7 +924,7 @@ def rls_diagnostics(
         "prior_floor_sample": state.floor_sample,
         "trace_samples": tuple(state.trace.block_end.tolist()),
         "trace_theta": tuple(map(tuple, state.trace.theta.tolist())),
-        "trace_variance_growth": tuple(np.r_[state.trace.growth[:-1], max(state.trace.growth[-1], final_growth.max())].tolist()),
+        "trace_variance_growth": tuple(trace_growth.tolist()),
         "convergence_tolerance": tuple(tolerance.tolist()),
         "settled_after": tuple(_settled_after(state.trace, state.theta, tolerance, state.samples).tolist()),
     }
