@@ -99,15 +99,28 @@ def frames(samples: int, systems: tuple[str, ...] = SYSTEMS, seed: int = 0) -> d
     return {key: pd.DataFrame(columns, copy=False) for key, columns in tables.items()}
 
 
-DIAGNOSTICS = {
-    "warnings": ["weak excitation along pl1_bias3 & pl2_bias3"],
-    "information_eigenvalues": [1.2e3, 4.5e1, 2.0e-2],
-    "condition_number": 6.0e4,
-    "weak_directions": [{"eigenvalue": 2.0e-2, "components": {"pl1_bias3": 0.71, "pl2_bias3": -0.70}}],
-    "windup": False,
-    "updates": 1234,
-    "excitation": {"min_singular_value": 3.1e-3},
-}
+def rls_diagnostics(samples: int) -> dict:
+    """Diagnostics shaped like the RLS stage's: per-unknown lists, weak directions, traces."""
+    labels = [f"{s}_bias{j}" for s in SYSTEMS for j in (1, 2, 3)]
+    traced = list(range(samples // 25, samples, samples // 25 or 1))
+    return {
+        "warnings": ["weak excitation along pl1_bias3 & pl2_bias3"],
+        "labels": labels,
+        "prior_variance": [0.15] * 6 + [1e-10] * 3,
+        "settled_after": [400, 420, 380, 300, 310, 0, 0, 0, 0],
+        "information_eigenvalues": [2.0e-2, 0.5, 4.5e1, 1.2e2, 3.0e2, 6.4e2, 1.4e3, 2.6e3, 6.5e3],
+        "condition_number": 6.0e4,
+        "weak_directions": [{"eigenvalue": 2.0e-2, "components": [0.0] * 5 + [0.71, 0.0, 0.0, -0.70],
+                             "held_by_prior": False}],
+        "windup": False,
+        "updates": 1234,
+        "excitation": {"min_singular_value": 3.1e-3},
+        "trace_samples": traced,
+        "trace_variance_growth": [1.0 + 1e-5 * k for k in range(len(traced))],
+        "trace_theta": [[1e-4 * k] * len(labels) for k in range(len(traced))],
+    }
+
+
 PROVENANCE = {
     "plpipe_version": "0.1.0",
     "config_hash": "c0ffee" * 4,
@@ -135,7 +148,7 @@ def build_inputs(samples: int = 600, truth: bool = True, passed: bool = True, me
         fused=data["fused"],
         bias=data["bias"],
         provenance=PROVENANCE,
-        rls_diagnostics=DIAGNOSTICS if diagnostics is None else diagnostics,
+        rls_diagnostics=rls_diagnostics(samples) if diagnostics is None else diagnostics,
         metadata={"id": "demo-weaving", "description": f"weaving {UNTRUSTED} & co", "date": "2024-05-01"}
         if metadata is None else metadata,
         truth=data["truth"] if truth else None,

@@ -158,20 +158,24 @@ def test_rls_diagnostics_are_all_shown(rendered):
     _, _, html = rendered
     tree = parse(html)
     assert "weak excitation along pl1_bias3 & pl2_bias3" in tree.by_id("rls-warnings").text()
-    rls = tree.by_id("rls")
-    entries = {row[0]: row[1] for row in rls.rows() if len(row) == 2}
-    assert entries["condition_number"] == "6e+04" and entries["windup"] == "no" and entries["updates"] == "1234"
-    assert entries["information_eigenvalues"] == "1200, 45, 0.02"
+    entries = dict(tree.by_id("rls-entries").rows())
+    assert entries["condition_number"] == "60000" and entries["windup"] == "no" and entries["updates"] == "1234"
+    assert entries["information_eigenvalues"] == "0.02, 0.5, 45, 120, 300, 640, 1400, 2600, 6500"
     assert entries["excitation.min_singular_value"] == "0.0031"
-    assert ["0.02", "pl1_bias3: 0.71, pl2_bias3: -0.7"] in rls.rows()
+    assert entries["trace_samples"].endswith("(24 values)")
+    per_label = tree.by_id("rls-per-label").rows()
+    assert per_label[0] == ["unknown", "prior_variance", "settled_after"]
+    assert per_label[9] == ["pl2_bias3", "1e-10", "0"]
+    weak = [row for row in tree.by_id("rls").rows() if row and row[0] == "0.02"]
+    assert weak and "pl1_bias3: 0.71" in weak[0][1] and "pl2_bias3: -0.7" in weak[0][1]
 
 
 @pytest.mark.parametrize(
     ("diagnostics", "expected"),
     [
         ({}, "The RLS stage reported no diagnostics."),
-        ({"windup": True, "warnings": "one <b>plain</b> string"}, "Wind-up detected"),
-        ({"odd": [[1, 2], None, {"a": None}], "empty": []}, "1, 2, n/a, a: n/a"),
+        ({"windup": True, "warnings": "one <b>plain</b> string"}, "Wind-up flagged by the RLS stage"),
+        ({"odd": [[1, 2], None, {"a": None}], "empty": []}, "odd [1, 2], n/a, a: n/a empty none"),
     ],
 )
 def test_any_diagnostics_render(make_inputs, diagnostics, expected):

@@ -4,20 +4,24 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
 from plpipe.report import figures
-from plpipe.report.context import PRECISE_DIGITS, value_text
+from plpipe.report.context import value_text
 from plpipe.report.inputs import XY, ReportInputs
 from plpipe.report.numbers import format_fixed
 from plpipe.report.style import display_name, series_colours
 from plpipe.report.tables import RESOLUTION_SCIENTIFIC, means_table, resolution_available, resolution_table
 from plpipe.report.truth import truth_error_table, truth_on_samples
 
-FIGURE_NAMES = ("fig9_y_before", "fig10_y_after", "bias_convergence", "xy_path_ellipses", "truth_errors")
+FIGURE_NAMES = (
+    "fig9_y_before", "fig10_y_after", "bias_convergence", "rls_diagnostics", "xy_path_ellipses", "truth_errors"
+)
+TRACE_PREFIX = "trace_"  # RLS diagnostics traced at the samples listed in trace_samples
 TABLE_NAMES = ("table3_means", "table2_resolution", "truth_errors")
 
 
@@ -100,11 +104,48 @@ def _bias_figure(inputs: ReportInputs) -> FigureSpec | None:
     provenance = inputs.provenance
     caption = (
         "Joint-angle bias estimates of the recursive least squares (Eq. 32-34) over time, used to correct the "
-        f"joint angles (Eq. 35); forgetting factor λ = {value_text(provenance.get('lambda'), PRECISE_DIGITS)}, "
+        f"joint angles (Eq. 35); forgetting factor λ = {value_text(provenance.get('lambda'))}, "
         f"mode {value_text(provenance.get('mode'))}. Final values [mrad]: {final}. "
         f"{_decimation_note(t.size)}"
     )
     return FigureSpec("bias_convergence", "Bias estimates (convergence)", caption, figures.bias_convergence(t, biases))
+
+
+def numeric_vector(value: Any) -> np.ndarray | None:
+    """``value`` as a non-empty 1-D float array of finite numbers, or None if it is anything else."""
+    if not isinstance(value, (list, tuple)) or not value:
+        return None
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+        return None
+    array = np.asarray(value, dtype=float)
+    return array if np.all(np.isfinite(array)) else None
+
+
+def _rls_figure(inputs: ReportInputs) -> FigureSpec | None:
+    """Scalar RLS traces over time and the information eigenvalues, when the diagnostics hold them."""
+    diagnostics = inputs.rls_diagnostics
+    samples_key = f"{TRACE_PREFIX}samples"
+    samples = numeric_vector(diagnostics.get(samples_key))
+    traces = {}
+    if samples is not None and np.all((samples >= 0) & (samples < inputs.t.size) & (samples == np.round(samples))):
+        candidates = {k: numeric_vector(v) for k, v in diagnostics.items() if k.startswith(TRACE_PREFIX)}
+        traces = {k: v for k, v in candidates.items() if k != samples_key and v is not None and v.size == samples.size}
+    eigenvalues = numeric_vector(diagnostics.get("information_eigenvalues"))
+    if eigenvalues is not None and not np.any(eigenvalues > 0):
+        eigenvalues = None
+    if not traces and eigenvalues is None:
+        return None
+    t = inputs.t[samples.astype(int)] if traces else inputs.t[:0]
+    parts = [f"{', '.join(traces)} at {samples.size} traced samples over time"] if traces else []
+    if eigenvalues is not None:
+        parts.append("the eigenvalues of the information matrix of the bias unknowns (ascending; a small one is a "
+                     "weakly excited direction of Eq. 33)")
+    caption = (
+        f"RLS diagnostics of the bias stage: {' and '.join(parts)}. Wind-up flagged: "
+        f"{value_text(diagnostics.get('windup'))}; warnings: {len(diagnostics.get('warnings') or [])}."
+    )
+    figure = figures.rls_diagnostics(t, traces, eigenvalues)
+    return FigureSpec("rls_diagnostics", "RLS excitation and wind-up", caption, figure)
 
 
 def _path_figure(inputs: ReportInputs) -> FigureSpec:
@@ -140,9 +181,9 @@ def report_figures(inputs: ReportInputs, truth_xy: XY | None) -> Iterator[Figure
     """Every figure of the report, built one at a time (save and drop each before the next)."""
     yield _y_figure(inputs, "before")
     yield _y_figure(inputs, "after")
-    bias = _bias_figure(inputs)
-    if bias is not None:
-        yield bias
+    for optional in (_bias_figure(inputs), _rls_figure(inputs)):
+        if optional is not None:
+            yield optional
     yield _path_figure(inputs)
     if truth_xy is not None:
         yield _truth_figure(inputs, truth_xy)

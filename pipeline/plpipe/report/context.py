@@ -16,11 +16,36 @@ RATIO_DECIMALS = 3  # R_x, R_y as Eq. 27-28 print them
 RMS_DECIMALS = 3  # RMS distance outside the laser range [mm]
 PERCENT = 100.0  # [%] per share
 PROVENANCE_KEYS = ("plpipe_version", "config_hash", "lambda", "mode", "engine", "created_utc")
-PRECISE_DIGITS = 12  # provenance numbers such as lambda = 1 - 1e-6 must not round to 1
+MEASURED_DIGITS = 4  # significant digits of a computed float
+EXACT_DIGITS = 8  # a float with at most this many digits is a setting: shown exactly (lambda = 0.999999)
+LIST_HEAD, LIST_TAIL = 8, 2  # items shown of a long list, the rest elided
+LABELS = "labels"  # diagnostics key naming the unknowns; lists as long as it are per unknown
 
 
-def value_text(value: Any, digits: int = 4) -> str:
-    """Short readable text of any JSON value (``digits`` significant digits for floats)."""
+def number_text(value: float) -> str:
+    """A setting exactly (``0.999999``, ``1e-06``), a computed value to 4 significant digits."""
+    exact = f"{value:.{EXACT_DIGITS}g}"
+    return exact if float(exact) == value else f"{value:.{MEASURED_DIGITS}g}"
+
+
+def _list_text(values: Sequence[Any]) -> str:
+    """Comma-separated items, a long list cut to its head and tail with its length; ``none`` if empty."""
+    if not values:
+        return "none"
+    if len(values) <= LIST_HEAD + LIST_TAIL + 1:
+        return ", ".join(_item_text(v) for v in values)
+    head = ", ".join(_item_text(v) for v in values[:LIST_HEAD])
+    tail = ", ".join(_item_text(v) for v in values[-LIST_TAIL:])
+    return f"{head}, …, {tail} ({len(values)} values)"
+
+
+def _item_text(value: Any) -> str:
+    """An item of a list: nested lists in brackets."""
+    return f"[{_list_text(value)}]" if isinstance(value, (list, tuple)) else value_text(value)
+
+
+def value_text(value: Any) -> str:
+    """Short readable text of any JSON value."""
     if is_missing(value):
         return MISSING
     if isinstance(value, bool):
@@ -28,11 +53,11 @@ def value_text(value: Any, digits: int = 4) -> str:
     if isinstance(value, numbers.Integral):
         return str(int(value))
     if isinstance(value, numbers.Real):
-        return f"{float(value):.{digits}g}"
+        return number_text(float(value))
     if isinstance(value, Mapping):
-        return ", ".join(f"{key}: {value_text(item, digits)}" for key, item in value.items())
+        return ", ".join(f"{key}: {value_text(item)}" for key, item in value.items())
     if isinstance(value, (list, tuple)):
-        return ", ".join(value_text(item, digits) for item in value)
+        return _list_text(value)
     return str(value)
 
 
@@ -118,39 +143,68 @@ def _is_scalar(value: Any) -> bool:
     return not isinstance(value, (Mapping, list, tuple))
 
 
-def _record_table(key: str, records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+def _per_label(labels: Sequence[str], value: Any) -> bool:
+    """A list with one scalar per unknown."""
+    return isinstance(value, (list, tuple)) and len(value) == len(labels) and all(map(_is_scalar, value))
+
+
+def _cell_text(value: Any, labels: Sequence[str]) -> str:
+    """A record cell: a list with one value per unknown is shown as ``label: value``."""
+    if labels and _per_label(labels, value):
+        return ", ".join(f"{label}: {value_text(item)}" for label, item in zip(labels, value))
+    return value_text(value)
+
+
+def _record_table(key: str, records: Sequence[Mapping[str, Any]], labels: Sequence[str]) -> dict[str, Any]:
     columns = list(dict.fromkeys(column for record in records for column in record))
-    rows = [[value_text(record.get(column)) for column in columns] for record in records]
+    rows = [[_cell_text(record.get(column), labels) for column in columns] for record in records]
     return {"key": key, "columns": columns, "rows": rows}
 
 
-def diagnostics_view(diagnostics: Mapping[str, Any]) -> dict[str, Any]:
-    """RLS diagnostics sorted for display: warnings, scalars (dotted keys), lists, lists of records.
+def _labels(diagnostics: Mapping[str, Any]) -> list[str]:
+    labels = diagnostics.get(LABELS)
+    ok = isinstance(labels, (list, tuple)) and labels and all(isinstance(label, str) for label in labels)
+    return list(labels) if ok else []
 
-    Unknown keys are shown as well as known ones; nothing is required.
+
+def diagnostics_view(diagnostics: Mapping[str, Any]) -> dict[str, Any]:
+    """RLS diagnostics sorted for display.
+
+    Returns ``warnings`` (texts), ``windup`` (bool), ``entries`` (key, text)
+    of every scalar and list in order (nested keys dotted, long lists cut),
+    ``per_label`` (a table of the lists with one value per unknown of
+    ``labels``, eigenvalue lists excepted: those are sorted, not per
+    unknown) and ``records`` (a table per list of objects). Unknown keys are
+    shown as well as known ones; nothing is required.
     """
     warnings = diagnostics.get("warnings") or []
+    labels = _labels(diagnostics)
+    columns = [
+        key for key, value in diagnostics.items()
+        if labels and key != LABELS and "eigen" not in key and _per_label(labels, value)
+    ]
     view: dict[str, Any] = {
         "warnings": [value_text(w) for w in (warnings if isinstance(warnings, (list, tuple)) else [warnings])],
         "windup": diagnostics.get("windup") is True,
-        "scalars": [],
-        "lists": [],
+        "entries": [],
+        "per_label": None,
         "records": [],
     }
+    if columns:
+        rows = [[label] + [value_text(diagnostics[c][j]) for c in columns] for j, label in enumerate(labels)]
+        view["per_label"] = {"columns": ["unknown", *columns], "rows": rows}
 
     def visit(key: str, value: Any) -> None:
         if isinstance(value, Mapping):
             for child, item in value.items():
                 visit(f"{key}.{child}", item)
-        elif _is_scalar(value):
-            view["scalars"].append((key, value_text(value)))
-        elif value and all(isinstance(item, Mapping) for item in value):
-            view["records"].append(_record_table(key, value))
+        elif value and isinstance(value, (list, tuple)) and all(isinstance(item, Mapping) for item in value):
+            view["records"].append(_record_table(key, value, labels))
         else:
-            view["lists"].append((key, [value_text(item) for item in value]))
+            view["entries"].append((key, value_text(value)))
 
     for key, value in diagnostics.items():
-        if key != "warnings":
+        if key not in ("warnings", LABELS, *columns):
             visit(str(key), value)
     return view
 
@@ -158,11 +212,8 @@ def diagnostics_view(diagnostics: Mapping[str, Any]) -> dict[str, Any]:
 def provenance_view(provenance: Mapping[str, Any]) -> dict[str, Any]:
     """Provenance: the known keys first, input files as rows, any other key after."""
     inputs = provenance.get("inputs") or []
-    known = [(key, value_text(provenance[key], PRECISE_DIGITS)) for key in PROVENANCE_KEYS if key in provenance]
-    other = [
-        (key, value_text(value, PRECISE_DIGITS)) for key, value in provenance.items()
-        if key not in PROVENANCE_KEYS + ("inputs",)
-    ]
+    known = [(key, value_text(provenance[key])) for key in PROVENANCE_KEYS if key in provenance]
+    other = [(key, value_text(value)) for key, value in provenance.items() if key not in (*PROVENANCE_KEYS, "inputs")]
     fields = ("path", "sha256", "bytes")
     files = [{key: value_text(item.get(key)) for key in fields} for item in inputs if isinstance(item, Mapping)]
     return {"entries": known + other, "inputs": files}

@@ -122,6 +122,35 @@ def bias_convergence(t: np.ndarray, biases: Mapping[str, Mapping[str, np.ndarray
     return figure
 
 
+def rls_diagnostics(t: np.ndarray, traces: Mapping[str, np.ndarray], eigenvalues: np.ndarray | None) -> Figure:
+    """RLS excitation and wind-up diagnostics: traces over time and the information eigenvalues.
+
+    Parameters
+    ----------
+    t : ndarray, shape (m,)
+        Times of the traced samples [s].
+    traces : mapping of str to ndarray, shape (m,)
+        Scalar traces of the RLS (e.g. the variance growth ``P_jj / P0_jj``) [1].
+    eigenvalues : ndarray, shape (k,), or None
+        Eigenvalues of the information matrix of the bias unknowns, ascending
+        (small = weakly excited direction); only the positive ones are drawn.
+    """
+    panels = len(traces) + (eigenvalues is not None)
+    figure, axes = new_figure(1.0 + 1.9 * panels, rows=panels)
+    for ax, (name, values) in zip(axes[:, 0], traces.items()):
+        t_shown, v_shown = minmax_envelope(t, values, DISPLAY_BUCKETS)
+        ax.plot(t_shown, v_shown, color="0.2", linewidth=LINE_WIDTH)
+        ax.set(xlabel="t [s]", ylabel=name.removeprefix("trace_").replace("_", " "))
+        ax.margins(x=0)
+    if eigenvalues is not None:
+        ax = axes[-1, 0]
+        index = np.arange(1, eigenvalues.size + 1)
+        positive = eigenvalues > 0
+        ax.semilogy(index[positive], eigenvalues[positive], marker="o", color="tab:purple", linewidth=LINE_WIDTH)
+        ax.set(xlabel="eigenvalue number (ascending)", ylabel="information eigenvalue", xticks=index)
+    return figure
+
+
 def _plot_span(paths: Mapping[str, XY]) -> float:
     """Extent of the plotted paths along the tighter of x and y [m] (0 if they are one point)."""
     extents = []
