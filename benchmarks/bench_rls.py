@@ -62,12 +62,12 @@ def build_problem(samples: int) -> tuple[np.ndarray, np.ndarray]:
     return bias_regressors(jacobians, positions)
 
 
-def _timed(H: np.ndarray, z: np.ndarray, forgetting_factor: float, engine: RlsEngine) -> tuple[float, np.ndarray]:
-    """Wall time [s] of one rls_update over all of H, and the Theta history."""
+def _timed(H: np.ndarray, z: np.ndarray, forgetting_factor: float, engine: RlsEngine) -> tuple[float, float, np.ndarray]:
+    """CPU and wall time [s] of one rls_update over all of H, and the Theta history."""
     state = rls_initial_state(np.full(H.shape[2], PRIOR_VARIANCE))
-    start = time.process_time()
+    cpu, wall = time.process_time(), time.perf_counter()
     _, history = rls_update(state, H, z, forgetting_factor, engine)
-    return time.process_time() - start, history
+    return time.process_time() - cpu, time.perf_counter() - wall, history
 
 
 def _fast_peak_memory(H: np.ndarray, z: np.ndarray) -> int:
@@ -81,18 +81,22 @@ def _fast_peak_memory(H: np.ndarray, z: np.ndarray) -> int:
 
 
 def run(samples: int = DEFAULT_SAMPLES, filterpy_samples: int = FILTERPY_SAMPLES, repeats: int = 3) -> dict:
-    """Time both engines side by side and compare them; returns the JSON-ready result."""
+    """Time both engines side by side and compare them; returns the JSON-ready result.
+
+    Times are CPU times of this process (``time.process_time``), robust to
+    other jobs on a shared machine; wall times are reported beside them.
+    """
     filterpy_samples = min(filterpy_samples, samples)
     H, z = build_problem(samples)
-    fast_s = min(_timed(H, z, PAPER_LAMBDA, RlsEngine.FAST)[0] for _ in range(repeats))
+    fast_s, fast_wall_s = min(_timed(H, z, PAPER_LAMBDA, RlsEngine.FAST)[:2] for _ in range(repeats))  # best CPU time
     sub_H, sub_z = H[:filterpy_samples], z[:filterpy_samples]
-    filterpy_s, reference = _timed(sub_H, sub_z, PAPER_LAMBDA, RlsEngine.FILTERPY)
+    filterpy_s, filterpy_wall_s, reference = _timed(sub_H, sub_z, PAPER_LAMBDA, RlsEngine.FILTERPY)
     filterpy_per_sample_s = filterpy_s / filterpy_samples
     agreement = {}
     for lam in FORGETTING_FACTORS:
         count = filterpy_samples if lam == PAPER_LAMBDA else min(AGREEMENT_SAMPLES, samples)
-        slow = reference if lam == PAPER_LAMBDA else _timed(H[:count], z[:count], lam, RlsEngine.FILTERPY)[1]
-        fast = _timed(H[:count], z[:count], lam, RlsEngine.FAST)[1]
+        slow = reference if lam == PAPER_LAMBDA else _timed(H[:count], z[:count], lam, RlsEngine.FILTERPY)[2]
+        fast = _timed(H[:count], z[:count], lam, RlsEngine.FAST)[2]
         agreement[repr(lam)] = {"samples": count, "max_abs_difference_rad": float(np.abs(fast - slow).max())}
     ratio = filterpy_per_sample_s * samples / fast_s
     return {
@@ -101,15 +105,18 @@ def run(samples: int = DEFAULT_SAMPLES, filterpy_samples: int = FILTERPY_SAMPLES
         "equations": int(H.shape[1]),
         "forgetting_factor": PAPER_LAMBDA,
         "fast_seconds": fast_s,
+        "fast_wall_seconds": fast_wall_s,
         "fast_seconds_best_of": repeats,
         "fast_per_sample_us": fast_s / samples * 1e6,
         "fast_peak_memory_mb": _fast_peak_memory(H, z) / 2**20,
         "input_memory_mb": (H.nbytes + z.nbytes) / 2**20,
         "filterpy_samples_timed": filterpy_samples,
         "filterpy_seconds_timed": filterpy_s,
+        "filterpy_wall_seconds_timed": filterpy_wall_s,
         "filterpy_per_sample_us": filterpy_per_sample_s * 1e6,
         "filterpy_seconds_extrapolated": filterpy_per_sample_s * samples,
         "ratio": ratio,
+        "ratio_wall": filterpy_wall_s / filterpy_samples * samples / fast_wall_s,
         "target_ratio": TARGET_RATIO,
         "meets_target": bool(ratio >= TARGET_RATIO),
         "agreement": agreement,
@@ -128,7 +135,8 @@ def main() -> None:
           f"peak memory {result['fast_peak_memory_mb']:.1f} MB (inputs {result['input_memory_mb']:.1f} MB)")
     print(f"filterpy loop:  {result['filterpy_per_sample_us']:.2f} us/sample, timed on {result['filterpy_samples_timed']} samples, "
           f"extrapolated linearly to {result['filterpy_seconds_extrapolated']:.1f} s")
-    print(f"ratio {result['ratio']:.1f}x: {'meets' if result['meets_target'] else 'MISSES'} the {TARGET_RATIO:g}x target")
+    print(f"ratio {result['ratio']:.1f}x (CPU time; wall {result['ratio_wall']:.1f}x): "
+          f"{'meets' if result['meets_target'] else 'MISSES'} the {TARGET_RATIO:g}x target")
     for lam, entry in result["agreement"].items():
         print(f"lambda = {lam}: max |fast - filterpy| = {entry['max_abs_difference_rad']:.2e} rad over {entry['samples']} samples")
     atomic_write_text(RESULT_PATH, json.dumps(result, indent=2) + "\n")

@@ -195,7 +195,7 @@ def test_empty_chunk_changes_nothing(excited):
     _, H, z = excited
     state, _ = rls.rls_update(rls.rls_initial_state(np.full(9, P0)), H[:100], z[:100], 1.0)
     same, history = rls.rls_update(state, H[:0], z[:0], 1.0)
-    assert history.shape == (0, 9) and same == state
+    assert history.shape == (0, 9) and same is state
 
 
 @settings(max_examples=15, deadline=None)
@@ -466,6 +466,10 @@ def test_bad_engine_and_settings():
     _, H, z = synthetic(20)
     with pytest.raises(ConfigError, match="fast, filterpy"):
         rls.rls_bias(H, z, 1.0, np.full(9, P0), engine="numba")
+    with pytest.raises(ConfigError, match="forgetting factor"):
+        rls.rls_bias(H, z, "fast", np.full(9, P0))
+    with pytest.raises(ConfigError, match="finite and positive"):
+        rls.rls_bias(H, z, 1.0, ["a"] * 9)
     with pytest.raises(ConfigError, match="chunk size"):
         rls.rls_bias(H, z, 1.0, np.full(9, P0), chunk_size=0)
     with pytest.raises(ConfigError, match="finite and positive"):

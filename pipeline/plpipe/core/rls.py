@@ -40,6 +40,15 @@ term ``(1 - lambda) P_0^-1 / COVARIANCE_CAP`` per sample (a pseudo-measurement
 ``Theta = 0``), which pulls unexcited directions back to the prior. The
 diagnostics report the sample at which the floor was reached and the peak
 growth of any variance over its prior.
+
+Diagnostics
+-----------
+Streamed with the state, so a log processed in chunks needs no more memory
+than one chunk: Theta decimated to about TRACE_POINTS blocks (with each
+block's range, for the settling sample), diag(P) / diag(P_0) every
+GROWTH_PROBE_STRIDE samples (wind-up), and at the end the eigen-analysis of
+the accumulated information S_N (excitation, weak and unobservable
+directions).
 """
 
 from __future__ import annotations
@@ -101,7 +110,10 @@ def _as_enum(kind: type[Enum], value: Any, where: str) -> Any:
 
 def check_forgetting_factor(forgetting_factor: float) -> float:
     """The forgetting factor lambda as a float in (0, 1], or ConfigError (Eq. 34)."""
-    lam = float(forgetting_factor)
+    try:
+        lam = float(forgetting_factor)
+    except (TypeError, ValueError):
+        lam = math.nan
     if not (math.isfinite(lam) and 0.0 < lam <= 1.0):
         raise ConfigError(f"forgetting factor must be in (0, 1], got {forgetting_factor!r}", where="forgetting_factor")
     return lam
@@ -109,9 +121,12 @@ def check_forgetting_factor(forgetting_factor: float) -> float:
 
 def _positive_vector(values: Any, where: str) -> np.ndarray:
     """A 1-D array of finite positive floats, or ConfigError."""
-    array = np.atleast_1d(np.asarray(values, dtype=float))
+    try:
+        array = np.atleast_1d(np.asarray(values, dtype=float))
+    except (TypeError, ValueError):
+        array = np.empty(0)
     if array.ndim != 1 or array.size == 0 or not np.all(np.isfinite(array)) or np.any(array <= 0.0):
-        raise ConfigError(f"must be finite and positive numbers, got {np.asarray(values).tolist()}", where=where)
+        raise ConfigError(f"must be finite and positive numbers, got {values!r}", where=where)
     return array
 
 
