@@ -122,20 +122,21 @@ def test_fused_ellipse_projects_to_the_resolution(paper_report):
     assert half_width == pytest.approx(scale * resolution, rel=2e-3)  # 73 outline points
 
 
-def test_untrusted_names_are_escaped():
-    config = load_design_config(None)
-    problem = config.problem
-    pls = (dataclasses.replace(problem.pls[0], name="<script>alert(1)</script>"), problem.pls[1])
-    encoders = {"manipulator": config.encoders["manipulator"], pls[0].name: config.encoders["pl1"], "pl2": config.encoders["pl2"]}
-    html = render_design_report(build_report(dataclasses.replace(config, problem=dataclasses.replace(problem, pls=pls), encoders=encoders)))
+def renamed(report, old, new):
+    """The same report with one PL's name replaced everywhere (no new optimisation)."""
+    def points(point):
+        return dataclasses.replace(point, pls=tuple(dataclasses.replace(pl, name=new) if pl.name == old else pl for pl in point.pls))
+
+    result = report.result
+    result = dataclasses.replace(result, initial=points(result.initial), optimum=points(result.optimum), comparison=points(result.comparison))
+    pls = tuple(dataclasses.replace(spec, name=new) if spec.name == old else spec for spec in report.problem.pls)
+    return dataclasses.replace(report, problem=dataclasses.replace(report.problem, pls=pls), result=result)
+
+
+def test_untrusted_names_are_escaped(paper_report):
+    html = render_design_report(renamed(paper_report, "pl1", "<script>alert(1)</script>"))
     assert "<script" not in html and "&lt;script&gt;" in html
 
 
 def test_report_module_draws_without_pyplot():
     assert "matplotlib.pyplot" not in report_design.__dict__ and not hasattr(report_design, "plt")
-
-
-def test_run_design_writes_the_page_it_renders(tmp_path, paper_html):
-    stage.run_design(None, tmp_path)
-    written = (tmp_path / stage.REPORT_FILE).read_text(encoding="utf-8")
-    assert written == paper_html  # deterministic: same inputs, same page

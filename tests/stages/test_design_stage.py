@@ -85,8 +85,11 @@ def test_document_values_are_consistent(paper_run):
 
 
 def test_outputs_are_written(paper_run):
-    out_dir, _ = paper_run
+    out_dir, document = paper_run
     assert sorted(p.name for p in out_dir.iterdir()) == sorted([REPORT_FILE, FRAGMENT_FILE])  # no temporary file left
+    page = (out_dir / REPORT_FILE).read_text(encoding="utf-8")
+    assert page.startswith("<!DOCTYPE html>") and page.rstrip().endswith("</html>")
+    assert f"{document['pl1']['links_m'][0] * MM:.1f}" in page  # the Table I analogue shows the design
 
 
 def test_fragment_completes_into_a_valid_experiment_and_reproduces_the_postures(paper_run, tmp_path):

@@ -163,10 +163,9 @@ def run_design(config_path: Path | None, out_dir: Path | None) -> dict[str, Any]
         analysis = resolution_at_pose(design_chains(config, result.optimum), pose.x_m, pose.y_m, pose.phi_rad)
         document = design_document(result, analysis)
         if out_dir is not None:
-            out_dir = Path(out_dir)
-            report = _report(config, result, analysis, document)
-            atomic_write_text(out_dir / FRAGMENT_FILE, experiment_fragment(config, result.optimum))
-            atomic_write_text(out_dir / REPORT_FILE, render_design_report(report))
+            page = render_design_report(_report(config, result, analysis, document))  # everything computed before writing
+            atomic_write_text(Path(out_dir) / FRAGMENT_FILE, experiment_fragment(config, result.optimum))
+            atomic_write_text(Path(out_dir) / REPORT_FILE, page)
     except PlpipeError as error:
         raise _with_file(error, config.path) from error
     return document
