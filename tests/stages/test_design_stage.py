@@ -5,12 +5,14 @@ from __future__ import annotations
 import json
 import math
 import tomllib
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from builders import to_toml, toml_value
 from plpipe.core.resolution import chain_joint_angles
+from plpipe.io.config import load_config
 from plpipe.errors import ConfigError, NumericalError, OutOfReachError
 from plpipe.io import design_config
 from plpipe.io.design_config import load_design_config
@@ -102,8 +104,6 @@ def test_fragment_completes_into_a_valid_experiment_and_reproduces_the_postures(
         system.update(file=f"{system['name']}.csv", columns=[f"{system['name']}_{j}" for j in (1, 2, 3)], home_rad=[0.0, 0.0, 0.0])
     experiment = {"schema_version": 1, "system": [manipulator, *systems], "laser": {"file": "laser.csv", "sensor": [{"column": "l1", "y_at_zero_m": 0.0}, {"column": "l2", "y_at_zero_m": 0.0}]}}
     validate(experiment, "experiment", tmp_path / "experiment.toml")
-    from plpipe.io.config import load_config
-
     folder = tmp_path / "exp"
     folder.mkdir()
     (folder / "experiment.toml").write_text(to_toml(experiment), encoding="utf-8")
@@ -228,3 +228,14 @@ def test_toml_syntax_error_names_the_file(tmp_path):
 def test_missing_config_file(tmp_path):
     with pytest.raises(ConfigError, match="file not found"):
         run_design(tmp_path / "absent.toml", None)
+
+
+def test_documented_example_is_a_valid_config(tmp_path):
+    text = (Path(__file__).parents[2] / "docs" / "design.md").read_text(encoding="utf-8")
+    example = text.split("```toml\n", 1)[1].split("```", 1)[0]
+    path = tmp_path / "DESIGN.toml"
+    path.write_text(example, encoding="utf-8")
+    problem = load_design_config(path).problem
+    assert [spec.name for spec in problem.pls] == ["pl1", "pl2"] and problem.weave.scope.value == "weave"
+    assert np.rad2deg(problem.pls[0].resolution_rad) == pytest.approx(3.0e-4, rel=1e-12)
+    assert problem.comparison is not None and problem.pls[1].link_range_m == (0.2, 0.7)
