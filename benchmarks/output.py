@@ -1,0 +1,151 @@
+"""The suite's results as a table (terminal and Markdown), the targets, the machine, and JSON files."""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+from dataclasses import asdict
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+from benchmarks.measure import REPO_ROOT
+from benchmarks.targets import Target
+
+RESULTS_DIR = Path(__file__).resolve().parent / "results"
+BASELINE_PHASE = {"ingest": "read", "positions": "positions", "fuse": "fuse", "bias": "rls", "check": "means", "report": None}
+COLUMNS = ("size", "format", "step", "plpipe [s]", "peak RSS [MB]", "baseline [s]", "ratio", "notes")
+EXTRAPOLATED = "*"  # marks a baseline time with an extrapolated RLS loop
+KIB = 1024  # /proc/meminfo counts in KiB
+
+
+def machine() -> dict[str, Any]:
+    """Cores available, CPU model, RAM, Python and library versions, the commit."""
+    cpu = next((line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines() if line.startswith("model name")), platform.processor())
+    memory_kib = next(int(line.split()[1]) for line in Path("/proc/meminfo").read_text().splitlines() if line.startswith("MemTotal"))
+    versions = {}
+    for module in ("numpy", "pandas", "pyarrow", "scipy", "filterpy", "matplotlib", "plpipe"):
+        versions[module] = getattr(__import__(module), "__version__", "?")
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO_ROOT, capture_output=True, text=True).stdout.strip()
+    return {
+        "cores": len(os.sched_getaffinity(0)),
+        "cpu": cpu,
+        "ram_gb": round(memory_kib * KIB / 1e9, 1),
+        "python": platform.python_version(),
+        "versions": versions,
+        "commit": commit or None,
+    }
+
+
+def _seconds(value: float | None, mark: str = "") -> str:
+    return "-" if value is None else f"{value:.2f}{mark}"
+
+
+def _rls_mark(run: dict[str, Any]) -> str:
+    return "" if run["baseline"]["rls_samples"] == run["samples"] else EXTRAPOLATED
+
+
+def run_rows(run: dict[str, Any]) -> list[tuple[str, ...]]:
+    """Table rows of one size and format: each stage, then plpipe run end to end."""
+    rows = []
+    baseline = run["baseline"]
+    mark = _rls_mark(run)
+    for stage, measured in run.get("stages", {}).items():
+        phase = BASELINE_PHASE[stage]
+        reference = None if phase is None else baseline["seconds"][phase]
+        ratio = "-" if reference is None else f"{reference / measured['seconds']:.1f}x"
+        note = {"bias": f"vs baseline RLS only; baseline correction {baseline['seconds']['correct']:.2f} s", "report": "no baseline counterpart"}.get(stage, "")
+        rows.append((run["label"], run["format"], stage, _seconds(measured["seconds"]), f"{measured['peak_rss_mb']:.0f}", _seconds(reference, mark if stage == "bias" else ""), ratio, note))
+    e2e = run["plpipe_run"]
+    same = "same numbers" if baseline["agreement"]["ok"] else "NUMBERS DIFFER"
+    rows.append(
+        (run["label"], run["format"], "plpipe run", _seconds(e2e["seconds"]), f"{e2e['peak_rss_mb']:.0f}", _seconds(baseline["total_seconds"], mark),
+         f"{baseline['total_seconds'] / e2e['seconds']:.1f}x", f"baseline peak RSS {baseline['peak_rss_mb']:.0f} MB; {same}")
+    )
+    return rows
+
+
+def batch_rows(batch: dict[str, Any]) -> list[tuple[str, ...]]:
+    """Rows of the batch: from scratch, then the no-op rerun."""
+    size = f"{batch['experiments']}x{batch['duration_s']:g}s"
+    return [
+        (size, "csv", f"batch --jobs {batch['jobs']} {label}", _seconds(batch[key]["seconds"]), f"{batch[key]['peak_rss_mb']:.0f}", "-", "-", "largest process")
+        for key, label in (("from_scratch", "from scratch"), ("noop", "no-op rerun"))
+    ]
+
+
+def rls_core_rows(core: dict[str, Any]) -> list[tuple[str, ...]]:
+    """Row of bench_rls.py: the RLS engine alone against the filterpy loop."""
+    from benchmarks.data import size_label
+
+    return [
+        (size_label(core["samples"]), "-", "rls core (bench_rls)", _seconds(core["fast_seconds"]), f"{core['fast_peak_memory_mb']:.0f}",
+         _seconds(core["filterpy_seconds_extrapolated"], EXTRAPOLATED), f"{core['ratio']:.1f}x", "engine only, synthetic H and z; RSS: traced allocations")
+    ]
+
+
+def all_rows(results: dict[str, Any]) -> list[tuple[str, ...]]:
+    """Every row of the results table."""
+    rows = [row for run in results["runs"] for row in run_rows(run)]
+    if results.get("batch"):
+        rows += batch_rows(results["batch"])
+    if results.get("rls_core"):
+        rows += rls_core_rows(results["rls_core"])
+    return rows
+
+
+def footnote(results: dict[str, Any]) -> str:
+    """How the extrapolated and whole-baseline times were obtained."""
+    notes = {run["baseline"]["rls_note"] for run in results["runs"] if run["baseline"]["rls_samples"] != run["samples"]}
+    lines = [f"{EXTRAPOLATED} baseline RLS not run over the whole log: " + "; ".join(sorted(notes))] if notes else []
+    lines.append("baseline for 'plpipe run' = sum of its phases (read, positions, fuse, rls, correct, means), without interpreter start-up; "
+                 "plpipe run = the whole `plpipe run --force` process, report included")
+    return "\n".join(lines)
+
+
+def text_table(rows: list[tuple[str, ...]], header: tuple[str, ...] = COLUMNS) -> str:
+    """Aligned plain-text table."""
+    widths = [max(len(str(row[i])) for row in [header, *rows]) for i in range(len(header))]
+    lines = ["  ".join(str(cell).ljust(width) for cell, width in zip(row, widths)).rstrip() for row in [header, *rows]]
+    return "\n".join([lines[0], "-" * len(lines[0]), *lines[1:]])
+
+
+def markdown_table(rows: list[tuple[str, ...]], header: tuple[str, ...] = COLUMNS) -> str:
+    """GitHub Markdown table."""
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    return "\n".join(lines + ["| " + " | ".join(row) + " |" for row in rows])
+
+
+def target_rows(targets: list[Target]) -> list[tuple[str, ...]]:
+    """Rows of the targets table."""
+    return [(t.name, t.goal, t.measured, "not measured" if t.met is None else ("met" if t.met else "NOT MET")) for t in targets]
+
+
+TARGET_COLUMNS = ("target", "goal", "measured", "")
+
+
+def machine_line(info: dict[str, Any]) -> str:
+    """One line describing the machine."""
+    return f"{info['cores']} cores, {info['cpu']}, {info['ram_gb']} GB RAM, Python {info['python']}"
+
+
+def write_results(results: dict[str, Any], stamp: datetime, directory: Path = RESULTS_DIR) -> tuple[Path, Path]:
+    """Write ``<date>.json`` and ``latest.json``; return their paths."""
+    from plpipe.io.atomic import atomic_write_text
+
+    text = json.dumps(results, indent=2, default=_plain) + "\n"
+    dated = directory / f"{stamp.strftime('%Y-%m-%dT%H%M%S')}.json"
+    latest = directory / "latest.json"
+    atomic_write_text(dated, text)
+    atomic_write_text(latest, text)
+    return dated, latest
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, Target):
+        return asdict(value)
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")

@@ -1,0 +1,240 @@
+"""The benchmark suite of issue 7: plpipe against the baseline, per stage and end to end, and the batch.
+
+Order of work:
+
+1. verify: on a small simulated experiment (CSV and Parquet), plpipe runs and
+   the baseline, with its RLS over the whole log, must compute the same
+   numbers (see :mod:`benchmarks.compare`); the suite stops otherwise;
+2. for every size and format: ``plpipe run --force`` as a separate process
+   (report included), then every stage alone in a fresh process, then the
+   baseline in a fresh process (checked against plpipe's outputs again);
+3. the batch: ``plpipe batch --jobs 2`` from scratch, then a no-op rerun;
+4. the RLS engine alone (benchmarks/bench_rls.py);
+5. the targets, the table, and JSON in benchmarks/results/.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+from benchmarks import data
+from benchmarks.measure import Measurement, python_command, run_measured
+from benchmarks.output import (
+    TARGET_COLUMNS,
+    all_rows,
+    footnote,
+    machine,
+    machine_line,
+    markdown_table,
+    target_rows,
+    text_table,
+    write_results,
+)
+from benchmarks.targets import evaluate_targets
+
+STAGES = ("ingest", "positions", "fuse", "bias", "check", "report")
+DEFAULT_SIZES = (10_000, 100_000, 1_000_000, 10_000_000)
+QUICK_SIZES = (10_000, 100_000)
+FORMATS = ("csv", "parquet")
+VERIFY_SAMPLES = 10_000  # whole-log filterpy RLS: about a second
+RLS_SAMPLES = 50_000  # samples of the baseline's filterpy loop on longer logs
+QUICK_RLS_SAMPLES = 10_000
+RLS_LOOP_LIMIT = 1_000_000  # above it the baseline RLS is not run at all, only extrapolated
+BATCH_EXPERIMENTS = 100
+QUICK_BATCH_EXPERIMENTS = 10
+BATCH_DURATION_S = 60.0  # [s] at 1 kHz
+BATCH_JOBS = 2
+WORK = data.DATA_ROOT / "work"  # processed/ and reports/ of the measured runs
+
+
+@dataclass(frozen=True)
+class SuiteOptions:
+    """What to run.
+
+    Attributes
+    ----------
+    sizes : tuple of int
+        Reference samples of each experiment.
+    formats : tuple of str
+        ``"csv"`` and/or ``"parquet"``.
+    rls_samples : int
+        Samples of the baseline's filterpy loop on logs longer than that.
+    batch_experiments : int
+        Experiments of the batch; 0 skips it.
+    stages : bool
+        Also run every stage alone.
+    rls_core : bool
+        Also run benchmarks/bench_rls.py.
+    """
+
+    sizes: tuple[int, ...] = DEFAULT_SIZES
+    formats: tuple[str, ...] = FORMATS
+    rls_samples: int = RLS_SAMPLES
+    batch_experiments: int = BATCH_EXPERIMENTS
+    stages: bool = True
+    rls_core: bool = True
+
+
+def _say(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
+
+
+def _outcome(measurement: Measurement) -> dict[str, Any]:
+    return {"seconds": measurement.seconds, "peak_rss_mb": measurement.peak_rss_mb, "returncode": measurement.returncode}
+
+
+def _checked(measurement: Measurement) -> Measurement:
+    if measurement.returncode != 0:
+        raise RuntimeError(f"{' '.join(measurement.command)} failed ({measurement.returncode}):\n{measurement.stderr[-4000:]}")
+    return measurement
+
+
+def plpipe_run(folder: Path, work: Path) -> Measurement:
+    """``plpipe run FOLDER --force`` in a fresh process, outputs under ``work`` (emptied first)."""
+    shutil.rmtree(work, ignore_errors=True)
+    command = python_command("-m", "plpipe", "run", str(folder), "--processed", str(work / "processed"), "--reports", str(work / "reports"), "--force")
+    return run_measured(command)
+
+
+def stage_runs(folder: Path, work: Path) -> dict[str, dict[str, Any]]:
+    """Every stage alone, in order, each in a fresh process (inputs from the run before)."""
+    results = {}
+    for stage in STAGES:
+        command = python_command("-m", "benchmarks.driver", "stage", stage, str(folder), str(work / "processed"), str(work / "reports"))
+        measurement = _checked(run_measured(command))
+        results[stage] = {**measurement.json_line(), "process_seconds": measurement.seconds, "process_peak_rss_mb": measurement.peak_rss_mb}
+    return results
+
+
+def baseline_run(folder: Path, work: Path, rls_samples: int | None, rls_seconds_per_sample: float | None = None) -> dict[str, Any]:
+    """The baseline in a fresh process, compared with plpipe's outputs in ``work``."""
+    processed = work / "processed" / folder.name
+    arguments = ["-m", "benchmarks.driver", "baseline", str(folder), str(processed)]
+    if rls_samples is not None:
+        arguments += ["--rls-samples", str(rls_samples)]
+    if rls_seconds_per_sample is not None:
+        arguments += ["--rls-seconds-per-sample", repr(rls_seconds_per_sample)]
+    measurement = _checked(run_measured(python_command(*arguments)))
+    return {**measurement.json_line(), "process_seconds": measurement.seconds, "process_peak_rss_mb": measurement.peak_rss_mb}
+
+
+def _failed_quantities(agreement: dict[str, Any]) -> str:
+    return ", ".join(q["quantity"] for q in agreement["quantities"] if not q["ok"])
+
+
+def verify(formats: tuple[str, ...]) -> dict[str, Any]:
+    """Step 1: the baseline (whole-log RLS) must reproduce plpipe on a small experiment, in every format."""
+    result = {"samples": VERIFY_SAMPLES, "formats": {}}
+    for fmt in formats:
+        folder = data.experiment(VERIFY_SAMPLES, fmt)
+        work = WORK / f"verify-{fmt}"
+        _checked(plpipe_run(folder, work))
+        agreement = baseline_run(folder, work, rls_samples=None)["agreement"]
+        result["formats"][fmt] = agreement
+        _say(f"verify {fmt}: " + ("same numbers" if agreement["ok"] else f"DIFFERENT: {_failed_quantities(agreement)}"))
+    result["ok"] = all(entry["ok"] for entry in result["formats"].values())
+    return result
+
+
+def _rls_plan(samples: int, options: SuiteOptions, runs: list[dict[str, Any]]) -> tuple[int | None, float | None]:
+    """(rls_samples, rls_seconds_per_sample) for the baseline at this size."""
+    if samples <= options.rls_samples:
+        return None, None  # the whole log
+    if samples <= RLS_LOOP_LIMIT:
+        return options.rls_samples, None
+    measured = [r for r in runs if r["samples"] <= RLS_LOOP_LIMIT and "baseline" in r and r["baseline"]["rls_samples"] > 0]
+    if not measured:
+        return options.rls_samples, None  # no shorter log measured in this run: time a subsample here
+    largest = max(measured, key=lambda r: r["samples"])
+    return 0, largest["baseline"]["seconds"]["rls"] / largest["samples"]
+
+
+def measure_size(samples: int, fmt: str, options: SuiteOptions, runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Step 2 for one size and format."""
+    label = data.size_label(samples)
+    folder = data.experiment(samples, fmt)
+    work = WORK / f"{label}-{fmt}"
+    _say(f"{label} {fmt}: plpipe run")
+    e2e = plpipe_run(folder, work)
+    run = {"samples": samples, "label": label, "format": fmt, "experiment": str(folder), "plpipe_run": _outcome(e2e)}
+    if e2e.returncode != 0:
+        run["error"] = e2e.stderr[-2000:]
+        _say(f"{label} {fmt}: plpipe run FAILED ({e2e.returncode})")
+        return run
+    if options.stages:
+        _say(f"{label} {fmt}: stages")
+        run["stages"] = stage_runs(folder, work)
+    _say(f"{label} {fmt}: baseline")
+    run["baseline"] = baseline_run(folder, work, *_rls_plan(samples, options, runs))
+    return run
+
+
+def measure_batch(experiments: int) -> dict[str, Any]:
+    """Step 3: ``plpipe batch --jobs 2`` from scratch on cached inputs, then a no-op rerun."""
+    _say(f"batch of {experiments}: inputs")
+    raw_root = data.batch_experiments(experiments, BATCH_DURATION_S)
+    work = WORK / f"batch-{experiments}"
+    shutil.rmtree(work, ignore_errors=True)
+    command = python_command(
+        "-m", "plpipe", "batch", str(raw_root), "--jobs", str(BATCH_JOBS), "--processed", str(work / "processed"), "--reports", str(work / "reports"), "-q"
+    )
+    _say(f"batch of {experiments}: from scratch")
+    scratch = run_measured(command)
+    _say(f"batch of {experiments}: no-op rerun")
+    noop = run_measured(command)
+    summary_path = work / "processed" / "batch-summary.json"
+    summary = json.loads(summary_path.read_text(encoding="utf-8")) if summary_path.is_file() else {}
+    return {
+        "experiments": experiments,
+        "duration_s": BATCH_DURATION_S,
+        "jobs": BATCH_JOBS,
+        "from_scratch": _outcome(scratch),
+        "noop": _outcome(noop),
+        "succeeded": summary.get("succeeded"),
+        "failed": summary.get("failed"),
+    }
+
+
+def measure_rls_core(samples: int, filterpy_samples: int) -> dict[str, Any]:
+    """Step 4: the RLS engineer's benchmark of the engine alone."""
+    from benchmarks import bench_rls
+
+    _say(f"rls core: bench_rls.run({samples})")
+    return bench_rls.run(samples, filterpy_samples, repeats=1)
+
+
+def run_suite(options: SuiteOptions, say_table: Callable[[str], None] = print) -> dict[str, Any]:
+    """Run everything; print the tables; write the JSON; return the results document."""
+    stamp = datetime.now().astimezone()
+    results: dict[str, Any] = {"date": stamp.isoformat(timespec="seconds"), "machine": machine(), "options": asdict(options)}
+    results["verification"] = verify(options.formats)
+    if not results["verification"]["ok"]:
+        write_results(results, stamp)
+        raise SystemExit("the baseline does not compute the same numbers as plpipe: not timing it (see benchmarks/results/latest.json)")
+    runs: list[dict[str, Any]] = []
+    for samples in sorted(options.sizes):
+        for fmt in options.formats:
+            runs.append(measure_size(samples, fmt, options, runs))
+    results["runs"] = [run for run in runs if "baseline" in run]
+    results["failed_runs"] = [run for run in runs if "baseline" not in run]
+    results["batch"] = measure_batch(options.batch_experiments) if options.batch_experiments else None
+    if options.rls_core:
+        results["rls_core"] = measure_rls_core(min(max(options.sizes), RLS_LOOP_LIMIT), options.rls_samples)
+    targets = evaluate_targets(runs, results["batch"])
+    results["targets"] = targets
+    rows = all_rows(results)
+    results["markdown"] = markdown_table(rows)
+    dated, latest = write_results(results, stamp)
+    say_table(f"\nplpipe benchmarks, {results['date']}, {machine_line(results['machine'])}\n")
+    say_table(text_table(rows))
+    say_table(footnote(results) + "\n")
+    say_table(text_table(target_rows(targets), TARGET_COLUMNS))
+    say_table(f"\nwrote {dated} and {latest}")
+    return results
