@@ -309,12 +309,23 @@ def test_paper_set_up_reports_the_common_offset_as_weak(excited):
 # --- wind-up -------------------------------------------------------------------------------
 
 
+WINDUP_LAMBDA = 0.999
+
+
+@pytest.fixture(scope="module")
+def windup():
+    """1500 random poses, then the robot stands still for 18500 samples: (H, z, result per engine)."""
+    _, H, z = synthetic(20_000, seed=7, still_from=1500)
+    results = {engine: rls.rls_bias(H, z, WINDUP_LAMBDA, np.full(9, P0), engine=engine, labels=LABELS) for engine in ENGINES}
+    return H, z, results
+
+
 @pytest.mark.parametrize("engine", ENGINES)
-def test_windup_is_bounded_and_warned(engine):
-    # 1500 random poses, then the robot stands still: lambda^n erases the prior in the 5 unexcited directions
-    lam, n = 0.999, 20_000
-    _, H, z = synthetic(n, seed=7, still_from=1500)
-    result = rls.rls_bias(H, z, lam, np.full(9, P0), engine=engine, labels=LABELS)
+def test_windup_is_bounded_and_warned(windup, engine):
+    # lambda^n erases the prior in the 5 directions the still posture does not excite
+    lam = WINDUP_LAMBDA
+    H, z, results = windup
+    result = results[engine]
     diagnostics = result.diagnostics
     assert diagnostics.windup and diagnostics.peak_variance_growth > rls.WINDUP_GROWTH
     assert any("covariance wind-up" in w for w in diagnostics.warnings)
@@ -328,10 +339,8 @@ def test_windup_is_bounded_and_warned(engine):
     assert np.abs(z[-1] - H[-1] @ result.theta_final).max() < 1e-5  # [m], PL/manipulator resolution scale
 
 
-def test_windup_engines_agree():
-    _, H, z = synthetic(20_000, seed=7, still_from=1500)
-    fast = rls.rls_bias(H, z, 0.999, np.full(9, P0))
-    reference = rls.rls_bias(H, z, 0.999, np.full(9, P0), engine="filterpy")
+def test_windup_engines_agree(windup):
+    fast, reference = windup[2][rls.RlsEngine.FAST], windup[2][rls.RlsEngine.FILTERPY]
     # P reaches 1e6 P0 in 5 directions: the covariance-form reference loses digits there
     np.testing.assert_allclose(fast.theta_history, reference.theta_history, rtol=0, atol=1e-8)
     assert fast.diagnostics.peak_variance_growth == pytest.approx(reference.diagnostics.peak_variance_growth, rel=1e-4)
