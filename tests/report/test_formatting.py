@@ -78,7 +78,7 @@ def test_latex_escape_leaves_no_active_character(text):
         stripped = stripped.replace(token, "")
     for char in "&%$#_{}":
         stripped = stripped.replace("\\" + char, "")
-    assert not any(char in stripped for char in "\\&%$#_{}~^")
+    assert not any(char in stripped for char in "\\&%$#_{}~^\n\r")
 
 
 @SETTINGS
@@ -129,3 +129,27 @@ def test_series_get_the_paper_colours_and_others_distinct_ones():
     assert colours["manipulator"] == "black" and colours["pl1"] == "tab:red"
     assert colours["pl2"] == "tab:blue" and colours["mle"] == "tab:purple"
     assert len(set(colours.values())) == 6
+
+
+@SETTINGS
+@given(
+    st.lists(
+        st.tuples(st.text(max_size=12), st.floats(allow_nan=True, allow_infinity=False, width=64), st.booleans()),
+        max_size=8,
+    ),
+    st.integers(0, 6),
+)
+def test_every_format_keeps_one_line_per_row_and_one_cell_per_column(rows, decimals):
+    frame = pd.DataFrame(rows, columns=["name", "value", "flag"]).astype({"value": float, "flag": bool})
+    markdown = format_table(frame, TableFormat.MARKDOWN, decimals).removesuffix("\n").split("\n")
+    assert len(markdown) == len(rows) + 2
+    for line in markdown:  # 4 unescaped pipes around 3 cells
+        assert line.replace("\\\\", "").replace("\\|", "").count("|") == 4
+    latex = format_table(frame, TableFormat.LATEX, decimals).removesuffix("\n").split("\n")
+    assert len(latex) == len(rows) + 6 and latex[1] == "\\toprule" and latex[-2] == "\\bottomrule"
+    for line in latex[2:3] + latex[4:-2]:  # 2 unescaped ampersands between 3 cells
+        assert line.replace("\\&", "").count("&") == 2 and line.endswith(" \\\\")
+    value_cells = [line.rsplit(" & ", 2)[1] for line in latex[4:-2]]
+    value_cells += [line.removesuffix(" |").rsplit(" | ", 2)[1] for line in markdown[2:]]
+    for cell in value_cells:  # every float rounded to the asked decimals (or n/a)
+        assert cell == "n/a" or (len(cell.split(".")[-1]) == decimals if decimals else "." not in cell)

@@ -30,6 +30,8 @@ LATEX_SPECIAL = {
     "}": r"\}",
     "~": r"\textasciitilde{}",
     "^": r"\textasciicircum{}",
+    "\n": " ",  # a blank line would end the tabular's paragraph
+    "\r": " ",
 }
 
 
@@ -42,7 +44,7 @@ class TableFormat(Enum):
 
 
 def latex_escape(text: str) -> str:
-    """Escape the characters LaTeX treats specially (``pl_1`` -> ``pl\\_1``)."""
+    """Escape the characters LaTeX treats specially (``pl_1`` -> ``pl\\_1``); line breaks become spaces."""
     return "".join(LATEX_SPECIAL.get(char, char) for char in text)
 
 
