@@ -1,0 +1,213 @@
+"""The benchmark baseline computes the same numbers as plpipe; the suite's helpers are right.
+
+A small simulated experiment (2 s at 1 kHz, the paper's three chains) is run
+through plpipe up to the check stage, in CSV and in Parquet; the baseline
+of benchmarks/ must reproduce every quantity within the tolerances of
+benchmarks.compare, and the comparison must notice a wrong number.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from benchmarks import data
+from benchmarks.baseline import read_setup, run_baseline, unwrap_counter
+from benchmarks.compare import TOLERANCES, compare_with_plpipe
+from benchmarks.measure import python_command, run_measured
+from benchmarks.targets import BATCH_EXPERIMENTS, evaluate_targets, loglog_slope
+from plpipe.io.config import load_config
+from plpipe.stages.context import RunOptions
+from plpipe.stages.pipeline import run_experiment
+from plpipe.stages.simulate import simulate_experiment
+
+DURATION_S = 2.0  # [s] at 1 kHz: 2000 samples
+FORMATS = ("csv", "parquet")
+UNKNOWNS = 9  # three chains of three joints
+MB = 1e6  # [bytes]
+
+
+@pytest.fixture(scope="module")
+def experiments(tmp_path_factory):
+    """Experiment folder and plpipe's processed folder, per format."""
+    root = tmp_path_factory.mktemp("bench")
+    csv_folder = simulate_experiment(root / "raw" / "sim-csv", seed=5, duration_s=DURATION_S, rate_hz=data.RATE_HZ)
+    folders = {"csv": csv_folder, "parquet": data.parquet_experiment(csv_folder, root / "raw" / "sim-parquet")}
+    options = RunOptions(processed_root=root / "processed", reports_root=root / "reports")
+    for folder in folders.values():
+        run_experiment(folder, options, until="check")
+    return {fmt: (folder, root / "processed" / folder.name) for fmt, folder in folders.items()}
+
+
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_baseline_reproduces_plpipe(experiments, fmt):
+    folder, processed = experiments[fmt]
+    run = run_baseline(folder)
+    agreements = compare_with_plpipe(run, folder, processed)
+    assert [a.quantity for a in agreements] == list(TOLERANCES)  # every quantity, the means after included
+    assert [a.quantity for a in agreements if not a.ok] == []
+    counts = {a.quantity: a.values for a in agreements}
+    samples = run.samples
+    assert samples == pd.read_parquet(processed / "ingest.parquet", columns=["t"]).shape[0]
+    assert counts["biases"] == samples * UNKNOWNS
+    assert counts["positions"] == samples * 6  # x and y of three chains
+    assert counts["means after"] == 4  # three chains and the MLE
+
+
+def test_parquet_and_csv_baselines_agree(experiments):
+    csv_run, parquet_run = (run_baseline(experiments[fmt][0]) for fmt in FORMATS)
+    np.testing.assert_array_equal(csv_run.logs.t, parquet_run.logs.t)
+    np.testing.assert_array_equal(csv_run.bias, parquet_run.bias)
+    assert csv_run.means == parquet_run.means
+
+
+def test_subsampled_rls_is_compared_on_its_samples(experiments):
+    folder, processed = experiments["csv"]
+    run = run_baseline(folder, rls_samples=500)
+    agreements = {a.quantity: a for a in compare_with_plpipe(run, folder, processed)}
+    assert run.bias.shape == (500, UNKNOWNS)
+    assert not run.rls_complete and "500" in run.rls_note
+    assert agreements["biases"].values == 500 * UNKNOWNS and agreements["biases"].ok
+    assert agreements["corrected positions"].values == 500 * 8 and agreements["corrected positions"].ok
+    assert "means after" not in agreements  # they need the whole log
+
+
+def test_skipped_rls_time_is_rate_times_samples(experiments):
+    folder, processed = experiments["csv"]
+    rate = 3.0e-5  # [s/sample]
+    run = run_baseline(folder, rls_samples=0, rls_seconds_per_sample=rate)
+    assert run.seconds["rls"] == pytest.approx(rate * run.samples, rel=1e-12)
+    assert run.bias.shape == (0, UNKNOWNS)
+    quantities = [a.quantity for a in compare_with_plpipe(run, folder, processed)]
+    assert "biases" not in quantities and "means before" in quantities
+
+
+PERTURBATIONS = {
+    "joint angles": lambda run: run.logs.theta["pl2"].__setitem__((7, 1), run.logs.theta["pl2"][7, 1] + 1e-9),
+    "positions": lambda run: run.poses["pl1"].xy.__setitem__((5, 1), run.poses["pl1"].xy[5, 1] + 1e-9),
+    "covariances": lambda run: run.poses["manipulator"].covariance.__setitem__((3, 0, 1), run.poses["manipulator"].covariance[3, 0, 1] * 1.01),
+    "mle position": lambda run: run.fused.xy.__setitem__((11, 0), run.fused.xy[11, 0] - 1e-9),
+    "biases": lambda run: run.bias.__setitem__((1500, 4), run.bias[1500, 4] + 1e-7),
+    "corrected positions": lambda run: run.corrected["mle"].__setitem__((9, 1), np.nan),
+}
+
+
+@pytest.mark.parametrize("quantity", sorted(PERTURBATIONS))
+def test_comparison_catches_one_wrong_number(experiments, quantity):
+    folder, processed = experiments["csv"]
+    run = run_baseline(folder)
+    PERTURBATIONS[quantity](run)
+    failed = [a.quantity for a in compare_with_plpipe(run, folder, processed) if not a.ok]
+    assert failed == [quantity]
+
+
+def test_driver_reports_rss_and_agreement(experiments):
+    folder, processed = experiments["parquet"]
+    measured = run_measured(python_command("-m", "benchmarks.driver", "baseline", str(folder), str(processed)))
+    report = measured.json_line()
+    assert report["agreement"]["ok"] and report["samples"] == run_baseline(folder).samples
+    assert set(report["seconds"]) == {"read", "positions", "fuse", "rls", "correct", "means"}
+    assert 0 < report["peak_rss_mb"] <= measured.peak_rss_mb  # the peak before the comparison, within the process's
+
+
+def test_parquet_copy_holds_the_same_logs(experiments):
+    csv_folder, parquet_folder = experiments["csv"][0], experiments["parquet"][0]
+    systems = load_config(parquet_folder).systems
+    assert {s.file.name for s in systems} == {"encoders.parquet", "pl.parquet"}
+    for log in data.LOGS:
+        converted = pd.read_parquet((parquet_folder / log).with_suffix(".parquet"))
+        pd.testing.assert_frame_equal(converted, pd.read_csv(csv_folder / log), check_exact=True)
+    assert read_setup(parquet_folder).laser_file.name == "laser.parquet"
+
+
+def test_join_logs_drops_the_overlap(tmp_path):
+    first, second = tmp_path / "a.csv", tmp_path / "b.csv"
+    first.write_text("t,c\n0.1,1\n0.2,2\n0.3,3\n")
+    second.write_text("t,c\n0.25,9\n0.3,9\n0.35,4\n0.4,5\n")
+    data.join_logs([first, second], tmp_path / "joined.csv")
+    assert (tmp_path / "joined.csv").read_text() == "t,c\n0.1,1\n0.2,2\n0.3,3\n0.35,4\n0.4,5\n"
+
+
+@given(st.integers(min_value=1, max_value=10**9))
+@settings(max_examples=60, deadline=None)
+def test_size_label_round_trips(samples):
+    assert data.parse_size(data.size_label(samples)) == samples
+
+
+@pytest.mark.parametrize("text", ["", "k", "0", "0k", "1.5M", "-3", "10 k", "1G", "M1"])
+def test_parse_size_refuses(text):
+    with pytest.raises(ValueError):
+        data.parse_size(text)
+
+
+@given(st.lists(st.integers(min_value=-(2**15) + 1, max_value=2**15 - 1), min_size=1, max_size=60), st.integers(-(2**15), 2**15 - 1))
+@settings(max_examples=80, deadline=None)
+def test_unwrap_counter_recovers_absolute_counts(steps, start):
+    absolute = start + np.concatenate([[0], np.cumsum(steps)])  # the first value is a signed 16-bit number
+    logged = absolute & 0xFFFF  # a 16-bit counter logs the low bits
+    np.testing.assert_array_equal(unwrap_counter(logged, 16), absolute)
+
+
+@given(st.floats(0.2, 2.5), st.floats(1e-6, 1e3), st.lists(st.integers(10, 10**8), min_size=2, max_size=5, unique=True))
+@settings(max_examples=60, deadline=None)
+def test_loglog_slope_of_a_power_law(exponent, scale, sizes):
+    assert loglog_slope(sizes, [scale * n**exponent for n in sizes]) == pytest.approx(exponent, rel=1e-9)
+
+
+def test_run_measured_sees_the_child_peak():
+    allocate = f"import sys; block = b'x' * {300 * 10**6}; sys.exit(3)"
+    measured = run_measured(python_command("-c", allocate))
+    assert measured.returncode == 3
+    assert 300 <= measured.peak_rss_mb <= 300 + 100  # the block plus an interpreter
+
+
+def _run(samples, fmt, e2e_seconds, e2e_rss, bias_seconds=1.0, rls_seconds=30.0, baseline_seconds=40.0):
+    return {
+        "samples": samples, "label": data.size_label(samples), "format": fmt,
+        "plpipe_run": {"seconds": e2e_seconds, "peak_rss_mb": e2e_rss, "returncode": 0},
+        "stages": {"bias": {"seconds": bias_seconds}},
+        "baseline": {"seconds": {"rls": rls_seconds}, "total_seconds": baseline_seconds},
+    }
+
+
+@pytest.mark.parametrize(
+    ("bias_seconds", "e2e_seconds", "rss_growth", "met"),
+    [(1.0, 4.0, 1.0, True), (1.5, 6.0, 1.5, False)],
+)
+def test_targets_met_or_not(bias_seconds, e2e_seconds, rss_growth, met):
+    runs = [
+        _run(100_000, "parquet", e2e_seconds / 10, 400.0),
+        _run(1_000_000, "parquet", e2e_seconds, 400.0 * 10**rss_growth, bias_seconds=bias_seconds),  # 30 s / bias
+        _run(10_000_000, "parquet", e2e_seconds * 10, 3000.0),
+    ]
+    batch = {"experiments": BATCH_EXPERIMENTS, "from_scratch": {"seconds": 100.0 if met else 130.0, "returncode": 0}, "noop": {"seconds": 2.0, "returncode": 0}}
+    targets = {t.name.split(",")[0]: t for t in evaluate_targets(runs, batch)}
+    assert targets["bias stage vs baseline RLS (filterpy)"].value == pytest.approx(30.0 / bias_seconds)
+    assert targets["bias stage vs baseline RLS (filterpy)"].met is met
+    assert targets["plpipe run vs whole baseline"].met is met  # 40 s / 4 s = 10x, or 6.7x
+    assert targets["batch of 100 x 60 s at 1 kHz from scratch"].met is met
+    assert targets["batch no-op rerun"].met is True
+    linear = [t for t in evaluate_targets(runs, batch) if "linear" in t.name]
+    assert [t.value for t in linear] == pytest.approx([1.0, np.log10(3000.0 / (400.0 * 10**rss_growth))])
+
+
+def test_targets_without_measurements_are_not_met_or_missed():
+    targets = evaluate_targets([_run(100_000, "csv", 2.0, 300.0)], None)
+    assert all(t.met is None for t in targets)
+    assert all(t.measured.startswith("not measured") for t in targets)
+
+
+def test_results_json_is_plain(tmp_path):
+    from datetime import datetime
+
+    from benchmarks.output import write_results
+
+    runs = [_run(1_000_000, "parquet", 4.0, 400.0)]
+    dated, latest = write_results({"targets": evaluate_targets(runs, None), "runs": runs}, datetime(2025, 1, 2, 3, 4, 5), tmp_path)
+    assert dated.name == "2025-01-02T030405.json" and latest.read_text() == dated.read_text()
+    assert json.loads(latest.read_text())["targets"][0]["value"] == pytest.approx(30.0)
