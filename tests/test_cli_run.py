@@ -27,7 +27,8 @@ def demo_run(tmp_path_factory):
 def test_demo_end_to_end_shows_table_iii_pattern(demo_run):
     root, proc = demo_run
     assert proc.returncode == 0, proc.stderr
-    assert proc.stderr == ""  # quiet when not on a terminal
+    # quiet when not on a terminal: no progress lines, only the RLS diagnostics' warnings
+    assert all(line.startswith("warning: demo-weaving: RLS: ") for line in proc.stderr.splitlines())
     lines = {line.split()[0]: line.split() for line in proc.stdout.splitlines()[2:6]}
     assert lines["manipulator"][2] == "out" and lines["manipulator"][4] == "in"  # Table III: outside before, inside after
     assert all(lines[name][4] == "in" for name in ("pl1", "pl2", "mle"))

@@ -127,7 +127,19 @@ def run_one(experiment_dir: Path, options: Any, until: str | None = None) -> Any
     def on_wait() -> None:
         click.echo(f"{name}: waiting for another plpipe process to finish with it", err=True)
 
-    return run_experiment(experiment_dir, options, until=until, on_stage=on_stage, on_wait=on_wait)
+    result = run_experiment(experiment_dir, options, until=until, on_stage=on_stage, on_wait=on_wait)
+    if "bias" in result.ran:
+        for warning in rls_warnings(result.context):
+            click.echo(f"warning: {name}: RLS: {warning}", err=True)
+    return result
+
+
+def rls_warnings(ctx: Any) -> list[str]:
+    """The warnings of the RLS diagnostics stored by the bias stage."""
+    from plpipe.io.parquet import read_metadata
+    from plpipe.stages import bias
+
+    return list(read_metadata(ctx.processed / bias.OUTPUT).get("diagnostics", {}).get("warnings", []))
 
 
 STAGE_HELP = {
