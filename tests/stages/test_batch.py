@@ -123,6 +123,17 @@ def test_lock_dies_with_its_holder(tmp_path, simulated):
     assert result.exit_code == 0, result.output
 
 
+def test_folders_with_the_same_name_are_refused(tmp_path, simulated):
+    for group in ("site-a", "site-b"):
+        shutil.copytree(simulated, tmp_path / "raw" / group / "exp")
+    shutil.copytree(simulated, tmp_path / "raw" / "other")
+    result = CliRunner().invoke(main, batch_args(tmp_path, "--jobs", "1"))
+    assert result.exit_code == 1
+    summary = json.loads((tmp_path / "processed" / "batch-summary.json").read_text())
+    assert [r["status"] for r in summary["results"]] == ["ok", "failed", "failed"]
+    assert "same name" in summary["results"][1]["error"]
+
+
 def test_no_experiments_is_a_usage_error(tmp_path):
     (tmp_path / "raw").mkdir()
     result = CliRunner().invoke(main, batch_args(tmp_path))

@@ -78,12 +78,33 @@ def process_experiment(folder: str | Path, options: RunOptions) -> dict[str, Any
     return result
 
 
+def _name_clashes(folders: list[Path]) -> dict[str, dict[str, Any]]:
+    """Failures for folders whose names collide: their outputs would share one folder."""
+    by_name: dict[str, list[Path]] = {}
+    for folder in folders:
+        by_name.setdefault(folder.name, []).append(folder)
+    clashes = {}
+    for name, group in by_name.items():
+        for folder in group if len(group) > 1 else ():
+            others = ", ".join(str(f) for f in group if f != folder)
+            error = f"{folder}: another experiment folder has the same name ({others}); outputs are named after the folder, rename one"
+            clashes[str(folder)] = {"experiment": name, "folder": str(folder), "status": "failed", "error": error, "ran": [], "waited_for_lock": False, "seconds": 0.0}
+    return clashes
+
+
 def run_batch(
     folders: list[Path], options: RunOptions, jobs: int, on_result: Callable[[dict[str, Any]], None] | None = None
 ) -> list[dict[str, Any]]:
-    """Process every folder on ``jobs`` processes; results in folder order."""
-    results: dict[str, dict[str, Any]] = {}
-    for item in _results(folders, options, jobs):
+    """Process every folder on ``jobs`` processes; results in folder order.
+
+    Folders whose names collide are not processed (they would overwrite each
+    other's outputs) and are reported as failed.
+    """
+    results = _name_clashes(folders)
+    for item in results.values():
+        if on_result is not None:
+            on_result(item)
+    for item in _results([f for f in folders if str(f) not in results], options, jobs):
         results[item["folder"]] = item
         if on_result is not None:
             on_result(item)
