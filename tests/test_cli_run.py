@@ -64,6 +64,16 @@ def test_strict_exits_1_on_a_failed_check(tmp_path):
     assert strict.exit_code == 1
 
 
+def test_one_bad_experiment_does_not_stop_the_others(tmp_path):
+    broken = tmp_path / "broken"
+    shutil.copytree(DEMO, broken)
+    (broken / "laser.csv").unlink()
+    args = ["run", str(broken), str(DEMO), "--processed", str(tmp_path / "p"), "--reports", str(tmp_path / "r")]
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 2
+    assert "laser.csv: file not found" in result.output and "demo-weaving: PASSED" in result.output
+
+
 def test_export_means_and_resolution(demo_run, tmp_path):
     root, _ = demo_run
     processed = str(root / "processed")

@@ -187,25 +187,35 @@ def run(experiment_dirs: tuple[Path, ...], strict: bool, **kwargs: Any) -> None:
 
     Stages whose inputs did not change since their last run are skipped
     (--force reruns them). A failed check is reported, but is an error only
-    with --strict.
+    with --strict. With several experiments, one with bad input is reported
+    (error: ...) and the others still run; the exit status is then 2.
 
     \b
     Example:
       plpipe run raw/demo-weaving
       plpipe run raw/exp-01 raw/exp-02 --lambda 0.9999 --strict
     """
+    from plpipe.report.summary import format_check_summary
+    from plpipe.stages import check, report
+
     options = _options(**kwargs)
-    failed = False
+    failed, bad = False, []
     for folder in experiment_dirs:
-        result = run_one(folder, options)
+        try:
+            result = run_one(folder, options)
+        except PlpipeError as error:
+            if len(experiment_dirs) == 1:
+                raise
+            click.echo(f"error: {error}", err=True)
+            bad.append(folder)
+            continue
         if options.dry_run:
             continue
-        from plpipe.report.summary import format_check_summary
-        from plpipe.stages import check, report
-
         document = check.load(result.context)
         failed |= not document["passed"]
         click.echo(format_check_summary(document, result.context.reports / report.OUTPUT))
+    if bad:
+        sys.exit(EXIT_BAD_INPUT)
     if strict and failed:
         sys.exit(EXIT_FAILED)
 
