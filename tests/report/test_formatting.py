@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from plpipe.report.formatting import TableFormat, format_table, latex_escape, markdown_escape
-from plpipe.report.numbers import format_fixed, scientific_parts
+from plpipe.report.numbers import format_fixed, format_scientific, scientific_parts
 from plpipe.report.style import display_name, series_colours
 
 SETTINGS = settings(max_examples=50, deadline=None)
@@ -112,7 +112,7 @@ def test_format_fixed(value, decimals, text):
 def test_scientific_parts_give_three_significant_digits(value, mantissa, exponent):
     parts = scientific_parts(value, 2)
     assert (parts.mantissa, parts.exponent) == (mantissa, exponent)
-    assert f"{parts.mantissa}e{parts.exponent:+03d}" == f"{value:.2e}"
+    assert format_scientific(value, 2) == f"{value:.2e}"
 
 
 @pytest.mark.parametrize(

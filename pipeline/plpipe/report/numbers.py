@@ -51,3 +51,11 @@ def scientific_parts(value: float, decimals: int) -> Scientific:
     """
     mantissa, exponent = f"{value:.{decimals}e}".split("e")
     return Scientific(mantissa=mantissa, exponent=int(exponent))
+
+
+def format_scientific(value: float | None, decimals: int) -> str:
+    """Plain-text scientific notation (``6.01e-03``), ``n/a`` if missing."""
+    if is_missing(value):
+        return MISSING
+    return f"{value:.{decimals}e}"
+
