@@ -7,6 +7,8 @@ against the truth.
 
 from __future__ import annotations
 
+import hashlib
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -39,8 +41,17 @@ def outputs(ctx: StageContext) -> list[Path]:
 
 
 def params(ctx: StageContext) -> dict[str, Any]:
-    """The whole config (the report shows its metadata and provenance) and the RLS settings."""
-    return {"config": ctx.config.config_hash, "rls": ctx.rls_params()}
+    """The whole config (the report shows its metadata and provenance), the RLS settings and the templates."""
+    return {"config": ctx.config.config_hash, "rls": ctx.rls_params(), "templates": templates_hash()}
+
+
+def templates_hash() -> str:
+    """SHA-256 over the report templates, so an edited template redraws the reports."""
+    digest = hashlib.sha256()
+    folder = resources.files("plpipe.report").joinpath("templates")
+    for entry in sorted(folder.iterdir(), key=lambda e: e.name):
+        digest.update(entry.name.encode() + entry.read_bytes())
+    return digest.hexdigest()
 
 
 def _frames(ctx: StageContext) -> dict[str, Any]:
