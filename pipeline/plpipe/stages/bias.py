@@ -22,11 +22,13 @@ from plpipe.core.rls import (
     RlsEngine,
     RlsMode,
     bias_regressors,
+    prior_variances,
     rls_diagnostics,
     rls_initial_state,
-    prior_variances,
     rls_update,
+    split_unknowns,
     trace_stride_for,
+    unknown_labels,
 )
 from plpipe.io.parquet import iter_chunks, read_metadata, write_chunks
 from plpipe.stages import ingest
@@ -60,9 +62,10 @@ def prior_variance(ctx: StageContext) -> np.ndarray:
     return prior_variances([ctx.rls.p0 if s.rls_p0 is None else s.rls_p0 for s in systems], [s.n_joints for s in systems])
 
 
-def bias_labels(ctx: StageContext) -> list[str]:
+def bias_labels(ctx: StageContext) -> tuple[str, ...]:
     """``<system>_bias<j>`` for every unknown of Theta, in order."""
-    return [c.replace("_theta", "_bias") for s in ctx.config.systems for c in s.theta_columns()]
+    systems = ctx.config.systems
+    return unknown_labels([s.name for s in systems], [s.n_joints for s in systems])
 
 
 def _wanted(ctx: StageContext) -> list[str]:
@@ -82,14 +85,12 @@ def _regressors(ctx: StageContext, block: dict[str, np.ndarray]) -> tuple[np.nda
 
 def _corrected(ctx: StageContext, block: dict[str, np.ndarray], theta_bias: np.ndarray, offset: int) -> dict[str, np.ndarray]:
     """Corrected angles (Eq. 35) through FK, Sigma_i and the MLE again."""
-    out = {"t": block["t"]}
-    out.update(zip(bias_labels(ctx), np.broadcast_to(theta_bias, (block["t"].size, theta_bias.shape[-1])).T))
-    start = 0
-    for system in ctx.config.systems:
-        k = system.n_joints
-        corrected = theta_matrix(system, block) + theta_bias[..., start : start + k]  # theta + dtheta  (Eq. 35)
+    systems = ctx.config.systems
+    theta_bias = np.broadcast_to(theta_bias, (block["t"].size, theta_bias.shape[-1]))  # offline: one row for all
+    out = {"t": block["t"], **dict(zip(bias_labels(ctx), theta_bias.T))}
+    for system, dtheta in zip(systems, split_unknowns(theta_bias, [s.n_joints for s in systems])):
+        corrected = theta_matrix(system, block) + dtheta  # theta + dtheta  (Eq. 35)
         out.update(pose_columns(system, corrected, suffix="_corr"))
-        start += k
     out.update(fuse_block(ctx, out, offset, suffix="_corr"))
     return out
 
@@ -107,20 +108,22 @@ def run(ctx: StageContext) -> Path:
     rls = ctx.rls
     source = ctx.processed / ingest.OUTPUT
     samples = int(read_metadata(source).get("samples", 0))
-    final = {"state": rls_initial_state(prior_variance(ctx), trace_stride_for(max(samples, 1)))}
+    state = rls_initial_state(prior_variance(ctx), trace_stride_for(max(samples, 1)))
 
     def online() -> Iterator[dict[str, np.ndarray]]:
-        for offset, block, final["state"], theta in _estimates(ctx, source, final["state"]):
+        nonlocal state
+        for offset, block, state, theta in _estimates(ctx, source, state):
             yield _corrected(ctx, block, theta, offset)  # sample n corrected with Theta_n
 
     def offline() -> Iterator[dict[str, np.ndarray]]:
-        for _, _, final["state"], _ in _estimates(ctx, source, final["state"]):
+        nonlocal state
+        for _, _, state, _ in _estimates(ctx, source, state):
             pass
         for offset, block in numbered(iter_chunks(source, _wanted(ctx), CHUNK_ROWS)):
-            yield _corrected(ctx, block, final["state"].theta, offset)  # every sample with Theta_N
+            yield _corrected(ctx, block, state.theta, offset)  # every sample with Theta_N
 
-    def metadata() -> dict[str, Any]:
-        diagnostics = rls_diagnostics(final["state"], rls.forgetting_factor, rls.engine, labels=bias_labels(ctx))
+    def metadata() -> dict[str, Any]:  # called after the last block: the state is final
+        diagnostics = rls_diagnostics(state, rls.forgetting_factor, rls.engine, labels=bias_labels(ctx))
         return {
             "provenance": upstream_provenance(source),
             "rls": {"lambda": rls.forgetting_factor, "mode": rls.mode, "engine": rls.engine, "p0": prior_variance(ctx).tolist()},
