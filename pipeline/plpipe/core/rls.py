@@ -63,10 +63,7 @@ from enum import Enum
 from typing import Any
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
-from filterpy.kalman import update as kalman_update
 from scipy.linalg import cho_factor, cho_solve
-from scipy.signal import lfilter
 
 from plpipe.errors import ConfigError, NumericalError
 
@@ -436,6 +433,8 @@ def _weighted_sums(H_t: np.ndarray, z_t: np.ndarray, carry: np.ndarray, lam: flo
             np.einsum("rm,rm->m", left[lo:hi], right[lo:hi], out=out)  # (H^T H)_ij = sum_r H_ri H_rj, (H^T z)_i
         else:
             out[:] = 0.0
+    from scipy.signal import lfilter  # scipy.signal is slow to import: only when the RLS runs
+
     # lfilter with a = [1, -lambda]: y_n = x_n + s_n, s_{n+1} = lambda y_n, s_1 = lambda y_0
     sums, _ = lfilter([1.0], [1.0, -lam], products, axis=-1, zi=lam * carry[:, None])
     return sums
@@ -543,6 +542,8 @@ def _filterpy_run(
 
     Returns Theta (m, p) [rad] and diag(P_n) at the probes (len(probes), p) [rad^2].
     """
+    from filterpy.kalman import KalmanFilter, update as kalman_update  # imported when the reference engine is used
+
     p = state.unknowns
     kf = KalmanFilter(dim_x=p, dim_z=H.shape[1])
     kf.F = np.eye(p)  # Theta is constant
