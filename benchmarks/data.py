@@ -200,6 +200,7 @@ def parquet_experiment(csv_folder: Path, target: Path) -> Path:
         with atomic_path(target / parquet) as tmp:
             frame.to_parquet(tmp, index=False, compression="zstd")
         config = re.sub(rf'^(file\s*=\s*"){re.escape(log)}"', rf'\g<1>{parquet}"', config, flags=re.M)
+    config = re.sub(r'^id = "[^"]*"', f'id = "{target.name}"', config, flags=re.M)
     atomic_write_text(target / CONFIG_FILE, config)
     if (csv_folder / TRUTH_FILE).is_file():
         shutil.copyfile(csv_folder / TRUTH_FILE, target / TRUTH_FILE)

@@ -1,8 +1,8 @@
 """What the suite runs in a fresh process: one plpipe stage, or the baseline.
 
 A fresh process per measurement makes each peak resident set its own.
-Each command prints one JSON line (its timings and its peak RSS from
-``getrusage(RUSAGE_SELF)``)::
+Each command prints one JSON line (its timings and its peak RSS, VmHWM, see
+:mod:`benchmarks.peak`)::
 
     python -m benchmarks.driver stage bias EXP PROCESSED_ROOT REPORTS_ROOT
     python -m benchmarks.driver baseline EXP PROCESSED_DIR [--rls-samples M] [--rls-seconds-per-sample S]
@@ -16,16 +16,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import resource
 import time
 from pathlib import Path
 
-from benchmarks.measure import maxrss_mb
-
-
-def peak_rss_mb() -> float:
-    """Peak resident set of this process so far [MB]."""
-    return maxrss_mb(resource.getrusage(resource.RUSAGE_SELF))
+from benchmarks.peak import peak_rss_mb
 
 
 def run_stage(name: str, experiment: Path, processed_root: Path, reports_root: Path) -> dict:

@@ -1,15 +1,17 @@
 """Wall time and peak resident set of a command run as a separate process.
 
-The peak comes from ``os.wait4``: the kernel's high-water mark of the
-child's resident set, and of any of its own children it waited for (a
-process pool's workers), whichever is largest.
+The wall time is measured here, from start to exit. The peak resident set
+is reported by the process itself (see :mod:`benchmarks.peak`: the kernel's
+``wait4`` figure would include this process's own resident set): a command
+run through ``python -m benchmarks.peak`` writes it to a file named in its
+environment, and the drivers of :mod:`benchmarks.driver` print it in their
+JSON line.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import resource
 import subprocess
 import sys
 import tempfile
@@ -17,9 +19,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from benchmarks.peak import PEAK_FILE_ENV
+
 REPO_ROOT = Path(__file__).resolve().parent.parent
-BYTES_PER_KIB = 1024  # ru_maxrss is in KiB on Linux
-BYTES_PER_MB = 1e6
 
 
 @dataclass(frozen=True)
@@ -32,8 +34,9 @@ class Measurement:
         What ran.
     seconds : float
         Wall time from start to exit [s].
-    peak_rss_mb : float
-        Peak resident set [MB, 10^6 bytes].
+    peak_rss_mb : float or None
+        Peak resident set of the process, or of its largest child if larger
+        [MB, 10^6 bytes]; None when the command did not report it.
     returncode : int
         Exit status (negative: killed by that signal).
     stdout, stderr : str
@@ -42,7 +45,7 @@ class Measurement:
 
     command: tuple[str, ...]
     seconds: float
-    peak_rss_mb: float
+    peak_rss_mb: float | None
     returncode: int
     stdout: str
     stderr: str
@@ -55,20 +58,23 @@ class Measurement:
         return json.loads(lines[-1])
 
 
-def maxrss_mb(usage: resource.struct_rusage) -> float:
-    """``ru_maxrss`` of a rusage as MB."""
-    return usage.ru_maxrss * BYTES_PER_KIB / BYTES_PER_MB
-
-
-def environment() -> dict[str, str]:
-    """The current environment with the repository on PYTHONPATH (so ``-m benchmarks....`` imports)."""
+def environment(peak_file: Path) -> dict[str, str]:
+    """The current environment with the repository on PYTHONPATH and where to write the peak."""
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(REPO_ROOT), *filter(None, [env.get("PYTHONPATH")])])
+    env[PEAK_FILE_ENV] = str(peak_file)
     return env
 
 
+def _reported_peak(peak_file: Path) -> float | None:
+    if not peak_file.is_file() or not peak_file.read_text():
+        return None
+    peak = json.loads(peak_file.read_text())
+    return max(peak["self_mb"], peak["children_mb"])
+
+
 def run_measured(command: list[str], cwd: Path | None = None) -> Measurement:
-    """Run ``command`` to completion; measure its wall time and peak RSS.
+    """Run ``command`` to completion; measure its wall time and read its reported peak RSS.
 
     Parameters
     ----------
@@ -81,19 +87,25 @@ def run_measured(command: list[str], cwd: Path | None = None) -> Measurement:
     -------
     Measurement
     """
-    with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
-        start = time.perf_counter()
-        process = subprocess.Popen(command, stdout=out, stderr=err, cwd=cwd or REPO_ROOT, env=environment())
-        _, status, usage = os.wait4(process.pid, 0)
-        seconds = time.perf_counter() - start
-        process.returncode = os.waitstatus_to_exitcode(status)  # reaped here, not by Popen
-        out.seek(0)
-        err.seek(0)
-        return Measurement(
-            tuple(command), seconds, maxrss_mb(usage), process.returncode, out.read().decode(errors="replace"), err.read().decode(errors="replace")
-        )
+    with tempfile.TemporaryDirectory(prefix="plpipe-bench-") as scratch:
+        peak_file = Path(scratch) / "peak.json"
+        with open(Path(scratch) / "out", "w+b") as out, open(Path(scratch) / "err", "w+b") as err:
+            start = time.perf_counter()
+            completed = subprocess.run(command, stdout=out, stderr=err, cwd=cwd or REPO_ROOT, env=environment(peak_file))
+            seconds = time.perf_counter() - start
+            out.seek(0)
+            err.seek(0)
+            return Measurement(
+                tuple(command), seconds, _reported_peak(peak_file), completed.returncode,
+                out.read().decode(errors="replace"), err.read().decode(errors="replace"),
+            )
 
 
 def python_command(*arguments: str) -> list[str]:
     """This interpreter with the given arguments."""
     return [sys.executable, *arguments]
+
+
+def peak_command(module: str, *arguments: str) -> list[str]:
+    """``python -m MODULE ARGS`` run through :mod:`benchmarks.peak`, so that it reports its peak RSS."""
+    return python_command("-m", "benchmarks.peak", module, *arguments)

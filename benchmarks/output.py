@@ -43,6 +43,10 @@ def _seconds(value: float | None, mark: str = "") -> str:
     return "-" if value is None else f"{value:.2f}{mark}"
 
 
+def _mb(value: float | None) -> str:
+    return "-" if value is None else f"{value:.0f}"
+
+
 def _rls_mark(run: dict[str, Any]) -> str:
     return "" if run["baseline"]["rls_samples"] == run["samples"] else EXTRAPOLATED
 
@@ -57,11 +61,11 @@ def run_rows(run: dict[str, Any]) -> list[tuple[str, ...]]:
         reference = None if phase is None else baseline["seconds"][phase]
         ratio = "-" if reference is None else f"{reference / measured['seconds']:.1f}x"
         note = {"bias": f"vs baseline RLS only; baseline correction {baseline['seconds']['correct']:.2f} s", "report": "no baseline counterpart"}.get(stage, "")
-        rows.append((run["label"], run["format"], stage, _seconds(measured["seconds"]), f"{measured['peak_rss_mb']:.0f}", _seconds(reference, mark if stage == "bias" else ""), ratio, note))
+        rows.append((run["label"], run["format"], stage, _seconds(measured["seconds"]), _mb(measured["peak_rss_mb"]), _seconds(reference, mark if stage == "bias" else ""), ratio, note))
     e2e = run["plpipe_run"]
     same = "same numbers" if baseline["agreement"]["ok"] else "NUMBERS DIFFER"
     rows.append(
-        (run["label"], run["format"], "plpipe run", _seconds(e2e["seconds"]), f"{e2e['peak_rss_mb']:.0f}", _seconds(baseline["total_seconds"], mark),
+        (run["label"], run["format"], "plpipe run", _seconds(e2e["seconds"]), _mb(e2e["peak_rss_mb"]), _seconds(baseline["total_seconds"], mark),
          f"{baseline['total_seconds'] / e2e['seconds']:.1f}x", f"baseline peak RSS {baseline['peak_rss_mb']:.0f} MB; {same}")
     )
     return rows
@@ -71,7 +75,7 @@ def batch_rows(batch: dict[str, Any]) -> list[tuple[str, ...]]:
     """Rows of the batch: from scratch, then the no-op rerun."""
     size = f"{batch['experiments']}x{batch['duration_s']:g}s"
     return [
-        (size, "csv", f"batch --jobs {batch['jobs']} {label}", _seconds(batch[key]["seconds"]), f"{batch[key]['peak_rss_mb']:.0f}", "-", "-", "largest process")
+        (size, "csv", f"batch --jobs {batch['jobs']} {label}", _seconds(batch[key]["seconds"]), _mb(batch[key]["peak_rss_mb"]), "-", "-", "largest process")
         for key, label in (("from_scratch", "from scratch"), ("noop", "no-op rerun"))
     ]
 
@@ -81,7 +85,7 @@ def rls_core_rows(core: dict[str, Any]) -> list[tuple[str, ...]]:
     from benchmarks.data import size_label
 
     return [
-        (size_label(core["samples"]), "-", "rls core (bench_rls)", _seconds(core["fast_seconds"]), f"{core['fast_peak_memory_mb']:.0f}",
+        (size_label(core["samples"]), "-", "rls core (bench_rls)", _seconds(core["fast_seconds"]), _mb(core["fast_peak_memory_mb"]),
          _seconds(core["filterpy_seconds_extrapolated"], EXTRAPOLATED), f"{core['ratio']:.1f}x", "engine only, synthetic H and z; RSS: traced allocations")
     ]
 

@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks import data
-from benchmarks.measure import Measurement, python_command, run_measured
+from benchmarks.measure import Measurement, peak_command, python_command, run_measured
 from benchmarks.output import (
     TARGET_COLUMNS,
     all_rows,
@@ -99,7 +99,7 @@ def _checked(measurement: Measurement) -> Measurement:
 def plpipe_run(folder: Path, work: Path) -> Measurement:
     """``plpipe run FOLDER --force`` in a fresh process, outputs under ``work`` (emptied first)."""
     shutil.rmtree(work, ignore_errors=True)
-    command = python_command("-m", "plpipe", "run", str(folder), "--processed", str(work / "processed"), "--reports", str(work / "reports"), "--force")
+    command = peak_command("plpipe", "run", str(folder), "--processed", str(work / "processed"), "--reports", str(work / "reports"), "--force")
     return run_measured(command)
 
 
@@ -109,7 +109,7 @@ def stage_runs(folder: Path, work: Path) -> dict[str, dict[str, Any]]:
     for stage in STAGES:
         command = python_command("-m", "benchmarks.driver", "stage", stage, str(folder), str(work / "processed"), str(work / "reports"))
         measurement = _checked(run_measured(command))
-        results[stage] = {**measurement.json_line(), "process_seconds": measurement.seconds, "process_peak_rss_mb": measurement.peak_rss_mb}
+        results[stage] = {**measurement.json_line(), "process_seconds": measurement.seconds}
     return results
 
 
@@ -122,7 +122,7 @@ def baseline_run(folder: Path, work: Path, rls_samples: int | None, rls_seconds_
     if rls_seconds_per_sample is not None:
         arguments += ["--rls-seconds-per-sample", repr(rls_seconds_per_sample)]
     measurement = _checked(run_measured(python_command(*arguments)))
-    return {**measurement.json_line(), "process_seconds": measurement.seconds, "process_peak_rss_mb": measurement.peak_rss_mb}
+    return {**measurement.json_line(), "process_seconds": measurement.seconds}
 
 
 def _failed_quantities(agreement: dict[str, Any]) -> str:
@@ -182,8 +182,8 @@ def measure_batch(experiments: int) -> dict[str, Any]:
     raw_root = data.batch_experiments(experiments, BATCH_DURATION_S)
     work = WORK / f"batch-{experiments}"
     shutil.rmtree(work, ignore_errors=True)
-    command = python_command(
-        "-m", "plpipe", "batch", str(raw_root), "--jobs", str(BATCH_JOBS), "--processed", str(work / "processed"), "--reports", str(work / "reports"), "-q"
+    command = peak_command(
+        "plpipe", "batch", str(raw_root), "--jobs", str(BATCH_JOBS), "--processed", str(work / "processed"), "--reports", str(work / "reports"), "-q"
     )
     _say(f"batch of {experiments}: from scratch")
     scratch = run_measured(command)

@@ -19,8 +19,9 @@ from hypothesis import strategies as st
 from benchmarks import data
 from benchmarks.baseline import read_setup, run_baseline, unwrap_counter
 from benchmarks.compare import TOLERANCES, compare_with_plpipe
-from benchmarks.measure import python_command, run_measured
+from benchmarks.measure import peak_command, python_command, run_measured
 from benchmarks.targets import BATCH_EXPERIMENTS, evaluate_targets, loglog_slope
+from plpipe.core.kinematics import forward_kinematics, pose_and_jacobian, position_jacobian
 from plpipe.io.config import load_config
 from plpipe.stages.context import RunOptions
 from plpipe.stages.pipeline import run_experiment
@@ -29,7 +30,9 @@ from plpipe.stages.simulate import simulate_experiment
 DURATION_S = 2.0  # [s] at 1 kHz: 2000 samples
 FORMATS = ("csv", "parquet")
 UNKNOWNS = 9  # three chains of three joints
-MB = 1e6  # [bytes]
+CHILD_BLOCK_MB = 150  # [MB] allocated by a measured child
+PARENT_BLOCK_MB = 400  # [MB] held by the test process meanwhile
+INTERPRETER_MB = 60  # [MB] a Python interpreter with the benchmarks package, at most
 
 
 @pytest.fixture(scope="module")
@@ -112,7 +115,8 @@ def test_driver_reports_rss_and_agreement(experiments):
     report = measured.json_line()
     assert report["agreement"]["ok"] and report["samples"] == run_baseline(folder).samples
     assert set(report["seconds"]) == {"read", "positions", "fuse", "rls", "correct", "means"}
-    assert 0 < report["peak_rss_mb"] <= measured.peak_rss_mb  # the peak before the comparison, within the process's
+    assert measured.peak_rss_mb is None  # the driver reports its own peak, taken before the comparison
+    assert report["peak_rss_mb"] > INTERPRETER_MB  # numpy, pandas and the logs
 
 
 def test_parquet_copy_holds_the_same_logs(experiments):
@@ -159,11 +163,14 @@ def test_loglog_slope_of_a_power_law(exponent, scale, sizes):
     assert loglog_slope(sizes, [scale * n**exponent for n in sizes]) == pytest.approx(exponent, rel=1e-9)
 
 
-def test_run_measured_sees_the_child_peak():
-    allocate = f"import sys; block = b'x' * {300 * 10**6}; sys.exit(3)"
-    measured = run_measured(python_command("-c", allocate))
-    assert measured.returncode == 3
-    assert 300 <= measured.peak_rss_mb <= 300 + 100  # the block plus an interpreter
+def test_peak_is_the_child_own_not_the_parent(tmp_path, monkeypatch):
+    # exec folds the parent's resident set into the child's ru_maxrss; the reported peak must not
+    (tmp_path / "allocate.py").write_text(f"import sys\nblock = b'x' * {CHILD_BLOCK_MB} * 10**6\nsys.exit(3)\n")
+    monkeypatch.setenv("PYTHONPATH", str(tmp_path))
+    parent_block = b"y" * (PARENT_BLOCK_MB * 10**6)
+    measured = run_measured(peak_command("allocate"))
+    assert len(parent_block) and measured.returncode == 3
+    assert CHILD_BLOCK_MB <= measured.peak_rss_mb <= CHILD_BLOCK_MB + INTERPRETER_MB
 
 
 def _run(samples, fmt, e2e_seconds, e2e_rss, bias_seconds=1.0, rls_seconds=30.0, baseline_seconds=40.0):
@@ -211,3 +218,16 @@ def test_results_json_is_plain(tmp_path):
     dated, latest = write_results({"targets": evaluate_targets(runs, None), "runs": runs}, datetime(2025, 1, 2, 3, 4, 5), tmp_path)
     assert dated.name == "2025-01-02T030405.json" and latest.read_text() == dated.read_text()
     assert json.loads(latest.read_text())["targets"][0]["value"] == pytest.approx(30.0)
+
+
+@given(st.integers(1, 4), st.integers(1, 40), st.floats(-1.0, 1.0), st.integers(0, 2**32 - 1))
+@settings(max_examples=40, deadline=None)
+def test_pose_and_jacobian_is_fk_and_jacobian(joints, samples, base_angle, seed):
+    # the shared-trigonometry kinematics added for speed gives exactly the two separate results
+    rng = np.random.default_rng(seed)
+    theta = rng.uniform(-np.pi, np.pi, (samples, joints))
+    links = rng.uniform(0.1, 1.0, joints)
+    x, y, phi, jacobian = pose_and_jacobian(theta, links, (0.2, -0.3), base_angle)
+    for combined, separate in zip((x, y, phi), forward_kinematics(theta, links, (0.2, -0.3), base_angle)):
+        np.testing.assert_array_equal(combined, separate)
+    np.testing.assert_array_equal(jacobian, position_jacobian(theta, links, base_angle))
