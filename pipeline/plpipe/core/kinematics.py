@@ -39,6 +39,26 @@ def encoder_resolution(pulses_per_rev: float, quadrature: float = 4.0, gear_rati
     return TWO_PI / (pulses_per_rev * quadrature * gear_ratio)
 
 
+def _running_sum(values: np.ndarray, reverse: bool = False) -> np.ndarray:
+    """Cumulative sums along the last axis (from its end when ``reverse``), one column at a time.
+
+    The same sums in the same order as ``np.cumsum``, but on (n, k) arrays
+    with a handful of joints k the column additions run much faster than
+    the row-by-row cumulative sum over the short axis.
+    """
+    out = np.empty_like(values)
+    k = values.shape[-1]
+    order = range(k - 1, -1, -1) if reverse else range(k)
+    previous = None
+    for j in order:
+        if previous is None:
+            out[..., j] = values[..., j]
+        else:
+            np.add(out[..., previous], values[..., j], out=out[..., j])  # s_j = s_(j-1) + v_j
+        previous = j
+    return out
+
+
 def absolute_link_angles(theta: np.ndarray, base_angle: float = 0.0) -> np.ndarray:
     """Absolute angle of every link.
 
@@ -54,7 +74,13 @@ def absolute_link_angles(theta: np.ndarray, base_angle: float = 0.0) -> np.ndarr
     ndarray, shape (n, k)
         ``a_j = base_angle + theta_1 + ... + theta_j`` [rad].
     """
-    return base_angle + np.cumsum(np.asarray(theta, dtype=float), axis=-1)
+    return base_angle + _running_sum(np.asarray(theta, dtype=float))
+
+
+def _link_cos_sin(theta: np.ndarray, base_angle: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Absolute link angles a and their cosines and sines, each shape (n, k)."""
+    a = absolute_link_angles(theta, base_angle)
+    return a, np.cos(a), np.sin(a)
 
 
 def joint_positions(
@@ -81,11 +107,29 @@ def joint_positions(
     ndarray, shape (n, k + 1, 2)
         ``[..., 0, :]`` is the base, ``[..., j, :]`` the end of link j [m].
     """
-    a = absolute_link_angles(theta, base_angle)
+    _, cos_a, sin_a = _link_cos_sin(theta, base_angle)
     lengths = np.asarray(link_lengths, dtype=float)
-    steps = np.stack([lengths * np.cos(a), lengths * np.sin(a)], axis=-1)  # (n, k, 2)
+    steps = np.stack([lengths * cos_a, lengths * sin_a], axis=-1)  # (n, k, 2)
     base = np.broadcast_to(np.asarray(base_xy, dtype=float), steps[..., :1, :].shape)
     return np.concatenate([base, base + np.cumsum(steps, axis=-2)], axis=-2)
+
+
+def _end_effector(
+    a: np.ndarray, cos_a: np.ndarray, sin_a: np.ndarray, lengths: np.ndarray, base_xy: tuple[float, float]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """x, y, phi from the link angles and their cosines and sines."""
+    x = base_xy[0] + cos_a @ lengths  # x = x0 + sum l_j cos a_j
+    y = base_xy[1] + sin_a @ lengths  # y = y0 + sum l_j sin a_j
+    return x, y, a[..., -1]
+
+
+def _jacobian(cos_a: np.ndarray, sin_a: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """J (n, 2, k) from the link cosines and sines: column j sums the links m >= j."""
+    jacobian = np.empty(cos_a.shape[:-1] + (2,) + cos_a.shape[-1:])
+    jacobian[..., 0, :] = _running_sum(lengths * sin_a, reverse=True)  # sum_{m>=j} l_m sin a_m
+    np.negative(jacobian[..., 0, :], out=jacobian[..., 0, :])  # dx/dtheta_j = -sum_{m>=j} l_m sin a_m
+    jacobian[..., 1, :] = _running_sum(lengths * cos_a, reverse=True)  # dy/dtheta_j = sum_{m>=j} l_m cos a_m
+    return jacobian
 
 
 def forward_kinematics(
@@ -114,11 +158,8 @@ def forward_kinematics(
     phi : ndarray, shape (n,)
         Absolute angle of the last link [rad].
     """
-    a = absolute_link_angles(theta, base_angle)
-    lengths = np.asarray(link_lengths, dtype=float)
-    x = base_xy[0] + np.cos(a) @ lengths  # x = x0 + sum l_j cos a_j
-    y = base_xy[1] + np.sin(a) @ lengths  # y = y0 + sum l_j sin a_j
-    return x, y, a[..., -1]
+    a, cos_a, sin_a = _link_cos_sin(theta, base_angle)
+    return _end_effector(a, cos_a, sin_a, np.asarray(link_lengths, dtype=float), base_xy)
 
 
 def position_jacobian(theta: np.ndarray, link_lengths: np.ndarray, base_angle: float = 0.0) -> np.ndarray:
@@ -141,12 +182,44 @@ def position_jacobian(theta: np.ndarray, link_lengths: np.ndarray, base_angle: f
     ndarray, shape (n, 2, k)
         Jacobian [m/rad].
     """
-    a = absolute_link_angles(theta, base_angle)
+    _, cos_a, sin_a = _link_cos_sin(theta, base_angle)
+    return _jacobian(cos_a, sin_a, np.asarray(link_lengths, dtype=float))
+
+
+def pose_and_jacobian(
+    theta: np.ndarray,
+    link_lengths: np.ndarray,
+    base_xy: tuple[float, float] = (0.0, 0.0),
+    base_angle: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`forward_kinematics` and :func:`position_jacobian` sharing one evaluation of cos and sin.
+
+    The cosines and sines of the link angles are most of the cost of both;
+    the results are identical to the two separate calls (Eq. 1-2).
+
+    Parameters
+    ----------
+    theta : ndarray, shape (n, k)
+        Joint angles [rad].
+    link_lengths : ndarray, shape (k,)
+        Link lengths [m].
+    base_xy : (float, float)
+        Base position [m].
+    base_angle : float
+        Base frame angle [rad].
+
+    Returns
+    -------
+    x, y : ndarray, shape (n,)
+        End-effector position [m].
+    phi : ndarray, shape (n,)
+        Absolute angle of the last link [rad].
+    jacobian : ndarray, shape (n, 2, k)
+        Jacobian [m/rad].
+    """
+    a, cos_a, sin_a = _link_cos_sin(theta, base_angle)
     lengths = np.asarray(link_lengths, dtype=float)
-    # reverse cumulative sums: tail_j = sum_{m >= j} l_m (cos a_m, sin a_m)
-    tail_cos = np.flip(np.cumsum(np.flip(lengths * np.cos(a), -1), -1), -1)
-    tail_sin = np.flip(np.cumsum(np.flip(lengths * np.sin(a), -1), -1), -1)
-    return np.stack([-tail_sin, tail_cos], axis=-2)
+    return (*_end_effector(a, cos_a, sin_a, lengths, base_xy), _jacobian(cos_a, sin_a, lengths))
 
 
 def resolution_covariance(jacobian: np.ndarray, resolution: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
