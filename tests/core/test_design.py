@@ -31,6 +31,9 @@ from plpipe.core.design import (
     prepare,
     singularity_margin_jacobian,
     singularity_margins,
+    tool_angle_margin_jacobian,
+    tool_angle_margins,
+    tool_angle_offsets,
     weave_resolution,
 )
 from plpipe.core.ik import inverse_kinematics
@@ -49,15 +52,26 @@ TABLE_I_PLS = (  # links [m], base [m], phi [rad]
     ((0.246, 0.681, 0.223), (0.008, -0.025), -1.751),
     ((0.538, 0.364, 0.248), (0.032, 0.0), -1.563),
 )
-
-
-def paper_problem(**changes):
-    """The paper's set-up (Eq. 20-24, Table I) with some fields replaced."""
-    return dataclasses.replace(load_design_config(None).problem, **changes)
+TABLE_I_OFFSETS = (-0.180, 0.008)  # [rad] phi^i - phi of Table I's PLs
+OFFSET_TOL = 1e-6  # [rad] slack of the tool angle offset bounds
 
 
 def with_scope(problem, scope, points_per_side=1):
     return dataclasses.replace(problem, weave=dataclasses.replace(problem.weave, scope=scope, points_per_side=points_per_side))
+
+
+def default_problem(**changes):
+    """The built-in problem (``plpipe design`` without a config) with some fields replaced."""
+    return dataclasses.replace(load_design_config(None).problem, **changes)
+
+
+def paper_problem(**changes):
+    """The paper's own set-up: the built-in problem optimised at the weaving centre only."""
+    return with_scope(default_problem(**changes), DesignScope.CENTRE)
+
+
+def with_offset_range(problem, offset_range):
+    return dataclasses.replace(problem, pls=tuple(dataclasses.replace(spec, tool_angle_offset_range_rad=offset_range) for spec in problem.pls))
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +81,7 @@ def paper_result():
 
 @pytest.fixture(scope="module")
 def weave_result():
-    return optimise_design(with_scope(paper_problem(), DesignScope.WEAVE))
+    return optimise_design(default_problem())
 
 
 def central_differences(function, z):
@@ -103,8 +117,10 @@ def independent_terms(z, context):
 # --- the paper's set-up ------------------------------------------------------------------------
 
 
-def test_default_problem_is_the_paper_setup():
-    problem = paper_problem()
+def test_default_problem_is_the_paper_setup_over_the_weave():
+    problem = default_problem()
+    assert problem.weave.scope is DesignScope.WEAVE and problem.weave.points_per_side == 1 and problem.weave.amplitude_m == 0.020
+    assert all(spec.tool_angle_offset_range_rad == (-0.5, 0.5) for spec in problem.pls)
     assert problem.manipulator.links_m == (0.335, 0.4395, 0.25) and problem.manipulator.weight == 0.5
     assert np.rad2deg(problem.manipulator.resolution_rad) == pytest.approx(9.0e-4, rel=1e-12)
     assert (problem.pose.x_m, problem.pose.y_m, problem.pose.phi_rad) == (0.444, 0.050, -1.571)
@@ -121,6 +137,8 @@ def test_table_i_design_lies_within_the_default_bounds():
     low, high = np.array(design_bounds(context), dtype=float).T
     assert np.all(np.isnan(low) | (z >= low)) and np.all(np.isnan(high) | (z <= high))
     assert np.all(singularity_margins(z, context) > 0.0)
+    assert np.all(tool_angle_margins(z, context) > 0.0)
+    np.testing.assert_allclose(tool_angle_offsets(z, context), TABLE_I_OFFSETS, atol=1e-12)  # Table I's phi minus -1.571
     np.testing.assert_allclose(equality_constraints(z, context)[[0, 1, 2]], 0.0, atol=1e-12)  # Table I already meets them
 
 
@@ -198,7 +216,10 @@ def test_objective_gradient_matches_central_differences(scope):
 
 
 @pytest.mark.parametrize("scope", list(DesignScope))
-@pytest.mark.parametrize("function, jacobian", [(equality_constraints, equality_jacobian), (singularity_margins, singularity_margin_jacobian)])
+@pytest.mark.parametrize(
+    "function, jacobian",
+    [(equality_constraints, equality_jacobian), (singularity_margins, singularity_margin_jacobian), (tool_angle_margins, tool_angle_margin_jacobian)],
+)
 def test_constraint_jacobians_match_central_differences(scope, function, jacobian):
     context, points = design_points(scope)
     for z in points:
@@ -229,7 +250,7 @@ def test_pullbacks_match_central_differences():
 @pytest.mark.parametrize("result_name", ["paper_result", "weave_result"])
 def test_optimum_meets_constraints_and_bounds(result_name, request):
     result = request.getfixturevalue(result_name)
-    problem = with_scope(paper_problem(), DesignScope.WEAVE if result_name == "weave_result" else DesignScope.CENTRE)
+    problem = default_problem() if result_name == "weave_result" else paper_problem()
     context = prepare(problem)
     _, links, base, theta = context.layout.split(result.optimum.vector)
     for i, spec in enumerate(problem.pls):
@@ -237,6 +258,10 @@ def test_optimum_meets_constraints_and_bounds(result_name, request):
         assert np.max(np.hypot(x - context.x, y - context.y)) <= EQUALITY_TOL
         assert abs(links[i].sum() - spec.length_sum_m) <= EQUALITY_TOL
         np.testing.assert_allclose(np.cos(phi - phi[0]), 1.0, atol=1e-12)  # rigid tool across the design poses
+        offset = np.angle(np.exp(1j * (phi[0] - problem.pose.phi_rad)))  # last link's angle to the tool, in (-pi, pi]
+        low, high = spec.tool_angle_offset_range_rad
+        assert low - OFFSET_TOL <= offset <= high + OFFSET_TOL
+        assert result.optimum.pls[i].tool_angle_offset_rad(problem.pose.phi_rad) == pytest.approx(offset, abs=1e-12)
         assert np.all((links[i] >= spec.link_range_m[0] - BOUND_TOL) & (links[i] <= spec.link_range_m[1] + BOUND_TOL))
         assert spec.base_x_range_m[0] - BOUND_TOL <= base[i, 0] <= spec.base_x_range_m[1] + BOUND_TOL
         assert spec.base_y_range_m[0] - BOUND_TOL <= base[i, 1] <= spec.base_y_range_m[1] + BOUND_TOL
@@ -285,15 +310,62 @@ def test_weave_scope_keeps_the_floor_across_the_weave(weave_result):
     assert np.all(weave.mle < weave.manipulator)
 
 
-def test_weave_resolution_at_the_centre_equals_table_ii(paper_result):
-    problem = paper_problem()
-    chains = [problem.manipulator] + [pl.chain(spec.resolution_rad, problem.pose.phi_rad) for pl, spec in zip(paper_result.optimum.pls, problem.pls)]
+def test_weave_resolution_at_the_centre_equals_table_ii(weave_result):
+    problem = default_problem()
+    chains = [problem.manipulator] + [pl.chain(spec.resolution_rad, problem.pose.phi_rad) for pl, spec in zip(weave_result.optimum.pls, problem.pls)]
     weave = weave_resolution(chains, problem.pose, problem.weave)  # 41 poses: the middle one is the centre
     centre = resolution_at_pose(chains, problem.pose.x_m, problem.pose.y_m, problem.pose.phi_rad)
     middle = problem.weave.report_points // 2
     assert weave.x_m[[0, middle, -1]] == pytest.approx([0.424, 0.444, 0.464], abs=1e-12)
     assert weave.manipulator[middle] == pytest.approx([6.0060e-6, 9.7974e-6], abs=1e-10)  # Table II, manipulator column
     assert weave.mle[middle] == pytest.approx([centre.mle.resolution_x_m, centre.mle.resolution_y_m], rel=1e-12)
+    np.testing.assert_allclose(weave.ratio[middle], [centre.ratio_x, centre.ratio_y], rtol=1e-12)
+    assert weave.pl_names == ("pl1", "pl2")
+
+
+def test_centre_design_cannot_follow_the_weave(paper_result):
+    # optimised at the centre only, PL2 keeps theta_2 at its margin from folding there: 20 mm along x takes its wrist out of reach
+    problem = paper_problem()
+    chains = [problem.manipulator] + [pl.chain(spec.resolution_rad, problem.pose.phi_rad) for pl, spec in zip(paper_result.optimum.pls, problem.pls)]
+    with pytest.raises(OutOfReachError, match="set weave.optimise = true") as error:
+        weave_resolution(chains, problem.pose, problem.weave)
+    assert error.value.where == "weave.amplitude_m"
+
+
+def test_tool_angle_offset_bound_holds_the_centre_optimum(paper_result):
+    # both PLs end at an offset bound; with the offset free ([-pi, pi]) the optimum turns a last link nearly opposite to the tool
+    offsets = sorted(pl.tool_angle_offset_rad(-1.571) for pl in paper_result.optimum.pls)
+    assert offsets == pytest.approx([-0.5, 0.5], abs=OFFSET_TOL)
+    free = optimise_design(with_offset_range(paper_problem(), (-np.pi, np.pi))).optimum
+    assert max(abs(pl.tool_angle_offset_rad(-1.571)) for pl in free.pls) > 3.0
+    assert free.objective < paper_result.optimum.objective
+
+
+@pytest.mark.parametrize("offset_range", [(-0.1, 0.1), (0.0, 0.3)])
+def test_optimum_keeps_a_narrower_tool_angle_offset_range(offset_range):
+    problem = with_offset_range(paper_problem(), offset_range)
+    result = optimise_design(problem)
+    context = prepare(problem)
+    _, _, _, theta = context.layout.split(result.optimum.vector)
+    offsets = np.angle(np.exp(1j * (theta[:, 0].sum(axis=-1) - problem.pose.phi_rad)))
+    assert np.all((offsets >= offset_range[0] - OFFSET_TOL) & (offsets <= offset_range[1] + OFFSET_TOL))
+    assert result.optimum.ee_error_m <= EQUALITY_TOL and result.optimum.length_sum_error_m <= EQUALITY_TOL
+    assert result.optimum.objective <= result.initial.objective
+
+
+@settings(max_examples=20, deadline=None)
+@given(turns=st.integers(-3, 3), pl=st.integers(0, 1))
+def test_tool_angle_margins_ignore_whole_turns_of_theta_1(turns, pl):
+    context = prepare(paper_problem())
+    z = comparison_vector(context)
+    alpha, links, base, theta = context.layout.split(z)
+    theta = theta.copy()
+    theta[pl, 0, 0] += 2.0 * np.pi * turns
+    turned = context.layout.join(alpha, links, base, theta)
+    np.testing.assert_allclose(tool_angle_offsets(turned, context), TABLE_I_OFFSETS, atol=1e-9)
+    # margins are offset - low and high - offset with the default [-0.5, 0.5]
+    expected = np.ravel([[offset + 0.5, 0.5 - offset] for offset in TABLE_I_OFFSETS])
+    np.testing.assert_allclose(tool_angle_margins(turned, context), expected, atol=1e-9)
 
 
 def test_weave_postures_keep_one_tool_angle_when_theta_1_crosses_pi():
@@ -325,7 +397,7 @@ def test_objective_is_invariant_under_a_rotation_of_the_whole_setup(angle):
     pose = Pose(*rotate((problem.pose.x_m, problem.pose.y_m), angle), problem.pose.phi_rad + angle)
     manipulator = dataclasses.replace(problem.manipulator, base_angle_rad=angle)
     comparison = tuple(dataclasses.replace(g, base_m=rotate(g.base_m, angle), phi_rad=g.phi_rad + angle) for g in problem.comparison)
-    pls = tuple(dataclasses.replace(s, base_x_range_m=(-1.0, 1.0), base_y_range_m=(-1.0, 1.0), initial=dataclasses.replace(s.initial, base_m=(0.0, 0.0))) for s in problem.pls)
+    pls = tuple(dataclasses.replace(s, base_x_range_m=(-1.0, 1.0), base_y_range_m=(-1.0, 1.0), initial=dataclasses.replace(s.initial, base_m=(0.0, 0.0), phi_rad=s.initial.phi_rad + angle)) for s in problem.pls)
     rotated = prepare(dataclasses.replace(problem, pose=pose, manipulator=manipulator, comparison=comparison, pls=pls))
     assert evaluation_function(comparison_vector(rotated), rotated) == pytest.approx(evaluation_function(z, context), rel=1e-9)
 
@@ -343,15 +415,17 @@ def test_layout_split_join_round_trip(pls, joints, poses, seed):
 # --- infeasible and inconsistent set-ups ----------------------------------------------------------
 
 
-def test_pose_out_of_reach_names_the_pose():
+@pytest.mark.parametrize("scope", list(DesignScope))
+def test_pose_out_of_reach_names_the_pose(scope):
     with pytest.raises(OutOfReachError, match="cannot reach the design pose") as error:
-        optimise_design(paper_problem(pose=Pose(1.5, 0.05, -1.571)))
+        optimise_design(with_scope(paper_problem(pose=Pose(1.5, 0.05, -1.571)), scope))
     assert error.value.where == "pose"
 
 
 def test_weave_out_of_reach_names_the_amplitude():
-    # the wrist of (0.444 + 0.4, 0.05, -pi/2) is 0.77 m from the base, 0.7745 m is the reach: the weave leaves it
-    problem = with_scope(paper_problem(pose=Pose(0.80, 0.05, -1.571)), DesignScope.WEAVE)
+    # at (0.70, 0.05, -pi/2) the wrist (0.70, 0.30) is 0.762 m from the base, within the 0.7745 m reach;
+    # at x = 0.75, the weave's end, it is 0.808 m: out of reach
+    problem = with_scope(paper_problem(pose=Pose(0.70, 0.05, -1.571)), DesignScope.WEAVE)
     problem = dataclasses.replace(problem, weave=dataclasses.replace(problem.weave, amplitude_m=0.05))
     with pytest.raises(OutOfReachError) as error:
         prepare(problem)
@@ -384,20 +458,44 @@ def test_unreachable_floor_names_the_floor():
     assert error.value.where == "bounds.singular_value_floor_m"
 
 
+def far_pl_problem(phi_initial_rad, offset_range, links_initial_m=(0.5, 0.45, 0.3)):
+    """PL2's base region 1.1485-1.1555 m left of the pose, L = 1.15 m: reachable only nearly stretched along x."""
+    far = PlGeometry(links_initial_m, (-0.707, 0.05), phi_initial_rad)
+    problem = replace_pl(paper_problem(), 1, base_x_range_m=(-0.71, -0.7045), base_y_range_m=(0.045, 0.055), initial=far, tool_angle_offset_range_rad=offset_range)
+    return dataclasses.replace(problem, comparison=None)
+
+
 def test_unreachable_base_region_names_the_pl():
     # the nearest base is 1.1485 m from the pose, within L = 1.15 m, but theta_2 keeps 0.3 rad from stretched:
     # the longest reach is then below 1.145 m
-    far = PlGeometry((0.5, 0.45, 0.3), (-0.707, 0.05), 0.0)
-    problem = replace_pl(paper_problem(), 1, base_x_range_m=(-0.71, -0.7045), base_y_range_m=(0.045, 0.055), initial=far)
+    problem = far_pl_problem(0.0, (-np.pi, np.pi))
     with pytest.raises(NumericalError, match="pl2") as error:
-        optimise_design(dataclasses.replace(problem, comparison=None))
+        optimise_design(problem)
     assert error.value.where == "pl[1]"
     # with a 0.01 rad margin it reaches, but nearly stretched: the floor is now what excludes it, and without it all is feasible
-    relaxed = dataclasses.replace(problem, comparison=None, joint_margin_rad=0.01)
+    relaxed = dataclasses.replace(problem, joint_margin_rad=0.01)
     with pytest.raises(NumericalError) as error:
         design.check_feasible(prepare(relaxed))
     assert error.value.where == "bounds.singular_value_floor_m"
     design.check_feasible(prepare(dataclasses.replace(relaxed, singular_value_floor_m=0.0)))
+
+
+def test_initial_posture_out_of_reach_names_its_pl():
+    # within +-0.5 rad of the tool's angle the initial links cannot reach the pose from PL2's base region
+    with pytest.raises(OutOfReachError, match="PL 'pl2' cannot hold that posture") as error:
+        optimise_design(far_pl_problem(-1.571 + 0.5, (-0.5, 0.5)))
+    assert error.value.where == "pl[1].links_initial_m"
+
+
+def test_tool_angle_offset_range_that_excludes_every_design_names_the_pl():
+    # stretched along x needs a last-link angle near 0, 1.57 rad from the tool's; within +-0.5 rad the wrist is
+    # over 1.04 m from the base, beyond what the first two links reach (L - l3 <= 1.0 m), whatever the margin and floor;
+    # the initial links (sum 1.7 m, not L) reach it, so the initial posture exists
+    problem = far_pl_problem(-1.571 + 0.5, (-0.5, 0.5), links_initial_m=(0.7, 0.7, 0.3))
+    problem = dataclasses.replace(problem, joint_margin_rad=0.01, singular_value_floor_m=0.0)
+    with pytest.raises(NumericalError, match="tool_angle_offset_range_rad") as error:
+        design.check_feasible(prepare(problem))
+    assert error.value.where == "pl[1]"
 
 
 @pytest.mark.parametrize(
@@ -422,6 +520,20 @@ def test_empty_link_range_is_refused(low, width):
     with pytest.raises(ConfigError) as error:
         prepare(replace_pl(paper_problem(), 0, link_range_m=(low, low + width)))
     assert error.value.where == "pl[0].link_range_m"
+
+
+@pytest.mark.parametrize("offset_range", [(0.3, 0.1), (-4.0, 0.0), (0.0, 3.5)])
+def test_tool_angle_offset_range_must_be_ordered_within_pi(offset_range):
+    with pytest.raises(ConfigError) as error:
+        prepare(replace_pl(paper_problem(), 0, tool_angle_offset_range_rad=offset_range))
+    assert error.value.where == "pl[0].tool_angle_offset_range_rad"
+
+
+def test_initial_tool_angle_outside_its_range_is_refused():
+    # the initial last-link angle is the pose's: offset 0, outside [0.1, 0.5]
+    with pytest.raises(ConfigError, match="tool angle offset 0 rad") as error:
+        prepare(replace_pl(paper_problem(), 1, tool_angle_offset_range_rad=(0.1, 0.5)))
+    assert error.value.where == "pl[1].phi_initial_rad"
 
 
 def test_initial_base_outside_its_region_is_refused():

@@ -10,10 +10,18 @@ import numpy as np
 import pytest
 
 from plpipe.core.design import DesignScope, optimise_design
-from plpipe.core.resolution import resolution_at_pose
 from plpipe.io.design_config import load_design_config
 from plpipe.report import design as report_design
-from plpipe.report.design import DesignReport, checks, design_figure, ellipse_scale, render_design_report, table_i_rows, table_ii_rows
+from plpipe.report.design import (
+    DesignReport,
+    checks,
+    design_figure,
+    ellipse_magnification,
+    render_design_report,
+    table_i_rows,
+    table_ii_rows,
+    weave_figure,
+)
 from plpipe.stages import design as stage
 
 ELLIPSE_TOL = 1e-9  # [m] plotted outline vs closed form
@@ -22,9 +30,9 @@ ELLIPSE_TOL = 1e-9  # [m] plotted outline vs closed form
 def build_report(config) -> DesignReport:
     """The report of a config, as run_design assembles it."""
     result = optimise_design(config.problem)
-    pose = config.problem.pose
-    analysis = resolution_at_pose(stage.design_chains(config, result.optimum), pose.x_m, pose.y_m, pose.phi_rad)
-    return stage._report(config, result, analysis, stage.design_document(result, analysis))
+    analysis, weave = stage.analyse_design(config, result)
+    document = stage.design_document(result, analysis, weave, config.problem.pose.phi_rad)
+    return stage._report(config, result, analysis, weave, document)
 
 
 @pytest.fixture(scope="module")
@@ -66,60 +74,89 @@ def test_page_has_every_section(paper_html):
 
 def test_table_i_analogue_lists_both_designs(paper_report):
     header, rows = table_i_rows(paper_report)
-    assert header == ["eta", "Manipulator", "PL1", "PL2", "PL1 (Table I)", "PL2 (Table I)"]
-    assert rows[0][1] == "335.0" and rows[1][1] == "439.5" and rows[2][1] == "250.0"  # Table I, manipulator column
-    assert [row[4] for row in rows] == ["246.0", "681.0", "223.0", "8.0", "-25.0", "-1.751"]  # Table I, PL1
-    assert [row[5] for row in rows] == ["538.0", "364.0", "248.0", "32.0", "0.0", "-1.563"]  # Table I, PL2
+    assert header == ["η", "Manipulator", "PL1", "PL2", "PL1 (Table I)", "PL2 (Table I)"]
+    assert [row[0] for row in rows] == ["ℓ1 [mm]", "ℓ2 [mm]", "ℓ3 [mm]", "x0 [mm]", "y0 [mm]", "φ [rad]", "φ − φ_tool [rad]"]
+    assert [row[1] for row in rows] == ["335.0", "439.5", "250.0", "0.0", "0.0", "-1.571", "0.000"]  # Table I, manipulator column
+    assert [row[4] for row in rows] == ["246.0", "681.0", "223.0", "8.0", "-25.0", "-1.751", "-0.180"]  # Table I, PL1
+    assert [row[5] for row in rows] == ["538.0", "364.0", "248.0", "32.0", "0.0", "-1.563", "0.008"]  # Table I, PL2
     optimum = paper_report.result.optimum.pls[0]
-    assert rows[0][2] == f"{optimum.links_m[0] * 1e3:.1f}" and rows[-1][2] == f"{optimum.phi_rad:.3f}"
+    assert rows[0][2] == f"{optimum.links_m[0] * 1e3:.1f}" and rows[-2][2] == f"{optimum.phi_rad:.3f}"
+    assert rows[-1][2] == f"{optimum.phi_rad + 1.571:.3f}"
 
 
 def test_table_ii_analogue_values(paper_report):
     header, rows = table_ii_rows(paper_report)
-    assert header[:4] == ["Resolution", "Manipulator [mm]", "Fusion, designed [mm]", "Ratio, designed"]
-    x_row, y_row = rows
-    assert x_row[1] == "6.01e-03" and y_row[1] == "9.80e-03"  # Table II, manipulator (Eq. 25's 0.389 gives 9.80)
-    table_i = header.index("Fusion, Table I [mm]")
-    assert x_row[table_i] == "3.22e-03" and y_row[table_i] == "5.66e-03"  # Table I geometry, Table II fusion column
+    assert header == ["Resolution", "x at the centre", "y at the centre", "x, worst over the weave", "y, worst over the weave"]
+    table = {row[0]: row[1:] for row in rows}
+    assert list(table) == ["Manipulator alone [mm]", "Fusion, designed [mm]", "Ratio R, designed (Eq. 27-28)", "Fusion, Table I [mm]", "Ratio R, Table I (Eq. 27-28)"]
+    assert table["Manipulator alone [mm]"][:2] == ["6.01e-03", "9.80e-03"]  # Table II, manipulator (Eq. 25's 0.389 gives 9.80)
+    assert table["Fusion, Table I [mm]"][:2] == ["3.22e-03", "5.66e-03"]  # Table I geometry, Table II fusion column
     document = paper_report.document
-    assert x_row[3] == f"{document['ratio']['x']:.3f}" and y_row[3] == f"{document['ratio']['y']:.3f}"
+    assert table["Ratio R, designed (Eq. 27-28)"][:2] == [f"{document['ratio']['x']:.3f}", f"{document['ratio']['y']:.3f}"]
+    weave = document["weave"]
+    for row, values in (("Manipulator alone [mm]", weave["resolution_m"]["manipulator"]), ("Fusion, designed [mm]", weave["resolution_m"]["mle"])):
+        assert table[row][2:] == [f"{values[k] * 1e3:.2e}" for k in ("x_max", "y_max")]
+    assert table["Ratio R, designed (Eq. 27-28)"][2:] == [f"{weave['ratio'][k]:.3f}" for k in ("x_max", "y_max")]
 
 
-def test_checks_of_the_paper_design(paper_report):
-    statuses = [item["status"] for item in checks(paper_report)]
-    # constraints, fusion better, floor across the weave (centre scope: only a warning), no worse than Table I
-    assert statuses[0] == "pass" and statuses[1] == "pass" and statuses[3] == "pass"
-    weave_floor = paper_report.weaves["optimum"].singular_values_m.min()
-    assert statuses[2] == ("pass" if weave_floor >= paper_report.problem.singular_value_floor_m - 1e-6 else "warn")
+def test_default_design_passes_every_check(paper_report):
+    # constraints, tool angle offsets, fusion better at the centre and over the weave, floor across the weave, no worse than Table I
+    assert [item["status"] for item in checks(paper_report)] == ["pass"] * 6
 
 
-def test_weave_scope_passes_every_check():
+def test_centre_scope_warns_of_the_floor_across_the_weave():
+    # optimised at the centre only, with the tool angle offset free: the design follows the weave but a PL's
+    # sigma_min dips below the floor it keeps at the centre, which that scope does not enforce
     config = load_design_config(None)
     problem = config.problem
-    weave = dataclasses.replace(problem.weave, scope=DesignScope.WEAVE)
-    report = build_report(dataclasses.replace(config, problem=dataclasses.replace(problem, weave=weave)))
-    assert [item["status"] for item in checks(report)] == ["pass"] * 4
+    pls = tuple(dataclasses.replace(spec, tool_angle_offset_range_rad=(-np.pi, np.pi)) for spec in problem.pls)
+    centre = dataclasses.replace(problem, weave=dataclasses.replace(problem.weave, scope=DesignScope.CENTRE), pls=pls)
+    report = build_report(dataclasses.replace(config, problem=centre))
+    assert report.weaves["optimum"].singular_values_m.min() < problem.singular_value_floor_m - 1e-6
+    assert [item["status"] for item in checks(report)] == ["pass", "pass", "pass", "pass", "warn", "pass"]
 
 
-def test_reference_ellipse_is_a_circle_of_radius_scale_over_alpha(paper_report):
-    # Sigma_r = I: the reference ellipse alpha^-2 Sigma_r is a circle of radius 1 / alpha, drawn x scale
+def test_reference_ellipse_is_a_circle_of_radius_r_over_alpha_magnified(paper_report):
+    # Sigma_r = I: the reference ellipse r^2 alpha^-2 Sigma_r is a circle of radius r / alpha, drawn x magnification
     figure = design_figure(paper_report)
-    scale = ellipse_scale(paper_report)
-    pose = paper_report.problem.pose
-    for ax, name in zip(figure.axes, ("initial", "optimum")):
-        line = next(line for line in ax.get_lines() if line.get_label() == "Reference")
+    magnification = ellipse_magnification(paper_report)
+    pose, r0 = paper_report.problem.pose, paper_report.problem.manipulator.resolution_rad
+    assert paper_report.points == ["initial", "optimum", "comparison"] and len(figure.axes) == 3
+    for ax, name in zip(figure.axes, paper_report.points):
+        line = next(line for line in ax.get_lines() if line.get_label().startswith("Reference"))
         radius = np.hypot(line.get_xdata() - pose.x_m, line.get_ydata() - pose.y_m)
-        np.testing.assert_allclose(radius, scale / paper_report.point(name).alpha, rtol=0, atol=ELLIPSE_TOL)
+        np.testing.assert_allclose(radius, magnification * r0 / paper_report.point(name).alpha, rtol=0, atol=ELLIPSE_TOL)
 
 
 def test_fused_ellipse_projects_to_the_resolution(paper_report):
-    # the fused outline spans +- scale sqrt(Sigma_xx) / r along x (Fig. 6)
+    # the fused outline spans +- magnification sqrt(Sigma_xx) along x (Fig. 6)
     figure = design_figure(paper_report)
-    scale = ellipse_scale(paper_report)
-    line = next(line for line in figure.axes[1].get_lines() if line.get_label() == "Fused (MLE)")
-    resolution = paper_report.document["resolution_m"]["mle"]["x"] / paper_report.problem.manipulator.resolution_rad
+    magnification = ellipse_magnification(paper_report)
+    line = next(line for line in figure.axes[1].get_lines() if line.get_label().startswith("Fused"))
     half_width = 0.5 * (np.max(line.get_xdata()) - np.min(line.get_xdata()))
-    assert half_width == pytest.approx(scale * resolution, rel=2e-3)  # 73 outline points
+    assert half_width == pytest.approx(magnification * paper_report.document["resolution_m"]["mle"]["x"], rel=2e-3)  # 73 outline points
+
+
+def test_design_panels_share_their_axes_and_state_the_magnification(paper_report, paper_html):
+    # a common scale: links and ellipses compare across the panels
+    axes = design_figure(paper_report).axes
+    assert all(axes[0].get_shared_x_axes().joined(axes[0], ax) and axes[0].get_shared_y_axes().joined(axes[0], ax) for ax in axes[1:])
+    magnification = ellipse_magnification(paper_report)
+    assert magnification == 2e4  # largest semi-axis 0.65 m/rad x r = 1.0e-5 m; 0.3 of the 1.0245 m manipulator allows 3.0e4
+    assert "magnified 20\u2009000×" in paper_html
+
+
+def test_weave_figure_plots_the_weave_analysis(paper_report):
+    # resolution panels in um against x in mm, sigma_min in m/rad, for the optimum (solid) and Table I (dashed)
+    axes = weave_figure(paper_report).axes
+    weave = paper_report.weaves["optimum"]
+    fused = next(line for line in axes[1].get_lines() if line.get_label() == "Fused (MLE), designed")
+    np.testing.assert_allclose(fused.get_xdata(), weave.x_m * 1e3, rtol=1e-15)
+    np.testing.assert_allclose(fused.get_ydata(), weave.mle[:, 1] * 1e6, rtol=1e-15)
+    table_i = next(line for line in axes[2].get_lines() if line.get_label() == "PL2, Table I")
+    assert table_i.get_linestyle() == "--"
+    np.testing.assert_allclose(table_i.get_ydata(), paper_report.weaves["comparison"].singular_values_m[1], rtol=1e-15)
+    assert [ax.get_ylim()[0] for ax in axes] == [0.0, 0.0, 0.0]
 
 
 def renamed(report, old, new):
@@ -130,7 +167,8 @@ def renamed(report, old, new):
     result = report.result
     result = dataclasses.replace(result, initial=points(result.initial), optimum=points(result.optimum), comparison=points(result.comparison))
     pls = tuple(dataclasses.replace(spec, name=new) if spec.name == old else spec for spec in report.problem.pls)
-    return dataclasses.replace(report, problem=dataclasses.replace(report.problem, pls=pls), result=result)
+    weaves = {key: dataclasses.replace(weave, pl_names=tuple(new if name == old else name for name in weave.pl_names)) for key, weave in report.weaves.items()}
+    return dataclasses.replace(report, problem=dataclasses.replace(report.problem, pls=pls), result=result, weaves=weaves)
 
 
 def test_untrusted_names_are_escaped(paper_report):

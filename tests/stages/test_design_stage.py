@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from builders import to_toml, toml_value
-from plpipe.core.resolution import chain_joint_angles
+from plpipe.core.kinematics import Chain, position_jacobian
+from plpipe.core.resolution import chain_joint_angles, resolution_at_pose
 from plpipe.io.config import load_config
 from plpipe.errors import ConfigError, NumericalError, OutOfReachError
 from plpipe.io import design_config
@@ -19,7 +20,8 @@ from plpipe.io.design_config import load_design_config
 from plpipe.io.schemas import load_schema, validate
 from plpipe.stages.design import FRAGMENT_FILE, REPORT_FILE, format_design_summary, run_design
 
-TOP_KEYS = ["pl1", "pl2", "alpha", "objective", "objective_initial", "objective_table_i", "resolution_m", "ratio", "constraints"]
+TOP_KEYS = ["pl1", "pl2", "alpha", "objective", "objective_initial", "objective_table_i", "resolution_m", "ratio", "constraints", "weave"]
+PL_KEYS = ["links_m", "base_m", "theta_rad", "phi_rad", "tool_angle_offset_rad"]
 EQUALITY_TOL = 1e-6  # [m] the requirement on the equality constraints
 MM = 1e3  # [mm/m]
 
@@ -60,11 +62,15 @@ def test_document_has_exactly_the_contract_keys(paper_run):
     _, document = paper_run
     assert list(document) == TOP_KEYS
     for name in ("pl1", "pl2"):
-        assert list(document[name]) == ["links_m", "base_m", "theta_rad", "phi_rad"]
+        assert list(document[name]) == PL_KEYS
         assert len(document[name]["links_m"]) == 3 and len(document[name]["base_m"]) == 2 and len(document[name]["theta_rad"]) == 3
     assert list(document["resolution_m"]) == ["manipulator", "mle"]
     assert all(list(document["resolution_m"][k]) == ["x", "y"] for k in ("manipulator", "mle"))
     assert list(document["ratio"]) == ["x", "y"] and list(document["constraints"]) == ["ee_error_m", "length_sum_m"]
+    weave = document["weave"]
+    assert list(weave) == ["samples", "x_range_m", "resolution_m", "ratio", "min_singular_value_m"]
+    assert all(list(weave["resolution_m"][k]) == ["x_max", "y_max"] for k in ("manipulator", "mle"))
+    assert list(weave["ratio"]) == ["x_max", "y_max"] and list(weave["min_singular_value_m"]) == ["pl1", "pl2"]
     json.dumps(document, allow_nan=False)  # plain JSON: no numpy types, no NaN
 
 
@@ -77,6 +83,8 @@ def test_document_values_are_consistent(paper_run):
         x = pl["base_m"][0] + sum(l * math.cos(a) for l, a in zip(pl["links_m"], np.cumsum(pl["theta_rad"])))
         y = pl["base_m"][1] + sum(l * math.sin(a) for l, a in zip(pl["links_m"], np.cumsum(pl["theta_rad"])))
         assert math.hypot(x - 0.444, y - 0.050) <= EQUALITY_TOL  # on the weaving centre
+        assert math.cos(pl["tool_angle_offset_rad"] - (pl["phi_rad"] + 1.571)) == pytest.approx(1.0, abs=1e-12)
+        assert -0.5 - 1e-6 <= pl["tool_angle_offset_rad"] <= 0.5 + 1e-6  # the default bound
     assert document["constraints"]["ee_error_m"] <= EQUALITY_TOL and document["constraints"]["length_sum_m"] <= EQUALITY_TOL
     assert document["objective"] <= document["objective_table_i"] <= document["objective_initial"]
     manipulator, mle = document["resolution_m"]["manipulator"], document["resolution_m"]["mle"]
@@ -84,6 +92,32 @@ def test_document_values_are_consistent(paper_run):
     for axis in ("x", "y"):
         assert mle[axis] < manipulator[axis]  # fusion beats the manipulator alone
         assert document["ratio"][axis] == pytest.approx(mle[axis] / manipulator[axis], rel=1e-12)
+
+
+def test_weave_entry_matches_the_analysis_pose_by_pose(paper_run):
+    # Section III-C analysis (resolution_at_pose) at each of the 41 poses of the weave, and an SVD of each PL's J
+    _, document = paper_run
+    chains = [load_design_config(None).problem.manipulator]
+    for name in ("pl1", "pl2"):
+        pl = document[name]
+        chains.append(Chain(name, tuple(pl["links_m"]), tuple(pl["base_m"]), 0.0, chains[0].resolution_rad, 1.0, pl["tool_angle_offset_rad"], -1))
+    x = np.linspace(0.424, 0.464, 41)
+    analyses = [resolution_at_pose(chains, value, 0.050, -1.571) for value in x]
+    weave = document["weave"]
+    assert weave["samples"] == 41 and weave["x_range_m"] == pytest.approx([0.424, 0.464], abs=1e-12)
+    manipulator = [(a.systems[0].covariance.resolution_x_m, a.systems[0].covariance.resolution_y_m) for a in analyses]
+    mle = [(a.mle.resolution_x_m, a.mle.resolution_y_m) for a in analyses]
+    ratio = [(a.ratio_x, a.ratio_y) for a in analyses]
+    for key, values in (("manipulator", manipulator), ("mle", mle)):
+        assert [weave["resolution_m"][key]["x_max"], weave["resolution_m"][key]["y_max"]] == pytest.approx(np.max(values, axis=0), rel=1e-9)
+    assert [weave["ratio"]["x_max"], weave["ratio"]["y_max"]] == pytest.approx(np.max(ratio, axis=0), rel=1e-9)
+    assert weave["ratio"]["x_max"] < 1.0 and weave["ratio"]["y_max"] < 1.0  # fusion beats the manipulator over the whole weave
+    assert weave["ratio"]["x_max"] >= document["ratio"]["x"] and weave["ratio"]["y_max"] >= document["ratio"]["y"]
+    for index, name in enumerate(("pl1", "pl2"), start=1):
+        pl = document[name]
+        smallest = [np.linalg.svd(position_jacobian(np.array([a.systems[index].theta_rad]), pl["links_m"])[0], compute_uv=False)[-1] for a in analyses]
+        assert weave["min_singular_value_m"][name] == pytest.approx(min(smallest), rel=1e-9)
+        assert weave["min_singular_value_m"][name] >= design_config.SINGULAR_VALUE_FLOOR_M - 1e-6  # default: designed over the weave
 
 
 def test_outputs_are_written(paper_run):
@@ -123,6 +157,11 @@ def test_summary_shows_the_design(paper_run):
     assert f"Table I {document['objective_table_i']:.4f}" in text
     assert "6.01e-03" in text and f"{document['resolution_m']['mle']['y'] * MM:.2e}" in text
     assert f"{document['ratio']['x']:.3f}" in text
+    assert f"offset {document['pl1']['tool_angle_offset_rad']:+.3f}" in text
+    weave = document["weave"]
+    worst = next(line for line in text.splitlines() if "worst over the weave, y" in line)
+    assert f"{weave['resolution_m']['mle']['y_max'] * MM:.2e}" in worst and f"{weave['ratio']['y_max']:.3f}" in worst
+    assert "41 poses, x 424.0 to 464.0 mm" in text and f"pl2 {weave['min_singular_value_m']['pl2']:.4f}" in text
 
 
 def test_schema_defaults_are_the_loader_defaults():
@@ -135,6 +174,8 @@ def test_schema_defaults_are_the_loader_defaults():
         ("pose", "x_m"): design_config.WEAVING_CENTRE[0],
         ("pose", "phi_rad"): design_config.WEAVING_CENTRE[2],
         ("weave", "amplitude_m"): design_config.WEAVE_AMPLITUDE_M,
+        ("weave", "optimise"): design_config.WEAVE_OPTIMISE,
+        ("weave", "points_per_side"): design_config.POINTS_PER_SIDE,
         ("weave", "report_points"): design_config.REPORT_POINTS,
         ("weights", "joints"): list(design_config.JOINT_WEIGHTS),
         ("weights", "alpha"): design_config.ALPHA_WEIGHT,
@@ -150,6 +191,7 @@ def test_schema_defaults_are_the_loader_defaults():
     assert pl["links_initial_m"]["default"] == list(design_config.LINKS_INITIAL_M)
     assert pl["length_sum_m"]["default"] == design_config.LENGTH_SUM_M
     assert pl["link_range_m"]["default"] == list(design_config.LINK_RANGE_M)
+    assert pl["tool_angle_offset_range_rad"]["default"] == list(design_config.TOOL_ANGLE_OFFSET_RANGE_RAD)
 
 
 def test_explicit_defaults_give_the_built_in_problem(tmp_path):
@@ -206,6 +248,10 @@ def test_finer_pl_encoders_improve_the_fusion(tmp_path, paper_run):
         ({"pl": [{"base_initial_m": [0.0, 0.0], "length_sum_m": 0.36, "links_initial_m": [0.12, 0.12, 0.12], "link_range_m": [0.1, 0.3]}]},
          NumericalError, "pl[0].length_sum_m", "too small"),
         ({"pl": [{"base_initial_m": [0.0, 0.0], "length_sum_m": 0.2}]}, ConfigError, "pl[0].length_sum_m", "cannot be split"),
+        ({"pl": [{"base_initial_m": [0.0, 0.0], "tool_angle_offset_range_rad": [-4.0, 0.5]}]}, ConfigError, "pl[0].tool_angle_offset_range_rad[0]", "less than the minimum"),
+        ({"pl": [{"base_initial_m": [0.0, 0.0], "tool_angle_offset_range_rad": [0.5, -0.5]}]}, ConfigError, "pl[0].tool_angle_offset_range_rad", "low < high"),
+        ({"pl": [{"base_initial_m": [0.0, 0.0], "phi_initial_rad": 0.0}]}, ConfigError, "pl[0].phi_initial_rad", "outside tool_angle_offset_range_rad"),
+        ({"weave": {"optimise": False}}, OutOfReachError, "weave.amplitude_m", "set weave.optimise = true"),
     ],
 )
 def test_bad_configs_name_file_and_key(tmp_path, document, error_class, where, message):

@@ -2,7 +2,8 @@
 
 Every key is optional: a missing key takes the paper's set-up (Table I
 manipulator, weaving centre of Eq. 29, Eq. 20-24, Table I as the
-comparison design). The schema ``schemas/design.schema.json`` checks types,
+comparison design), optimised over the weave of Eq. 29 (the paper: at its
+centre only, ``weave.optimise = false``). The schema ``schemas/design.schema.json`` checks types,
 ranges and unknown keys; the checks here cover what a schema cannot say
 (unique names, a comparison design for every PL or none). Geometric
 feasibility (reach, bounds) is checked by :func:`plpipe.core.design.prepare`.
@@ -30,6 +31,7 @@ QUADRATURE = 4.0  # [1]
 GEAR_RATIO = 100.0  # [1]; 2 pi / (1000 x 4 x 100) = 9.0e-4 deg
 WEAVING_CENTRE = (0.444, 0.050, -1.571)  # Eq. 29 [m, m, rad]
 WEAVE_AMPLITUDE_M = 0.020  # Eq. 29 [m]
+WEAVE_OPTIMISE = True  # design over the weave; the paper's centre-only design cannot follow it with the tool angle bounds
 POINTS_PER_SIDE = 1  # weave design poses each side of the centre [1]
 REPORT_POINTS = 41  # poses across the weave in the report [1]
 JOINT_WEIGHTS = (9.0, 0.55, 4.0)  # w0, w1, w2 (Eq. 20) [1/m]
@@ -43,6 +45,7 @@ LINKS_INITIAL_M = (0.5, 0.45, 0.3)  # l_ini (Eq. 22) [m]
 LENGTH_SUM_M = 1.15  # L (Eq. 24) [m]
 LINK_RANGE_M = (0.15, 0.75)  # [m]; Table I's links span 0.223-0.681 m
 BASE_HALF_WIDTH_M = 0.05  # default base region: initial base +- this [m]
+TOOL_ANGLE_OFFSET_RANGE_RAD = (-0.5, 0.5)  # phi^i - phi [rad]; Table I's PLs have -0.180 and +0.008
 ELBOW = -1  # sign of theta_2 of every chain (Table I)
 DEFAULT_PLS = (
     {"name": "pl1", "base_initial_m": [0.0, -0.02], "table_i": {"links_m": [0.246, 0.681, 0.223], "base_m": [0.008, -0.025], "phi_rad": -1.751}},
@@ -118,6 +121,7 @@ def _pl(entry: dict[str, Any], index: int, pose: Pose) -> PlSpec:
         link_range_m=_pair(entry.get("link_range_m", LINK_RANGE_M)),
         base_x_range_m=_pair(entry.get("base_x_range_m", (base[0] - BASE_HALF_WIDTH_M, base[0] + BASE_HALF_WIDTH_M))),
         base_y_range_m=_pair(entry.get("base_y_range_m", (base[1] - BASE_HALF_WIDTH_M, base[1] + BASE_HALF_WIDTH_M))),
+        tool_angle_offset_range_rad=_pair(entry.get("tool_angle_offset_range_rad", TOOL_ANGLE_OFFSET_RANGE_RAD)),
         resolution_rad=encoder_resolution(*_encoder(entry)),
     )
 
@@ -184,7 +188,7 @@ def design_problem(document: dict[str, Any], file: Path | None = None) -> Design
             amplitude_m=float(weave.get("amplitude_m", WEAVE_AMPLITUDE_M)),
             points_per_side=int(weave.get("points_per_side", POINTS_PER_SIDE)),
             report_points=int(weave.get("report_points", REPORT_POINTS)),
-            scope=DesignScope.WEAVE if weave.get("optimise", False) else DesignScope.CENTRE,
+            scope=DesignScope.WEAVE if weave.get("optimise", WEAVE_OPTIMISE) else DesignScope.CENTRE,
         ),
         comparison=_comparison(entries, file),
     )

@@ -14,7 +14,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from plpipe.core.design import DesignPoint, DesignResult, optimise_design, weave_resolution
+import numpy as np
+
+from plpipe.core.design import DesignPoint, DesignResult, WeaveResolution, optimise_design, weave_resolution
 from plpipe.core.kinematics import Chain
 from plpipe.core.resolution import ResolutionAnalysis, resolution_at_pose
 from plpipe.errors import PlpipeError
@@ -34,12 +36,42 @@ def design_chains(config: DesignConfig, point: DesignPoint) -> list[Chain]:
     return [problem.manipulator, *pls]
 
 
-def _pl_entry(point: DesignPoint, index: int) -> dict[str, Any]:
+def _pl_entry(point: DesignPoint, index: int, reference_phi_rad: float) -> dict[str, Any]:
     pl = point.pls[index]
-    return {"links_m": list(pl.links_m), "base_m": list(pl.base_m), "theta_rad": list(pl.theta_rad), "phi_rad": pl.phi_rad}
+    return {
+        "links_m": list(pl.links_m),
+        "base_m": list(pl.base_m),
+        "theta_rad": list(pl.theta_rad),
+        "phi_rad": pl.phi_rad,
+        "tool_angle_offset_rad": pl.tool_angle_offset_rad(reference_phi_rad),
+    }
 
 
-def design_document(result: DesignResult, analysis: ResolutionAnalysis) -> dict[str, Any]:
+def _largest(values: np.ndarray) -> dict[str, float]:
+    """``{x_max, y_max}`` of per-pose x and y values, shape (n, 2)."""
+    return {"x_max": float(values[:, 0].max()), "y_max": float(values[:, 1].max())}
+
+
+def weave_entry(weave: WeaveResolution) -> dict[str, Any]:
+    """The worst resolution and ratio, and every PL's smallest sigma_min, across the weave (Eq. 29).
+
+    Returns
+    -------
+    dict
+        ``{samples, x_range_m: [low, high], resolution_m: {manipulator: {x_max,
+        y_max}, mle: {x_max, y_max}}, ratio: {x_max, y_max}, min_singular_value_m:
+        {<pl name>: value}}``; the ratio is the largest of the per-pose ratios [m, 1, m/rad].
+    """
+    return {
+        "samples": int(weave.x_m.size),
+        "x_range_m": [float(weave.x_m[0]), float(weave.x_m[-1])],
+        "resolution_m": {"manipulator": _largest(weave.manipulator), "mle": _largest(weave.mle)},
+        "ratio": _largest(weave.ratio),
+        "min_singular_value_m": {name: float(values.min()) for name, values in zip(weave.pl_names, weave.singular_values_m)},
+    }
+
+
+def design_document(result: DesignResult, analysis: ResolutionAnalysis, weave: WeaveResolution, reference_phi_rad: float) -> dict[str, Any]:
     """The JSON document of ``plpipe design --json``.
 
     Parameters
@@ -48,18 +80,23 @@ def design_document(result: DesignResult, analysis: ResolutionAnalysis) -> dict[
         The optimisation outcome.
     analysis : ResolutionAnalysis
         Section III-C analysis of the optimum at the weaving centre.
+    weave : WeaveResolution
+        The optimum across the weave.
+    reference_phi_rad : float
+        Posture angle of the design pose [rad].
 
     Returns
     -------
     dict
-        ``{<pl name>: {links_m, base_m, theta_rad, phi_rad}, ..., alpha, objective,
-        objective_initial, objective_table_i, resolution_m: {manipulator: {x, y},
-        mle: {x, y}}, ratio: {x, y}, constraints: {ee_error_m, length_sum_m}}``;
+        ``{<pl name>: {links_m, base_m, theta_rad, phi_rad, tool_angle_offset_rad}, ...,
+        alpha, objective, objective_initial, objective_table_i, resolution_m:
+        {manipulator: {x, y}, mle: {x, y}}, ratio: {x, y}, constraints: {ee_error_m,
+        length_sum_m}, weave: ...}`` (``weave`` from :func:`weave_entry`);
         ``objective_table_i`` is None without a comparison design.
     """
     optimum = result.optimum
     manipulator = analysis.systems[0].covariance
-    document: dict[str, Any] = {pl.name: _pl_entry(optimum, i) for i, pl in enumerate(optimum.pls)}
+    document: dict[str, Any] = {pl.name: _pl_entry(optimum, i, reference_phi_rad) for i, pl in enumerate(optimum.pls)}
     document.update(
         alpha=optimum.alpha,
         objective=optimum.objective,
@@ -71,6 +108,7 @@ def design_document(result: DesignResult, analysis: ResolutionAnalysis) -> dict[
         },
         ratio={"x": analysis.ratio_x, "y": analysis.ratio_y},
         constraints={"ee_error_m": optimum.ee_error_m, "length_sum_m": optimum.length_sum_error_m},
+        weave=weave_entry(weave),
     )
     return document
 
@@ -115,16 +153,22 @@ def experiment_fragment(config: DesignConfig, point: DesignPoint) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _report(config: DesignConfig, result: DesignResult, analysis: ResolutionAnalysis, document: dict[str, Any]) -> DesignReport:
-    """Everything the HTML report shows."""
-    pose, weave = config.problem.pose, config.problem.weave
-    points = {"initial": result.initial, "optimum": result.optimum}
+def _report(config: DesignConfig, result: DesignResult, analysis: ResolutionAnalysis, weave: WeaveResolution, document: dict[str, Any]) -> DesignReport:
+    """Everything the HTML report shows; ``analysis`` and ``weave`` are the optimum's."""
+    pose = config.problem.pose
+    analyses = {"initial": resolution_at_pose(design_chains(config, result.initial), pose.x_m, pose.y_m, pose.phi_rad), "optimum": analysis}
+    weaves = {"optimum": weave}
     if result.comparison is not None:
-        points["comparison"] = result.comparison
-    analyses = {name: resolution_at_pose(design_chains(config, point), pose.x_m, pose.y_m, pose.phi_rad) for name, point in points.items()}
-    analyses["optimum"] = analysis
-    weaves = {name: weave_resolution(design_chains(config, points[name]), pose, weave) for name in points if name != "initial"}
+        chains = design_chains(config, result.comparison)
+        analyses["comparison"] = resolution_at_pose(chains, pose.x_m, pose.y_m, pose.phi_rad)
+        weaves["comparison"] = weave_resolution(chains, pose, config.problem.weave)
     return DesignReport(problem=config.problem, result=result, analyses=analyses, weaves=weaves, document=document)
+
+
+def analyse_design(config: DesignConfig, result: DesignResult) -> tuple[ResolutionAnalysis, WeaveResolution]:
+    """The optimum's resolution at the weaving centre (Table II) and across the weave (Eq. 29)."""
+    pose, chains = config.problem.pose, design_chains(config, result.optimum)
+    return resolution_at_pose(chains, pose.x_m, pose.y_m, pose.phi_rad), weave_resolution(chains, pose, config.problem.weave)
 
 
 def _with_file(error: PlpipeError, path: Path | None) -> PlpipeError:
@@ -159,16 +203,23 @@ def run_design(config_path: Path | None, out_dir: Path | None) -> dict[str, Any]
     config = load_design_config(config_path)
     try:
         result = optimise_design(config.problem)
-        pose = config.problem.pose
-        analysis = resolution_at_pose(design_chains(config, result.optimum), pose.x_m, pose.y_m, pose.phi_rad)
-        document = design_document(result, analysis)
+        analysis, weave = analyse_design(config, result)
+        document = design_document(result, analysis, weave, config.problem.pose.phi_rad)
         if out_dir is not None:
-            page = render_design_report(_report(config, result, analysis, document))  # everything computed before writing
+            page = render_design_report(_report(config, result, analysis, weave, document))  # everything computed before writing
             atomic_write_text(Path(out_dir) / FRAGMENT_FILE, experiment_fragment(config, result.optimum))
             atomic_write_text(Path(out_dir) / REPORT_FILE, page)
     except PlpipeError as error:
         raise _with_file(error, config.path) from error
     return document
+
+
+def _resolution_rows(label: str, manipulator: dict[str, float], mle: dict[str, float], ratio: dict[str, float], suffix: str) -> list[str]:
+    """Rows ``<label>, x`` and ``<label>, y`` of the resolution table, values of the keys ``x<suffix>``, ``y<suffix>``."""
+    return [
+        f"  {label + ', ' + axis:<24}{manipulator[axis + suffix] * MM_PER_M:>12.2e}{mle[axis + suffix] * MM_PER_M:>12.2e}{ratio[axis + suffix]:>8.3f}"
+        for axis in ("x", "y")
+    ]
 
 
 def format_design_summary(result: dict[str, Any]) -> str:
@@ -183,27 +234,32 @@ def format_design_summary(result: dict[str, Any]) -> str:
     -------
     str
         Lines of text: every PL's links, base and angles [mm, rad], alpha and
-        the objectives, Table II (resolutions in [mm], 3 significant digits)
-        and the constraint residuals [m].
+        the objectives, Table II at the weaving centre and its worst values
+        across the weave (resolutions in [mm], 3 significant digits), every
+        PL's smallest sigma_min across the weave [m/rad] and the constraint
+        residuals [m].
     """
     names = [key for key, value in result.items() if isinstance(value, dict) and "links_m" in value]
-    lines = ["designed PLs (links and base in mm, angles in rad):"]
+    lines = ["designed PLs (links and base in mm, angles in rad; offset = last-link angle minus the tool's):"]
     for name in names:
         pl = result[name]
         links = ", ".join(f"{v * MM_PER_M:.1f}" for v in pl["links_m"])
         base = ", ".join(f"{v * MM_PER_M:.1f}" for v in pl["base_m"])
         theta = ", ".join(f"{v:.3f}" for v in pl["theta_rad"])
-        lines.append(f"  {name}: links [{links}]  base ({base})  theta [{theta}]  phi {pl['phi_rad']:.3f}")
+        lines.append(f"  {name}: links [{links}]  base ({base})  theta [{theta}]  phi {pl['phi_rad']:.3f}  offset {pl['tool_angle_offset_rad']:+.3f}")
     table_i = result["objective_table_i"]
     lines.append(f"alpha = {result['alpha']:.4f}")
     lines.append(
         f"objective I = {result['objective']:.4f} (initial {result['objective_initial']:.4f}, "
         f"Table I {'n/a' if table_i is None else f'{table_i:.4f}'})"
     )
-    manipulator, mle, ratio = result["resolution_m"]["manipulator"], result["resolution_m"]["mle"], result["ratio"]
-    lines.append("resolution at the weaving centre [mm]:  manipulator   MLE fusion   ratio")
-    for axis in ("x", "y"):
-        lines.append(f"  {axis} direction                       {manipulator[axis] * MM_PER_M:.2e}      {mle[axis] * MM_PER_M:.2e}     {ratio[axis]:.3f}")
+    resolution, weave = result["resolution_m"], result["weave"]
+    lines.append(f"{'resolution [mm]':<26}{'manipulator':>12}{'MLE fusion':>12}{'ratio':>8}")
+    lines += _resolution_rows("weaving centre", resolution["manipulator"], resolution["mle"], result["ratio"], "")
+    lines += _resolution_rows("worst over the weave", weave["resolution_m"]["manipulator"], weave["resolution_m"]["mle"], weave["ratio"], "_max")
+    low, high = (v * MM_PER_M for v in weave["x_range_m"])
+    floors = ", ".join(f"{name} {value:.4f}" for name, value in weave["min_singular_value_m"].items())
+    lines.append(f"weave: {weave['samples']} poses, x {low:.1f} to {high:.1f} mm; smallest sigma_min [m/rad]: {floors}")
     constraints = result["constraints"]
     lines.append(f"constraints: end-effector error {constraints['ee_error_m']:.2e} m, length-sum error {constraints['length_sum_m']:.2e} m")
     return "\n".join(lines)
