@@ -285,3 +285,4 @@ def test_documented_example_is_a_valid_config(tmp_path):
     assert [spec.name for spec in problem.pls] == ["pl1", "pl2"] and problem.weave.scope.value == "weave"
     assert np.rad2deg(problem.pls[0].resolution_rad) == pytest.approx(3.0e-4, rel=1e-12)
     assert problem.comparison is not None and problem.pls[1].link_range_m == (0.2, 0.7)
+    assert problem.pls[0].tool_angle_offset_range_rad == (-0.3, 0.3) and problem.pls[1].tool_angle_offset_range_rad == (-0.5, 0.5)
