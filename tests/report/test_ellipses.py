@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from plpipe.errors import NumericalError
@@ -19,8 +19,8 @@ SETTINGS = settings(max_examples=50, deadline=None)
 def covariances(draw):
     """A positive-definite 2x2 Sigma from random J R R^T J^T (r = 1e-5 rad) [m^2]."""
     jacobian = np.asarray(draw(st.lists(st.floats(-1.0, 1.0), min_size=6, max_size=6))).reshape(2, 3)
-    jacobian += np.array([[0.5, 0.0, 0.0], [0.0, 0.5, 0.0]])  # keep it full rank
     sigma = 1e-10 * jacobian @ jacobian.T
+    assume(np.linalg.cond(sigma) < 1e6)  # a resolution ellipse, not a singular posture
     return sigma[0, 0], sigma[0, 1], sigma[1, 1]
 
 
