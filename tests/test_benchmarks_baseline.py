@@ -23,6 +23,7 @@ from benchmarks.measure import peak_command, python_command, run_measured
 from benchmarks.targets import BATCH_EXPERIMENTS, evaluate_targets, loglog_slope
 from plpipe.core.kinematics import forward_kinematics, pose_and_jacobian, position_jacobian
 from plpipe.io.config import load_config
+from plpipe.io.logs import read_columns
 from plpipe.stages.context import RunOptions
 from plpipe.stages.pipeline import run_experiment
 from plpipe.stages.simulate import simulate_experiment
@@ -231,3 +232,20 @@ def test_pose_and_jacobian_is_fk_and_jacobian(joints, samples, base_angle, seed)
     for combined, separate in zip((x, y, phi), forward_kinematics(theta, links, (0.2, -0.3), base_angle)):
         np.testing.assert_array_equal(combined, separate)
     np.testing.assert_array_equal(jacobian, position_jacobian(theta, links, base_angle))
+
+
+@given(st.lists(st.tuples(st.floats(-1e9, 1e9), st.integers(-(2**40), 2**40)), min_size=1, max_size=30), st.booleans())
+@settings(max_examples=40, deadline=None)
+def test_fast_csv_reader_reads_what_pandas_reads(tmp_path_factory, rows, extra_text_column):
+    # read_columns' pyarrow shortcut (added for speed) must give the correctly rounded value of every cell
+    # (Python's float(); pandas' default C parser can be 1 ulp off on 17-digit numbers)
+    path = tmp_path_factory.mktemp("csv") / "log.csv"
+    frame = pd.DataFrame(rows, columns=["t", "count"])
+    if extra_text_column:
+        frame["note"] = "x"  # a column nobody asks for
+    frame.to_csv(path, index=False, float_format="%.17g")
+    values = read_columns(path, ["t", "count"])
+    text = pd.read_csv(path, usecols=["t", "count"], dtype=str)
+    for name in ("t", "count"):
+        assert values[name].dtype == np.float64
+        np.testing.assert_array_equal(values[name], [float(cell) for cell in text[name]])

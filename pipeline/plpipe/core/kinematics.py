@@ -39,23 +39,17 @@ def encoder_resolution(pulses_per_rev: float, quadrature: float = 4.0, gear_rati
     return TWO_PI / (pulses_per_rev * quadrature * gear_ratio)
 
 
-def _running_sum(values: np.ndarray, reverse: bool = False) -> np.ndarray:
-    """Cumulative sums along the last axis (from its end when ``reverse``), one column at a time.
+def _running_sum(values: np.ndarray) -> np.ndarray:
+    """Cumulative sums along the last axis, one column at a time.
 
     The same sums in the same order as ``np.cumsum``, but on (n, k) arrays
     with a handful of joints k the column additions run much faster than
     the row-by-row cumulative sum over the short axis.
     """
     out = np.empty_like(values)
-    k = values.shape[-1]
-    order = range(k - 1, -1, -1) if reverse else range(k)
-    previous = None
-    for j in order:
-        if previous is None:
-            out[..., j] = values[..., j]
-        else:
-            np.add(out[..., previous], values[..., j], out=out[..., j])  # s_j = s_(j-1) + v_j
-        previous = j
+    out[..., 0] = values[..., 0]
+    for j in range(1, values.shape[-1]):
+        np.add(out[..., j - 1], values[..., j], out=out[..., j])  # s_j = s_(j-1) + v_j
     return out
 
 
@@ -124,11 +118,16 @@ def _end_effector(
 
 
 def _jacobian(cos_a: np.ndarray, sin_a: np.ndarray, lengths: np.ndarray) -> np.ndarray:
-    """J (n, 2, k) from the link cosines and sines: column j sums the links m >= j."""
-    jacobian = np.empty(cos_a.shape[:-1] + (2,) + cos_a.shape[-1:])
-    jacobian[..., 0, :] = _running_sum(lengths * sin_a, reverse=True)  # sum_{m>=j} l_m sin a_m
-    np.negative(jacobian[..., 0, :], out=jacobian[..., 0, :])  # dx/dtheta_j = -sum_{m>=j} l_m sin a_m
-    jacobian[..., 1, :] = _running_sum(lengths * cos_a, reverse=True)  # dy/dtheta_j = sum_{m>=j} l_m cos a_m
+    """J (n, 2, k) from the link cosines and sines: column j sums the links m >= j, from the last link back."""
+    k = cos_a.shape[-1]
+    length_cos, length_sin = lengths * cos_a, lengths * sin_a  # l_m cos a_m, l_m sin a_m
+    jacobian = np.empty(cos_a.shape[:-1] + (2, k))
+    dx, dy = jacobian[..., 0, :], jacobian[..., 1, :]
+    np.negative(length_sin[..., k - 1], out=dx[..., k - 1])
+    dy[..., k - 1] = length_cos[..., k - 1]
+    for j in range(k - 2, -1, -1):
+        np.subtract(dx[..., j + 1], length_sin[..., j], out=dx[..., j])  # dx/dtheta_j = -sum_{m>=j} l_m sin a_m
+        np.add(dy[..., j + 1], length_cos[..., j], out=dy[..., j])  # dy/dtheta_j = sum_{m>=j} l_m cos a_m
     return jacobian
 
 

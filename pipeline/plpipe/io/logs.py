@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pyarrow as pa
+import pyarrow.csv as pa_csv
 import pyarrow.parquet as pq
 
 from plpipe.errors import InputError
@@ -22,6 +23,25 @@ PARQUET_SUFFIXES = (".parquet", ".pq")
 def _position(path: Path, index: int) -> str:
     """How a data row is named in messages: CSV line numbers count the header."""
     return f"line {index + 2}" if path.suffix.lower() in CSV_SUFFIXES else f"row {index + 1}"
+
+
+def _read_csv_fast(path: Path, columns: list[str]) -> dict[str, np.ndarray] | None:
+    """The columns of a well-formed CSV as float64 with pyarrow's (multithreaded) reader.
+
+    None when the file is anything but plain: a missing column, a row of the
+    wrong length, a value that is not a finite number, no data rows. The
+    pandas path then reads the file, or names the problem, exactly as
+    without this shortcut.
+    """
+    convert = pa_csv.ConvertOptions(include_columns=columns, column_types={name: pa.float64() for name in columns})
+    try:
+        table = pa_csv.read_csv(path, convert_options=convert)
+    except (pa.ArrowException, OSError):
+        return None
+    values = {name: table.column(name).to_numpy() for name in columns}  # nulls become NaN
+    if table.num_rows == 0 or not all(np.isfinite(column).all() for column in values.values()):
+        return None
+    return values
 
 
 def _read_csv(path: Path, columns: list[str], as_text: bool = False) -> pd.DataFrame:
@@ -37,7 +57,7 @@ def _read_csv(path: Path, columns: list[str], as_text: bool = False) -> pd.DataF
         if as_text:
             return pd.read_csv(path, dtype=str, keep_default_na=False, engine="c")[columns]
         # every column is parsed (not usecols) so a row with extra fields is an error, not a shift
-        return pd.read_csv(path, dtype=np.float64, engine="c")[columns]
+        return pd.read_csv(path, dtype=np.float64, engine="c", float_precision="round_trip")[columns]  # as the fast path rounds
     except (OSError, UnicodeDecodeError, pd.errors.ParserError) as exc:
         raise InputError(f"cannot read CSV: {' '.join(str(exc).split())}", path) from None
     except ValueError:  # a cell that is not a float: re-read as text to name it
@@ -108,6 +128,9 @@ def read_columns(path: str | Path, columns: list[str]) -> dict[str, np.ndarray]:
     if not path.is_file():
         raise InputError("file not found", path)
     if suffix in CSV_SUFFIXES:
+        fast = _read_csv_fast(path, columns)
+        if fast is not None:
+            return fast
         frame = _read_csv(path, columns)
     elif suffix in PARQUET_SUFFIXES:
         frame = _read_parquet(path, columns)
