@@ -17,8 +17,7 @@ The filterpy loop costs tens of microseconds per sample, so on long logs it
 is run on the first ``rls_samples`` samples only and its time is
 extrapolated linearly (its cost per sample does not depend on n); the
 remaining samples are corrected with the last estimate, which keeps the
-work of the correction phase identical. With ``rls_samples = 0`` the whole
-RLS phase is skipped and its time is taken from a given cost per sample.
+work of the correction phase identical.
 """
 
 from __future__ import annotations
@@ -480,12 +479,11 @@ def _prior_variance(setup: Setup) -> np.ndarray:
     return np.concatenate([np.full(chain.links_m.size, chain.p0) for chain in setup.chains])
 
 
-def _held(bias: np.ndarray, samples: int, unknowns: int) -> np.ndarray:
-    """Bias per sample: the estimates, then the last one held (zero if there is none)."""
-    full = np.zeros((samples, unknowns))
+def _held(bias: np.ndarray, samples: int) -> np.ndarray:
+    """Bias per sample: the estimates, then the last one held."""
+    full = np.empty((samples, bias.shape[1]))
     full[: bias.shape[0]] = bias
-    if 0 < bias.shape[0] < samples:
-        full[bias.shape[0] :] = bias[-1]
+    full[bias.shape[0] :] = bias[-1]
     return full
 
 
@@ -510,7 +508,7 @@ def table_iii(setup: Setup, logs: Logs, before: dict[str, np.ndarray], after: di
     return means
 
 
-def run_baseline(folder: str | Path, rls_samples: int | None = None, rls_seconds_per_sample: float | None = None) -> BaselineRun:
+def run_baseline(folder: str | Path, rls_samples: int | None = None) -> BaselineRun:
     """Run the whole baseline on an experiment folder, timing each phase.
 
     Parameters
@@ -518,10 +516,8 @@ def run_baseline(folder: str | Path, rls_samples: int | None = None, rls_seconds
     folder : str or Path
         The experiment folder.
     rls_samples : int, optional
-        Run the filterpy loop on the first rls_samples samples and
-        extrapolate its time; None: the whole log; 0: skip the RLS phase.
-    rls_seconds_per_sample : float, optional
-        Cost of the RLS phase per sample [s], required when rls_samples is 0.
+        Run the filterpy loop on the first rls_samples (at least 1) samples
+        and extrapolate its time; None: the whole log.
 
     Returns
     -------
@@ -531,26 +527,18 @@ def run_baseline(folder: str | Path, rls_samples: int | None = None, rls_seconds
     seconds: dict[str, float] = {}
     logs = _timed(seconds, "read", lambda: read_logs(setup))
     n = logs.t.size
-    run = min(n, n if rls_samples is None else rls_samples)
+    run = n if rls_samples is None else max(1, min(n, rls_samples))
     poses = _timed(seconds, "positions", lambda: _positions(setup, logs.theta))
     fused = _timed(seconds, "fuse", lambda: _fuse(setup, poses))
-    unknowns = sum(chain.links_m.size for chain in setup.chains)
-    if run == 0:
-        if rls_seconds_per_sample is None:
-            raise ValueError("rls_samples = 0 needs rls_seconds_per_sample")
-        bias = np.empty((0, unknowns))
-        seconds["rls"] = rls_seconds_per_sample * n
-        note = f"not run; {rls_seconds_per_sample * 1e6:.1f} us/sample measured on a shorter log, times {n} samples"
-    else:
-        start = time.perf_counter()
-        H, z = regressors(list(poses.values()))
-        built = time.perf_counter()
-        bias = rls_filterpy(H[:run], z[:run], setup.forgetting_factor, _prior_variance(setup))
-        looped = time.perf_counter()
-        del H, z
-        seconds["rls"] = (built - start) + (looped - built) * n / run  # loop time scaled to all samples
-        note = "whole log" if run == n else f"filterpy loop timed on {run} samples, extrapolated to {n}"
-    held = _held(bias, n, unknowns)
+    start = time.perf_counter()
+    H, z = regressors(list(poses.values()))
+    built = time.perf_counter()
+    bias = rls_filterpy(H[:run], z[:run], setup.forgetting_factor, _prior_variance(setup))
+    looped = time.perf_counter()
+    del H, z
+    seconds["rls"] = (built - start) + (looped - built) * n / run  # loop time scaled to all samples
+    note = "whole log" if run == n else f"filterpy loop timed on {run} samples, extrapolated to {n}"
+    held = _held(bias, n)
     corrected_poses, corrected_fused = _timed(seconds, "correct", lambda: _corrected(setup, logs, held))
     before = {**{name: pose.xy for name, pose in poses.items()}, "mle": fused.xy}
     after = {**{name: pose.xy for name, pose in corrected_poses.items()}, "mle": corrected_fused.xy}

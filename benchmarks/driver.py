@@ -5,7 +5,7 @@ Each command prints one JSON line (its timings and its peak RSS, VmHWM, see
 :mod:`benchmarks.peak`)::
 
     python -m benchmarks.driver stage bias EXP PROCESSED_ROOT REPORTS_ROOT
-    python -m benchmarks.driver baseline EXP PROCESSED_DIR [--rls-samples M] [--rls-seconds-per-sample S]
+    python -m benchmarks.driver baseline EXP PROCESSED_DIR [--rls-samples M]
 
 The baseline command then compares its numbers with plpipe's outputs in
 PROCESSED_DIR (after its peak RSS is taken, so the comparison does not
@@ -35,12 +35,12 @@ def run_stage(name: str, experiment: Path, processed_root: Path, reports_root: P
     return {"stage": name, "seconds": time.perf_counter() - start, "peak_rss_mb": peak_rss_mb()}
 
 
-def run_baseline_checked(experiment: Path, processed: Path, rls_samples: int | None, rls_seconds_per_sample: float | None) -> dict:
+def run_baseline_checked(experiment: Path, processed: Path, rls_samples: int | None) -> dict:
     """Run the baseline, take its peak RSS, then compare its numbers with plpipe's."""
     from benchmarks.baseline import run_baseline
     from benchmarks.compare import agreement_summary, compare_with_plpipe
 
-    run = run_baseline(experiment, rls_samples, rls_seconds_per_sample)
+    run = run_baseline(experiment, rls_samples)
     peak = peak_rss_mb()
     return {
         "samples": run.samples,
@@ -67,12 +67,11 @@ def main(argv: list[str] | None = None) -> None:
     baseline.add_argument("experiment", type=Path)
     baseline.add_argument("processed", type=Path)
     baseline.add_argument("--rls-samples", type=int, default=None)
-    baseline.add_argument("--rls-seconds-per-sample", type=float, default=None)
     args = parser.parse_args(argv)
     if args.command == "stage":
         result = run_stage(args.name, args.experiment, args.processed_root, args.reports_root)
     else:
-        result = run_baseline_checked(args.experiment, args.processed, args.rls_samples, args.rls_seconds_per_sample)
+        result = run_baseline_checked(args.experiment, args.processed, args.rls_samples)
     print(json.dumps(result))
 
 

@@ -17,7 +17,7 @@ from benchmarks.targets import Target
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
 BASELINE_PHASE = {"ingest": "read", "positions": "positions", "fuse": "fuse", "bias": "rls", "check": "means", "report": None}
 COLUMNS = ("size", "format", "step", "plpipe [s]", "peak RSS [MB]", "baseline [s]", "ratio", "notes")
-EXTRAPOLATED = "*"  # marks a baseline time with an extrapolated RLS loop
+EXTRAPOLATED = "*"  # marks an extrapolated baseline time
 KIB = 1024  # /proc/meminfo counts in KiB
 
 
@@ -47,27 +47,36 @@ def _mb(value: float | None) -> str:
     return "-" if value is None else f"{value:.0f}"
 
 
-def _rls_mark(run: dict[str, Any]) -> str:
-    return "" if run["baseline"]["rls_samples"] == run["samples"] else EXTRAPOLATED
+def _mark(baseline: dict[str, Any] | None, samples: int) -> str:
+    return EXTRAPOLATED if baseline and baseline["rls_samples"] != samples else ""
+
+
+def _baseline_note(baseline: dict[str, Any] | None) -> str:
+    if baseline is None:
+        return "no baseline"
+    if baseline["agreement"] is None:
+        return "baseline not run (scaled)"
+    same = "same numbers" if baseline["agreement"]["ok"] else "NUMBERS DIFFER"
+    return f"baseline peak RSS {_mb(baseline['peak_rss_mb'])} MB; {same}"
 
 
 def run_rows(run: dict[str, Any]) -> list[tuple[str, ...]]:
     """Table rows of one size and format: each stage, then plpipe run end to end."""
     rows = []
-    baseline = run["baseline"]
-    mark = _rls_mark(run)
+    baseline = run.get("baseline")
+    mark = _mark(baseline, run["samples"])
     for stage, measured in run.get("stages", {}).items():
         phase = BASELINE_PHASE[stage]
-        reference = None if phase is None else baseline["seconds"][phase]
+        reference = None if phase is None or baseline is None else baseline["seconds"][phase]
         ratio = "-" if reference is None else f"{reference / measured['seconds']:.1f}x"
-        note = {"bias": f"vs baseline RLS only; baseline correction {baseline['seconds']['correct']:.2f} s", "report": "no baseline counterpart"}.get(stage, "")
+        note = "no baseline counterpart" if stage == "report" else ""
+        if stage == "bias" and baseline:
+            note = f"vs baseline RLS only; baseline correction {baseline['seconds']['correct']:.2f} s"
         rows.append((run["label"], run["format"], stage, _seconds(measured["seconds"]), _mb(measured["peak_rss_mb"]), _seconds(reference, mark if stage == "bias" else ""), ratio, note))
     e2e = run["plpipe_run"]
-    same = "same numbers" if baseline["agreement"]["ok"] else "NUMBERS DIFFER"
-    rows.append(
-        (run["label"], run["format"], "plpipe run", _seconds(e2e["seconds"]), _mb(e2e["peak_rss_mb"]), _seconds(baseline["total_seconds"], mark),
-         f"{baseline['total_seconds'] / e2e['seconds']:.1f}x", f"baseline peak RSS {baseline['peak_rss_mb']:.0f} MB; {same}")
-    )
+    total = None if baseline is None else baseline["total_seconds"]
+    ratio = "-" if total is None else f"{total / e2e['seconds']:.1f}x"
+    rows.append((run["label"], run["format"], "plpipe run", _seconds(e2e["seconds"]), _mb(e2e["peak_rss_mb"]), _seconds(total, mark), ratio, _baseline_note(baseline)))
     return rows
 
 
@@ -75,7 +84,8 @@ def batch_rows(batch: dict[str, Any]) -> list[tuple[str, ...]]:
     """Rows of the batch: from scratch, then the no-op rerun."""
     size = f"{batch['experiments']}x{batch['duration_s']:g}s"
     return [
-        (size, "csv", f"batch --jobs {batch['jobs']} {label}", _seconds(batch[key]["seconds"]), _mb(batch[key]["peak_rss_mb"]), "-", "-", "largest process")
+        (size, "csv", f"batch --jobs {batch['jobs']} {label}", _seconds(batch[key]["seconds"]), _mb(batch[key]["peak_rss_mb"]), "-", "-",
+         f"largest process; {batch[key]['experiments_that_ran_a_stage']} experiments ran stages, {batch[key]['failed']} failed")
         for key, label in (("from_scratch", "from scratch"), ("noop", "no-op rerun"))
     ]
 
@@ -102,8 +112,8 @@ def all_rows(results: dict[str, Any]) -> list[tuple[str, ...]]:
 
 def footnote(results: dict[str, Any]) -> str:
     """How the extrapolated and whole-baseline times were obtained."""
-    notes = {run["baseline"]["rls_note"] for run in results["runs"] if run["baseline"]["rls_samples"] != run["samples"]}
-    lines = [f"{EXTRAPOLATED} baseline RLS not run over the whole log: " + "; ".join(sorted(notes))] if notes else []
+    notes = {run["baseline"]["rls_note"] for run in results["runs"] if _mark(run.get("baseline"), run["samples"])}
+    lines = [f"{EXTRAPOLATED} extrapolated baseline times: " + "; ".join(sorted(notes))] if notes else []
     lines.append("baseline for 'plpipe run' = sum of its phases (read, positions, fuse, rls, correct, means), without interpreter start-up; "
                  "plpipe run = the whole `plpipe run --force` process, report included")
     return "\n".join(lines)

@@ -46,7 +46,7 @@ FORMATS = ("csv", "parquet")
 VERIFY_SAMPLES = 10_000  # whole-log filterpy RLS: about a second
 RLS_SAMPLES = 50_000  # samples of the baseline's filterpy loop on longer logs
 QUICK_RLS_SAMPLES = 10_000
-RLS_LOOP_LIMIT = 1_000_000  # above it the baseline RLS is not run at all, only extrapolated
+BASELINE_LIMIT = 1_000_000  # above it the baseline is not run at all, only extrapolated
 BATCH_EXPERIMENTS = 100
 QUICK_BATCH_EXPERIMENTS = 10
 BATCH_DURATION_S = 60.0  # [s] at 1 kHz
@@ -113,14 +113,12 @@ def stage_runs(folder: Path, work: Path) -> dict[str, dict[str, Any]]:
     return results
 
 
-def baseline_run(folder: Path, work: Path, rls_samples: int | None, rls_seconds_per_sample: float | None = None) -> dict[str, Any]:
+def baseline_run(folder: Path, work: Path, rls_samples: int | None) -> dict[str, Any]:
     """The baseline in a fresh process, compared with plpipe's outputs in ``work``."""
     processed = work / "processed" / folder.name
     arguments = ["-m", "benchmarks.driver", "baseline", str(folder), str(processed)]
     if rls_samples is not None:
         arguments += ["--rls-samples", str(rls_samples)]
-    if rls_seconds_per_sample is not None:
-        arguments += ["--rls-seconds-per-sample", repr(rls_seconds_per_sample)]
     measurement = _checked(run_measured(python_command(*arguments)))
     return {**measurement.json_line(), "process_seconds": measurement.seconds}
 
@@ -143,17 +141,27 @@ def verify(formats: tuple[str, ...]) -> dict[str, Any]:
     return result
 
 
-def _rls_plan(samples: int, options: SuiteOptions, runs: list[dict[str, Any]]) -> tuple[int | None, float | None]:
-    """(rls_samples, rls_seconds_per_sample) for the baseline at this size."""
-    if samples <= options.rls_samples:
-        return None, None  # the whole log
-    if samples <= RLS_LOOP_LIMIT:
-        return options.rls_samples, None
-    measured = [r for r in runs if r["samples"] <= RLS_LOOP_LIMIT and "baseline" in r and r["baseline"]["rls_samples"] > 0]
+def scaled_baseline(samples: int, runs: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """The baseline of a log too long to run it: the phase times of the longest measured run, scaled linearly.
+
+    Its whole-array approach holds about 1.7 GB per million samples (measured
+    at 1M), so it is not run above BASELINE_LIMIT; None without a shorter run.
+    """
+    measured = [r for r in runs if r.get("baseline", {}).get("agreement")]
     if not measured:
-        return options.rls_samples, None  # no shorter log measured in this run: time a subsample here
-    largest = max(measured, key=lambda r: r["samples"])
-    return 0, largest["baseline"]["seconds"]["rls"] / largest["samples"]
+        return None
+    longest = max(measured, key=lambda r: r["samples"])
+    factor = samples / longest["samples"]
+    seconds = {phase: value * factor for phase, value in longest["baseline"]["seconds"].items()}
+    return {
+        "samples": samples,
+        "seconds": seconds,
+        "total_seconds": sum(seconds.values()),
+        "rls_samples": 0,
+        "rls_note": f"baseline not run at {data.size_label(samples)}: the {longest['label']} run's phase times x {factor:g}",
+        "peak_rss_mb": None,
+        "agreement": None,
+    }
 
 
 def measure_size(samples: int, fmt: str, options: SuiteOptions, runs: list[dict[str, Any]]) -> dict[str, Any]:
@@ -171,8 +179,11 @@ def measure_size(samples: int, fmt: str, options: SuiteOptions, runs: list[dict[
     if options.stages:
         _say(f"{label} {fmt}: stages")
         run["stages"] = stage_runs(folder, work)
+    if samples > BASELINE_LIMIT:
+        run["baseline"] = scaled_baseline(samples, runs)
+        return run
     _say(f"{label} {fmt}: baseline")
-    run["baseline"] = baseline_run(folder, work, *_rls_plan(samples, options, runs))
+    run["baseline"] = baseline_run(folder, work, None if samples <= options.rls_samples else options.rls_samples)
     return run
 
 
@@ -185,21 +196,18 @@ def measure_batch(experiments: int) -> dict[str, Any]:
     command = peak_command(
         "plpipe", "batch", str(raw_root), "--jobs", str(BATCH_JOBS), "--processed", str(work / "processed"), "--reports", str(work / "reports"), "-q"
     )
-    _say(f"batch of {experiments}: from scratch")
-    scratch = run_measured(command)
-    _say(f"batch of {experiments}: no-op rerun")
-    noop = run_measured(command)
-    summary_path = work / "processed" / "batch-summary.json"
-    summary = json.loads(summary_path.read_text(encoding="utf-8")) if summary_path.is_file() else {}
-    return {
-        "experiments": experiments,
-        "duration_s": BATCH_DURATION_S,
-        "jobs": BATCH_JOBS,
-        "from_scratch": _outcome(scratch),
-        "noop": _outcome(noop),
-        "succeeded": summary.get("succeeded"),
-        "failed": summary.get("failed"),
-    }
+    outcomes = {}
+    for key, label in (("from_scratch", "from scratch"), ("noop", "no-op rerun")):
+        _say(f"batch of {experiments}: {label}")
+        outcomes[key] = {**_outcome(run_measured(command)), **_batch_summary(work / "processed" / "batch-summary.json")}
+    return {"experiments": experiments, "duration_s": BATCH_DURATION_S, "jobs": BATCH_JOBS, **outcomes}
+
+
+def _batch_summary(path: Path) -> dict[str, Any]:
+    """Successes, failures and how many experiments ran any stage, from plpipe's batch summary."""
+    summary = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
+    results = summary.get("results", [])
+    return {"succeeded": summary.get("succeeded"), "failed": summary.get("failed"), "experiments_that_ran_a_stage": sum(1 for r in results if r["ran"])}
 
 
 def measure_rls_core(samples: int, filterpy_samples: int) -> dict[str, Any]:
@@ -222,11 +230,11 @@ def run_suite(options: SuiteOptions, say_table: Callable[[str], None] = print) -
     for samples in sorted(options.sizes):
         for fmt in options.formats:
             runs.append(measure_size(samples, fmt, options, runs))
-    results["runs"] = [run for run in runs if "baseline" in run]
-    results["failed_runs"] = [run for run in runs if "baseline" not in run]
+    results["runs"] = [run for run in runs if run["plpipe_run"]["returncode"] == 0]
+    results["failed_runs"] = [run for run in runs if run["plpipe_run"]["returncode"] != 0]
     results["batch"] = measure_batch(options.batch_experiments) if options.batch_experiments else None
     if options.rls_core:
-        results["rls_core"] = measure_rls_core(min(max(options.sizes), RLS_LOOP_LIMIT), options.rls_samples)
+        results["rls_core"] = measure_rls_core(min(max(options.sizes), BASELINE_LIMIT), options.rls_samples)
     targets = evaluate_targets(runs, results["batch"])
     results["targets"] = targets
     rows = all_rows(results)

@@ -95,8 +95,8 @@ def bias_target(runs: list[dict[str, Any]]) -> Target:
     """bias stage >= 25x faster than the baseline's RLS at 1M samples."""
     name = f"bias stage vs baseline RLS (filterpy), {TARGET_SAMPLES // 1_000_000}M samples"
     run = _find(runs, TARGET_SAMPLES)
-    if run is None or "bias" not in run.get("stages", {}):
-        return _missing(name, f">= {BIAS_RATIO:g}x", "no 1M run with stages")
+    if run is None or "bias" not in run.get("stages", {}) or not run.get("baseline"):
+        return _missing(name, f">= {BIAS_RATIO:g}x", "no 1M run with stages and baseline")
     return _at_least(name, BIAS_RATIO, run["baseline"]["seconds"]["rls"] / run["stages"]["bias"]["seconds"])
 
 
@@ -107,11 +107,14 @@ def run_targets(runs: list[dict[str, Any]]) -> list[Target]:
     run = _find(runs, TARGET_SAMPLES, "parquet")
     if run is None:
         return [_missing(speed, f">= {RUN_RATIO:g}x", "no 1M Parquet run"), _missing(memory, f"<= {RUN_RSS_MB:g} MB", "no 1M Parquet run")]
-    if "baseline" not in run:
+    if run["plpipe_run"]["returncode"] != 0:
         failed = f"plpipe run failed (exit {run['plpipe_run']['returncode']})"
         return [Target(speed, f">= {RUN_RATIO:g}x", failed, False), Target(memory, f"<= {RUN_RSS_MB:g} MB", failed, False)]
+    memory_target = _at_most(memory, RUN_RSS_MB, run["plpipe_run"]["peak_rss_mb"], "MB")
+    if not run.get("baseline"):
+        return [_missing(speed, f">= {RUN_RATIO:g}x", "no baseline"), memory_target]
     ratio = run["baseline"]["total_seconds"] / run["plpipe_run"]["seconds"]
-    return [_at_least(speed, RUN_RATIO, ratio), _at_most(memory, RUN_RSS_MB, run["plpipe_run"]["peak_rss_mb"], "MB")]
+    return [_at_least(speed, RUN_RATIO, ratio), memory_target]
 
 
 def linear_targets(runs: list[dict[str, Any]]) -> list[Target]:

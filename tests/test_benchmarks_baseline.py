@@ -81,16 +81,6 @@ def test_subsampled_rls_is_compared_on_its_samples(experiments):
     assert "means after" not in agreements  # they need the whole log
 
 
-def test_skipped_rls_time_is_rate_times_samples(experiments):
-    folder, processed = experiments["csv"]
-    rate = 3.0e-5  # [s/sample]
-    run = run_baseline(folder, rls_samples=0, rls_seconds_per_sample=rate)
-    assert run.seconds["rls"] == pytest.approx(rate * run.samples, rel=1e-12)
-    assert run.bias.shape == (0, UNKNOWNS)
-    quantities = [a.quantity for a in compare_with_plpipe(run, folder, processed)]
-    assert "biases" not in quantities and "means before" in quantities
-
-
 PERTURBATIONS = {
     "joint angles": lambda run: run.logs.theta["pl2"].__setitem__((7, 1), run.logs.theta["pl2"][7, 1] + 1e-9),
     "positions": lambda run: run.poses["pl1"].xy.__setitem__((5, 1), run.poses["pl1"].xy[5, 1] + 1e-9),

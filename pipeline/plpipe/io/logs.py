@@ -45,7 +45,7 @@ def _read_csv_fast(path: Path, columns: list[str]) -> dict[str, np.ndarray] | No
 
 
 def _read_csv(path: Path, columns: list[str], as_text: bool = False) -> pd.DataFrame:
-    """Read columns of a CSV: as float64 (fast path) or as text (to explain a failure)."""
+    """Read columns of a CSV with pandas: as float64, or as text (to explain a failure)."""
     try:
         header = pd.read_csv(path, nrows=0).columns
     except pd.errors.EmptyDataError:
