@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from plpipe.core.kinematics import forward_kinematics, position_jacobian
+from plpipe.core.kinematics import pose_and_jacobian
 from plpipe.core.rls import (
     RlsEngine,
     RlsMode,
@@ -77,8 +77,8 @@ def _regressors(ctx: StageContext, block: dict[str, np.ndarray]) -> tuple[np.nda
     jacobians, points = [], []
     for system in ctx.config.systems:
         theta = theta_matrix(system, block)
-        x, y, _ = forward_kinematics(theta, system.links_m, system.base_m, system.base_angle_rad)
-        jacobians.append(position_jacobian(theta, system.links_m, system.base_angle_rad))
+        x, y, _, jacobian = pose_and_jacobian(theta, system.links_m, system.base_m, system.base_angle_rad)
+        jacobians.append(jacobian)
         points.append(np.stack([x, y], axis=1))
     return bias_regressors(jacobians, points)
 

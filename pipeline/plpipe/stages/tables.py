@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from plpipe.core.kinematics import forward_kinematics, position_jacobian, resolution_covariance
+from plpipe.core.kinematics import pose_and_jacobian, resolution_covariance
 from plpipe.errors import NumericalError
 from plpipe.core.fusion import singular_samples
 from plpipe.io.config import SystemConfig
@@ -29,8 +29,7 @@ def pose_columns(system: SystemConfig, theta: np.ndarray, suffix: str = "") -> d
 
     ``suffix`` is appended to every name (``"_corr"`` for bias-corrected angles).
     """
-    x, y, phi = forward_kinematics(theta, system.links_m, system.base_m, system.base_angle_rad)
-    jacobian = position_jacobian(theta, system.links_m, system.base_angle_rad)
+    x, y, phi, jacobian = pose_and_jacobian(theta, system.links_m, system.base_m, system.base_angle_rad)
     sxx, sxy, syy = resolution_covariance(jacobian, system.resolution_rad)
     values = {"x": x, "y": y, "phi": phi, "sxx": sxx, "sxy": sxy, "syy": syy}
     return {f"{system.name}_{key}{suffix}": value for key, value in values.items()}
