@@ -407,7 +407,7 @@ class Fused:
     covariance: np.ndarray
 
 
-@dataclass
+@dataclass(frozen=True)
 class BaselineRun:
     """Results of the baseline and the wall time of each phase.
 
