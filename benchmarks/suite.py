@@ -135,6 +135,7 @@ def verify(formats: tuple[str, ...]) -> dict[str, Any]:
         work = WORK / f"verify-{fmt}"
         _checked(plpipe_run(folder, work))
         agreement = baseline_run(folder, work, rls_samples=None)["agreement"]
+        shutil.rmtree(work, ignore_errors=True)
         result["formats"][fmt] = agreement
         _say(f"verify {fmt}: " + ("same numbers" if agreement["ok"] else f"DIFFERENT: {_failed_quantities(agreement)}"))
     result["ok"] = all(entry["ok"] for entry in result["formats"].values())
@@ -165,10 +166,17 @@ def scaled_baseline(samples: int, runs: list[dict[str, Any]]) -> dict[str, Any] 
 
 
 def measure_size(samples: int, fmt: str, options: SuiteOptions, runs: list[dict[str, Any]]) -> dict[str, Any]:
-    """Step 2 for one size and format."""
+    """Step 2 for one size and format; its outputs are deleted afterwards (10M: 5 GB)."""
     label = data.size_label(samples)
-    folder = data.experiment(samples, fmt)
     work = WORK / f"{label}-{fmt}"
+    try:
+        return _measure_size(samples, label, fmt, work, options, runs)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+def _measure_size(samples: int, label: str, fmt: str, work: Path, options: SuiteOptions, runs: list[dict[str, Any]]) -> dict[str, Any]:
+    folder = data.experiment(samples, fmt)
     _say(f"{label} {fmt}: plpipe run")
     e2e = plpipe_run(folder, work)
     run = {"samples": samples, "label": label, "format": fmt, "experiment": str(folder), "plpipe_run": _outcome(e2e)}
@@ -200,6 +208,7 @@ def measure_batch(experiments: int) -> dict[str, Any]:
     for key, label in (("from_scratch", "from scratch"), ("noop", "no-op rerun")):
         _say(f"batch of {experiments}: {label}")
         outcomes[key] = {**_outcome(run_measured(command)), **_batch_summary(work / "processed" / "batch-summary.json")}
+    shutil.rmtree(work, ignore_errors=True)
     return {"experiments": experiments, "duration_s": BATCH_DURATION_S, "jobs": BATCH_JOBS, **outcomes}
 
 
