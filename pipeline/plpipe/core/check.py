@@ -61,6 +61,48 @@ class IntervalStatistics:
     rms_outside_m: float
 
 
+@dataclass(frozen=True)
+class IntervalSums:
+    """Running sums of one y series against the laser interval, so a log can be read in chunks.
+
+    Attributes
+    ----------
+    samples : int
+        Samples added.
+    sum_y : float
+        Sum of y [m].
+    inside : int
+        Samples with ``yr_lo <= y <= yr_hi``.
+    sum_squared_distance : float
+        Sum of the squared distance from y to the sample's interval (0 inside) [m^2].
+    """
+
+    samples: int = 0
+    sum_y: float = 0.0
+    inside: int = 0
+    sum_squared_distance: float = 0.0
+
+    def add(self, y: np.ndarray, yr_lo: np.ndarray, yr_hi: np.ndarray) -> IntervalSums:
+        """The sums with the samples ``y`` (and their intervals) added."""
+        distance = np.maximum(yr_lo - y, 0.0) + np.maximum(y - yr_hi, 0.0)  # below + above the interval
+        return IntervalSums(
+            self.samples + int(y.size),
+            self.sum_y + float(np.sum(y)),
+            self.inside + int(np.count_nonzero(distance == 0.0)),
+            self.sum_squared_distance + float(np.dot(distance, distance)),
+        )
+
+    def statistics(self, true_range_m: tuple[float, float]) -> IntervalStatistics:
+        """Mean, inside-or-not against the true range, share inside and RMS distance."""
+        mean = self.sum_y / self.samples
+        return IntervalStatistics(
+            mean_y_m=mean,
+            inside=bool(true_range_m[0] <= mean <= true_range_m[1]),
+            share_inside=self.inside / self.samples,
+            rms_outside_m=float(np.sqrt(self.sum_squared_distance / self.samples)),
+        )
+
+
 def interval_statistics(
     y: np.ndarray, yr_lo: np.ndarray, yr_hi: np.ndarray, true_range_m: tuple[float, float]
 ) -> IntervalStatistics:
@@ -79,16 +121,7 @@ def interval_statistics(
     -------
     IntervalStatistics
     """
-    mean = float(np.mean(y))
-    below = np.maximum(yr_lo - y, 0.0)  # distance under the interval
-    above = np.maximum(y - yr_hi, 0.0)  # distance over the interval
-    distance = below + above
-    return IntervalStatistics(
-        mean_y_m=mean,
-        inside=bool(true_range_m[0] <= mean <= true_range_m[1]),
-        share_inside=float(np.mean(distance == 0.0)),
-        rms_outside_m=float(np.sqrt(np.mean(distance * distance))),
-    )
+    return IntervalSums().add(y, yr_lo, yr_hi).statistics(true_range_m)
 
 
 def true_range(yr_lo: np.ndarray, yr_hi: np.ndarray) -> tuple[float, float]:

@@ -78,12 +78,32 @@ def write_table(path: str | Path, columns: Mapping[str, np.ndarray], table: str,
     write_chunks(path, [columns], table, metadata)
 
 
+def _exact_batches(handle: pq.ParquetFile, columns: list[str], rows: int) -> Iterator[pa.RecordBatch]:
+    """Batches of exactly ``rows`` rows (the last one shorter), whatever the file's row groups."""
+    pending: list[pa.RecordBatch] = []
+    held = 0
+    for batch in handle.iter_batches(batch_size=rows, columns=columns):
+        pending.append(batch)
+        held += batch.num_rows
+        while held >= rows:
+            table = pa.Table.from_batches(pending)
+            yield table.slice(0, rows).combine_chunks().to_batches()[0]
+            rest = table.slice(rows)
+            pending, held = rest.combine_chunks().to_batches() if rest.num_rows else [], rest.num_rows
+    if held:
+        yield pa.Table.from_batches(pending).combine_chunks().to_batches()[0]
+
+
 def iter_chunks(path: str | Path, columns: list[str], rows: int) -> Iterator[dict[str, np.ndarray]]:
-    """Read the named columns of a processed table in blocks of about ``rows`` rows."""
+    """Read the named columns of a processed table in blocks of exactly ``rows`` rows (the last shorter).
+
+    Tables of one experiment have the same rows in the same order, so their
+    chunks line up and can be zipped.
+    """
     try:
         handle = pq.ParquetFile(path)
         _check_columns(path, handle.schema_arrow.names, columns)
-        for batch in handle.iter_batches(batch_size=rows, columns=columns):
+        for batch in _exact_batches(handle, columns, rows):
             yield {name: batch.column(name).to_numpy(zero_copy_only=False) for name in columns}
     except (pa.ArrowException, OSError) as exc:
         raise InputError(f"cannot read processed table (run the earlier stage again): {exc}", path) from None

@@ -7,41 +7,74 @@ prints it.
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from plpipe.core.check import check_window, interval_statistics, true_range
+from plpipe.core.check import IntervalStatistics, IntervalSums, check_window
 from plpipe.core.resolution import resolution_at_pose
 from plpipe.errors import InputError, PlpipeError
 from plpipe.io.atomic import atomic_write_text
-from plpipe.io.parquet import read_table
+from plpipe.io.parquet import iter_chunks
 from plpipe.stages import bias, fuse, ingest, positions
 from plpipe.stages.context import StageContext
-from plpipe.stages.tables import upstream_provenance
+from plpipe.stages.tables import CHUNK_ROWS, upstream_provenance
 
 NAME = "check"
 OUTPUT = "check.json"
 MLE = "mle"
 
 
-def _series(ctx: StageContext) -> dict[str, np.ndarray]:
-    """t, the laser interval and every y before/after, as whole columns."""
+def _blocks(ctx: StageContext) -> Iterator[dict[str, np.ndarray]]:
+    """Chunks of t, the laser interval, the reference pose and every y before/after, in step."""
     names = [s.name for s in ctx.config.systems]
     folder = ctx.processed
-    columns = read_table(folder / ingest.OUTPUT, ["t", "yr_lo", "yr_hi"])
-    pose = read_table(folder / positions.OUTPUT, [f"{n}_{k}" for n in names for k in ("x", "y", "phi")])
-    fused = read_table(folder / fuse.OUTPUT, ["mle_y"])
-    corrected = read_table(folder / bias.OUTPUT, [f"{n}_y_corr" for n in [*names, MLE]])
-    merged = {**columns, **pose, **fused, **corrected}
-    return {name: np.asarray(values) for name, values in merged.items()}
+    reference = ctx.config.reference.name
+    sources = [
+        (folder / ingest.OUTPUT, ["t", "yr_lo", "yr_hi"]),
+        (folder / positions.OUTPUT, [f"{reference}_x", f"{reference}_phi"] + [f"{n}_y" for n in names]),
+        (folder / fuse.OUTPUT, ["mle_y"]),
+        (folder / bias.OUTPUT, [f"{n}_y_corr" for n in [*names, MLE]]),
+    ]
+    streams = [iter_chunks(path, columns, CHUNK_ROWS) for path, columns in sources]
+    for parts in zip(*streams, strict=True):
+        yield {name: values for part in parts for name, values in part.items()}
 
 
-def _statistics(series: dict[str, np.ndarray], mask: np.ndarray, name: str, limits: tuple[float, float]) -> dict[str, Any]:
-    lo, hi = series["yr_lo"][mask], series["yr_hi"][mask]
-    before = interval_statistics(series[f"{name}_y"][mask], lo, hi, limits)
-    after = interval_statistics(series[f"{name}_y_corr"][mask], lo, hi, limits)
+@dataclass
+class _Accumulator:
+    """Sums over the check window, chunk by chunk."""
+
+    names: list[str]
+    reference: str
+    samples: int = 0
+    window: list[float] = field(default_factory=list)
+    sum_lo: float = 0.0
+    sum_hi: float = 0.0
+    pose: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    before: dict[str, IntervalSums] = field(default_factory=dict)
+    after: dict[str, IntervalSums] = field(default_factory=dict)
+
+    def add(self, block: dict[str, np.ndarray], mask: np.ndarray) -> None:
+        if not mask.any():
+            return
+        t = block["t"][mask]
+        self.window = [self.window[0] if self.window else float(t[0]), float(t[-1])]
+        lo, hi = block["yr_lo"][mask], block["yr_hi"][mask]
+        self.samples += int(t.size)
+        self.sum_lo += float(lo.sum())
+        self.sum_hi += float(hi.sum())
+        ref = self.reference
+        self.pose += [block[f"{ref}_{k}"][mask].sum() for k in ("x", "y", "phi")]
+        for name in self.names:
+            self.before[name] = self.before.get(name, IntervalSums()).add(block[f"{name}_y"][mask], lo, hi)
+            self.after[name] = self.after.get(name, IntervalSums()).add(block[f"{name}_y_corr"][mask], lo, hi)
+
+
+def _statistics(before: IntervalStatistics, after: IntervalStatistics) -> dict[str, Any]:
     return {
         "mean_y_before_m": before.mean_y_m,
         "mean_y_after_m": after.mean_y_m,
@@ -54,10 +87,9 @@ def _statistics(series: dict[str, np.ndarray], mask: np.ndarray, name: str, limi
     }
 
 
-def _resolution_at_mean_pose(ctx: StageContext, series: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, Any] | None:
-    """Table II at the reference system's mean pose over the window (None if out of reach)."""
-    ref = ctx.config.reference.name
-    x, y, phi = (float(np.mean(series[f"{ref}_{k}"][mask])) for k in ("x", "y", "phi"))
+def _resolution_at_mean_pose(ctx: StageContext, pose: np.ndarray) -> dict[str, Any] | None:
+    """Table II at the reference system's mean pose over the window (the reason when out of reach)."""
+    x, y, phi = (float(v) for v in pose)
     try:
         return resolution_at_pose([s.chain for s in ctx.config.systems], x, y, phi).to_dict()
     except PlpipeError as error:
@@ -65,28 +97,29 @@ def _resolution_at_mean_pose(ctx: StageContext, series: dict[str, np.ndarray], m
 
 
 def compute(ctx: StageContext) -> dict[str, Any]:
-    """The check document (see the module docstring)."""
-    series = _series(ctx)
-    t = series["t"]
-    mask = check_window(t, series["yr_lo"], series["yr_hi"], ctx.config.check.t_start, ctx.config.check.t_end)
-    if not mask.any():
+    """The check document (see the module docstring), reading the tables chunk by chunk."""
+    names = [s.name for s in ctx.config.systems] + [MLE]
+    sums = _Accumulator(names, ctx.config.reference.name)
+    window = ctx.config.check
+    for block in _blocks(ctx):
+        sums.add(block, check_window(block["t"], block["yr_lo"], block["yr_hi"], window.t_start, window.t_end))
+    if sums.samples == 0:
         raise InputError(
             "no sample has a finite laser interval inside the check window", ctx.config.laser.file, "[check] window"
         )
-    limits = true_range(series["yr_lo"][mask], series["yr_hi"][mask])
-    names = [s.name for s in ctx.config.systems] + [MLE]
-    systems = {name: _statistics(series, mask, name, limits) for name in names}
+    limits = (sums.sum_lo / sums.samples, sums.sum_hi / sums.samples)
+    systems = {name: _statistics(sums.before[name].statistics(limits), sums.after[name].statistics(limits)) for name in names}
     rls = ctx.rls
     return {
         "experiment": ctx.config.name,
-        "samples": int(mask.sum()),
-        "window_s": [float(t[mask][0]), float(t[mask][-1])],
+        "samples": sums.samples,
+        "window_s": sums.window,
         "true_range_m": list(limits),
         "systems": systems,
         "passed": all(entry["inside_after"] for entry in systems.values()),
         "passed_before": all(entry["inside_before"] for entry in systems.values()),
         "rls": {"lambda": rls.forgetting_factor, "mode": rls.mode, "engine": rls.engine},
-        "resolution": _resolution_at_mean_pose(ctx, series, mask),
+        "resolution": _resolution_at_mean_pose(ctx, sums.pose / sums.samples),
         "provenance": upstream_provenance(ctx.processed / bias.OUTPUT),
     }
 
