@@ -74,6 +74,7 @@ UNOBSERVABLE_RATIO = 1e-8  # [1] ... at or below which only second-order effects
 CONDITION_LIMIT = 1.0 / np.finfo(float).eps  # [1] condition number reported for a singular matrix
 CONVERGENCE_TOLERANCE_RAD = 1e-6  # [rad] default settling band around the final bias
 TRACE_POINTS = 200  # [1] points of the convergence trace of a whole log
+SHORTEST_STRETCH = 64  # [1] below this many samples per stretch (lambda < 0.989), scipy's lfilter is used
 FAST_BLOCK_SAMPLES = 8192  # [1] samples per vectorised block: (p, p, block) temporaries stay cache-sized
 DEFAULT_CHUNK_SAMPLES = 262_144  # [1] samples per rls_update call in rls_bias
 GROWTH_PROBE_STRIDE = 16  # [1] diag(P) is evaluated every this many samples (and at trace block ends)
@@ -433,11 +434,45 @@ def _weighted_sums(H_t: np.ndarray, z_t: np.ndarray, carry: np.ndarray, lam: flo
             np.einsum("rm,rm->m", left[lo:hi], right[lo:hi], out=out)  # (H^T H)_ij = sum_r H_ri H_rj, (H^T z)_i
         else:
             out[:] = 0.0
-    from scipy.signal import lfilter  # scipy.signal is slow to import: only when the RLS runs
+    return discounted_cumsum(products, carry, lam)
 
-    # lfilter with a = [1, -lambda]: y_n = x_n + s_n, s_{n+1} = lambda y_n, s_1 = lambda y_0
-    sums, _ = lfilter([1.0], [1.0, -lam], products, axis=-1, zi=lam * carry[:, None])
-    return sums
+
+def discounted_cumsum(x: np.ndarray, initial: np.ndarray, lam: float) -> np.ndarray:
+    """The recursion ``y_n = lambda y_{n-1} + x_n`` along the last axis, from ``y_{-1} = initial``.
+
+    Within a stretch of L samples, ``y_j = lambda^j (lambda y_{-1} + sum_{i<=j} lambda^-i x_i)``
+    is a scaled cumulative sum. L is chosen so that ``lambda^-L <= 2``: the
+    scale factors stay within a factor of two and no precision is lost
+    (lambda = 1: one plain cumulative sum).
+
+    Parameters
+    ----------
+    x : ndarray, shape (c, m)
+        Inputs of c independent channels, samples last.
+    initial : ndarray, shape (c,)
+        y before the first sample.
+    lam : float
+        lambda in (0, 1].
+
+    Returns
+    -------
+    ndarray, shape (c, m)
+    """
+    samples = x.shape[-1]
+    stretch = samples if lam == 1.0 else int(math.log(2.0) / -math.log(lam))
+    if stretch < SHORTEST_STRETCH:  # a memory of a few samples: a compiled filter beats many short sums
+        from scipy.signal import lfilter  # slow to import, so only here
+
+        return lfilter([1.0], [1.0, -lam], x, axis=-1, zi=lam * np.asarray(initial, dtype=float)[:, None])[0]
+    out = np.empty_like(x)
+    previous = np.asarray(initial, dtype=float)
+    for start in range(0, samples, stretch):
+        block = slice(start, min(start + stretch, samples))
+        powers = lam ** np.arange(block.stop - block.start, dtype=float)  # lambda^j
+        # y_j = lambda^j (lambda y_prev + cumsum(x_i lambda^-i))
+        out[:, block] = powers * (lam * previous[:, None] + np.cumsum(x[:, block] / powers, axis=-1))
+        previous = out[:, block.stop - 1]
+    return out
 
 
 def _packed(state: RlsState) -> np.ndarray:

@@ -8,7 +8,7 @@ stage diagnostics).
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Iterable, Iterator, Mapping
+from collections.abc import Callable, Collection, Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +22,8 @@ from plpipe.io.atomic import atomic_path
 from plpipe.io.contract import table_units
 
 METADATA_KEY = b"plpipe"
+# floats: byte-stream split then light zstd writes twice as fast as default zstd, and smaller
+WRITE_OPTIONS = {"compression": "zstd", "compression_level": 1, "use_dictionary": False, "use_byte_stream_split": True}
 
 
 def _schema(names: list[str], units: Mapping[str, str]) -> pa.Schema:
@@ -62,7 +64,7 @@ def write_chunks(
             for chunk in chunks:
                 if writer is None:
                     schema = _schema(list(chunk), table_units(table, chunk))
-                    writer = pq.ParquetWriter(tmp, schema, compression="zstd")
+                    writer = pq.ParquetWriter(tmp, schema, **WRITE_OPTIONS)
                 writer.write_batch(_batch(schema, chunk))
             if writer is None:
                 raise ValueError("write_chunks needs at least one chunk")
@@ -115,12 +117,20 @@ def _check_columns(path: str | Path, present: list[str], wanted: list[str]) -> N
         raise InputError("column missing from processed table (run the earlier stage again)", path, missing[0])
 
 
-def read_table(path: str | Path, columns: list[str] | None = None) -> pd.DataFrame:
-    """Read a processed table (only ``columns`` when given)."""
+def read_table(path: str | Path, columns: list[str] | None = None, single_precision: Collection[str] = ()) -> pd.DataFrame:
+    """Read a processed table (only ``columns`` when given).
+
+    Columns named in ``single_precision`` are returned as float32, halving
+    the memory of a long log where full precision is not needed (drawing).
+    """
     try:
         if columns is not None:
             _check_columns(path, pq.read_schema(path).names, columns)
-        return pq.read_table(path, columns=columns).to_pandas()
+        table = pq.read_table(path, columns=columns)
+        for name in single_precision:
+            index = table.schema.get_field_index(name)
+            table = table.set_column(index, table.field(index).with_type(pa.float32()), table.column(index).cast(pa.float32()))
+        return table.to_pandas()
     except (pa.ArrowException, OSError) as exc:
         raise InputError(f"cannot read processed table (run the earlier stage again): {exc}", path) from None
 

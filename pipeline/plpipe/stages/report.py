@@ -22,6 +22,7 @@ NAME = "report"
 OUTPUT = "report.html"
 TRUTH = "truth.parquet"
 COVARIANCE = ("sxx", "sxy", "syy")
+FULL_PRECISION_SAMPLES = 2_000_000  # above this, the report reads single precision (plenty to draw: 3e-8 relative)
 
 
 def truth_file(ctx: StageContext) -> Path:
@@ -54,20 +55,22 @@ def templates_hash() -> str:
     return digest.hexdigest()
 
 
-def _frames(ctx: StageContext) -> dict[str, Any]:
-    """Only the columns the report draws, to keep memory low on long logs."""
+def _frames(ctx: StageContext, samples: int) -> dict[str, Any]:
+    """Only the columns the report draws; on long logs everything but time in single precision."""
     names = [s.name for s in ctx.config.systems]
     folder = ctx.processed
-    biases = [c for s in ctx.config.systems for c in s.theta_columns()]
-    return {
-        "ingest": read_table(folder / ingest.OUTPUT, ["t", "yr_lo", "yr_hi"]),
-        "positions": read_table(folder / positions.OUTPUT, ["t"] + [f"{n}_{q}" for n in names for q in ("x", "y", *COVARIANCE)]),
-        "fused": read_table(folder / fuse.OUTPUT, ["t"] + [f"mle_{q}" for q in ("x", "y", *COVARIANCE)]),
-        "bias": read_table(
-            folder / bias.OUTPUT,
-            ["t"] + [c.replace("_theta", "_bias") for c in biases] + [f"{n}_{q}_corr" for n in [*names, "mle"] for q in ("x", "y")],
-        ),
+    biases = [c.replace("_theta", "_bias") for s in ctx.config.systems for c in s.theta_columns()]
+    wanted = {
+        ingest.OUTPUT: ["t", "yr_lo", "yr_hi"],
+        positions.OUTPUT: ["t"] + [f"{n}_{q}" for n in names for q in ("x", "y", *COVARIANCE)],
+        fuse.OUTPUT: ["t"] + [f"mle_{q}" for q in ("x", "y", *COVARIANCE)],
+        bias.OUTPUT: ["t", *biases] + [f"{n}_{q}_corr" for n in [*names, "mle"] for q in ("x", "y")],
     }
+    frames = {}
+    for key, (output, columns) in zip(("ingest", "positions", "fused", "bias"), wanted.items()):
+        single = [c for c in columns if c != "t"] if samples > FULL_PRECISION_SAMPLES else []
+        frames[key] = read_table(folder / output, columns, single_precision=single)
+    return frames
 
 
 def _truth(ctx: StageContext):
@@ -98,6 +101,6 @@ def run(ctx: StageContext) -> Path:
         rls_diagnostics=bias_meta.get("diagnostics", {}),
         metadata=ctx.config.metadata,
         truth=_truth(ctx),
-        **_frames(ctx),
+        **_frames(ctx, int(read_metadata(ctx.processed / ingest.OUTPUT).get("samples", 0))),
     )
     return render_report(report_inputs, ctx.reports)
