@@ -117,20 +117,29 @@ def _check_columns(path: str | Path, present: list[str], wanted: list[str]) -> N
         raise InputError("column missing from processed table (run the earlier stage again)", path, missing[0])
 
 
+READ_BATCH_ROWS = 1 << 20  # rows per batch when filling whole columns
+
+
 def read_table(path: str | Path, columns: list[str] | None = None, single_precision: Collection[str] = ()) -> pd.DataFrame:
     """Read a processed table (only ``columns`` when given).
 
-    Columns named in ``single_precision`` are returned as float32, halving
-    the memory of a long log where full precision is not needed (drawing).
+    The columns are filled batch by batch into numpy arrays, so Arrow never
+    holds a second copy of the whole table. Columns named in
+    ``single_precision`` are returned as float32, halving the memory of a
+    long log where full precision is not needed (drawing).
     """
     try:
-        if columns is not None:
-            _check_columns(path, pq.read_schema(path).names, columns)
-        table = pq.read_table(path, columns=columns)
-        for name in single_precision:
-            index = table.schema.get_field_index(name)
-            table = table.set_column(index, table.field(index).with_type(pa.float32()), table.column(index).cast(pa.float32()))
-        return table.to_pandas()
+        handle = pq.ParquetFile(path)
+        names = handle.schema_arrow.names if columns is None else columns
+        _check_columns(path, handle.schema_arrow.names, names)
+        rows = handle.metadata.num_rows
+        out = {name: np.empty(rows, dtype=np.float32 if name in single_precision else np.float64) for name in names}
+        start = 0
+        for batch in handle.iter_batches(batch_size=READ_BATCH_ROWS, columns=names):
+            for name in names:
+                out[name][start : start + batch.num_rows] = batch.column(name).to_numpy(zero_copy_only=False)
+            start += batch.num_rows
+        return pd.DataFrame(out, copy=False)
     except (pa.ArrowException, OSError) as exc:
         raise InputError(f"cannot read processed table (run the earlier stage again): {exc}", path) from None
 

@@ -92,7 +92,7 @@ def _bias_figure(inputs: ReportInputs) -> FigureSpec | None:
     columns = inputs.bias_columns()
     if not columns:
         return None
-    t = inputs.bias["t"].to_numpy(float)
+    t = inputs.t
     biases = {
         system: {f"Δθ{j}": inputs.bias[c].to_numpy(float) for j, c in enumerate(names, start=1)}
         for system, names in columns.items()

@@ -113,7 +113,7 @@ class ReportInputs:
     def _column(self, name: str, quantity: str) -> np.ndarray:
         """``<name>_<quantity>`` from the fused frame for the MLE, else from positions."""
         frame = self.fused if name == MLE else self.positions
-        return frame[f"{name}_{quantity}"].to_numpy(dtype=float)
+        return frame[f"{name}_{quantity}"].to_numpy()  # no copy: long logs arrive in single precision
 
     def xy_before(self) -> dict[str, XY]:
         """Position of every estimate before bias removal [m]."""
@@ -122,7 +122,7 @@ class ReportInputs:
     def xy_after(self) -> dict[str, XY]:
         """Position of every estimate after bias removal (Eq. 35) [m]."""
         def corrected(name: str, quantity: str) -> np.ndarray:
-            return self.bias[f"{name}_{quantity}_corr"].to_numpy(dtype=float)
+            return self.bias[f"{name}_{quantity}_corr"].to_numpy()
 
         return {name: (corrected(name, "x"), corrected(name, "y")) for name in self.estimates}
 

@@ -68,7 +68,9 @@ def _frames(ctx: StageContext, samples: int) -> dict[str, Any]:
     }
     frames = {}
     for key, (output, columns) in zip(("ingest", "positions", "fused", "bias"), wanted.items()):
-        single = [c for c in columns if c != "t"] if samples > FULL_PRECISION_SAMPLES else []
+        # the report's time axis comes from positions: the other frames' t only has to line up
+        keep = {"t"} if output == positions.OUTPUT else set()
+        single = [c for c in columns if c not in keep] if samples > FULL_PRECISION_SAMPLES else []
         frames[key] = read_table(folder / output, columns, single_precision=single)
     return frames
 
