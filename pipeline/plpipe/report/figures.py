@@ -32,11 +32,30 @@ XY = tuple[np.ndarray, np.ndarray]
 Covariance = tuple[np.ndarray, np.ndarray, np.ndarray]  # sxx, sxy, syy [m^2]
 
 
+# Fixed margins [in]: constrained layout measured every label and cost ~40 % of a report's time.
+MARGIN_LEFT_IN = 0.85  # y tick labels and axis label
+MARGIN_RIGHT_IN = 1.55  # the legends sit outside the axes, on the right
+MARGIN_BOTTOM_IN = 0.55  # x tick labels and axis label
+MARGIN_TOP_IN = 0.35  # a panel title
+GAP_ROWS_IN = 0.6  # between stacked panels: the lower one's title, the upper one's tick labels
+GAP_COLUMNS_IN = 0.95  # between side-by-side panels: the right one's y labels
+
+
 def new_figure(height_in: float, columns: int = 1, rows: int = 1, **subplot_options) -> tuple[Figure, np.ndarray]:
-    """A figure with its own Agg canvas and a grid of axes (always a 2-D array)."""
-    figure = Figure(figsize=(FIGURE_WIDTH_IN, height_in), layout="constrained")
+    """A figure with its own Agg canvas and a grid of axes (always a 2-D array), fixed margins."""
+    figure = Figure(figsize=(FIGURE_WIDTH_IN, height_in))
     FigureCanvasAgg(figure)
     axes = figure.subplots(rows, columns, squeeze=False, **subplot_options)
+    panel_w = (FIGURE_WIDTH_IN - MARGIN_LEFT_IN - MARGIN_RIGHT_IN - (columns - 1) * GAP_COLUMNS_IN) / columns
+    panel_h = (height_in - MARGIN_BOTTOM_IN - MARGIN_TOP_IN - (rows - 1) * GAP_ROWS_IN) / rows
+    figure.subplots_adjust(
+        left=MARGIN_LEFT_IN / FIGURE_WIDTH_IN,
+        right=1.0 - MARGIN_RIGHT_IN / FIGURE_WIDTH_IN,
+        bottom=MARGIN_BOTTOM_IN / height_in,
+        top=1.0 - MARGIN_TOP_IN / height_in,
+        wspace=GAP_COLUMNS_IN / panel_w,  # matplotlib counts gaps in mean panel sizes
+        hspace=GAP_ROWS_IN / panel_h,
+    )
     return figure, axes
 
 
