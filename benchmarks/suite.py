@@ -37,7 +37,7 @@ from benchmarks.output import (
     text_table,
     write_results,
 )
-from benchmarks.targets import evaluate_targets
+from benchmarks.targets import evaluate_targets, kinematics_target
 
 STAGES = ("ingest", "positions", "fuse", "bias", "check", "report")
 DEFAULT_SIZES = (10_000, 100_000, 1_000_000, 10_000_000)
@@ -227,6 +227,14 @@ def measure_rls_core(samples: int, filterpy_samples: int) -> dict[str, Any]:
     return bench_rls.run(samples, filterpy_samples, repeats=1)
 
 
+def measure_kinematics_core() -> dict[str, Any]:
+    """Issue 3: the positions and fuse computations on 1M samples of three chains, in memory."""
+    from benchmarks import bench_kinematics
+
+    _say("kinematics core: bench_kinematics.run()")
+    return bench_kinematics.run()
+
+
 def run_suite(options: SuiteOptions, say_table: Callable[[str], None] = print) -> dict[str, Any]:
     """Run everything; print the tables; write the JSON; return the results document."""
     stamp = datetime.now().astimezone()
@@ -244,7 +252,8 @@ def run_suite(options: SuiteOptions, say_table: Callable[[str], None] = print) -
     results["batch"] = measure_batch(options.batch_experiments) if options.batch_experiments else None
     if options.rls_core:
         results["rls_core"] = measure_rls_core(min(max(options.sizes), BASELINE_LIMIT), options.rls_samples)
-    targets = evaluate_targets(runs, results["batch"])
+        results["kinematics_core"] = measure_kinematics_core()
+    targets = evaluate_targets(runs, results["batch"]) + kinematics_target(results.get("kinematics_core"))
     results["targets"] = targets
     rows = all_rows(results)
     results["markdown"] = markdown_table(rows)

@@ -168,3 +168,12 @@ def batch_targets(batch: dict[str, Any] | None) -> list[Target]:
 def evaluate_targets(runs: list[dict[str, Any]], batch: dict[str, Any] | None) -> list[Target]:
     """Every target of issue 7, in the issue's order."""
     return [bias_target(runs), *run_targets(runs), *linear_targets(runs), *long_log_targets(runs), *batch_targets(batch)]
+
+
+def kinematics_target(core: dict[str, Any] | None) -> list[Target]:
+    """Issue 3: positions + fuse computations on 1M samples of three chains well under a second."""
+    if core is None:
+        return []
+    seconds = core["seconds"]
+    name = f"positions + fuse computations, {core['samples'] // 1000}k samples, 3 chains (in memory)"
+    return [Target(name, f"< {core['target_s']:g} s", f"{seconds:.2f} s", bool(core["met"]), seconds)]

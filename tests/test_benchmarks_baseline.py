@@ -239,3 +239,14 @@ def test_fast_csv_reader_reads_what_pandas_reads(tmp_path_factory, rows, extra_t
     for name in ("t", "count"):
         assert values[name].dtype == np.float64
         np.testing.assert_array_equal(values[name], [float(cell) for cell in text[name]])
+
+
+def test_kinematics_core_benchmark_reports_its_target():
+    from benchmarks import bench_kinematics
+    from benchmarks.targets import kinematics_target
+
+    result = bench_kinematics.run(samples=2000, repeats=1)
+    assert result["samples"] == 2000 and result["seconds"] > 0 and result["target_s"] == 1.0
+    (target,) = kinematics_target(result)
+    assert target.met == (result["seconds"] < 1.0) and target.goal == "< 1 s"
+    assert kinematics_target(None) == []
