@@ -146,6 +146,15 @@ def test_kill_9_while_writing_then_rerun(experiment, tmp_path, target):
     assert ran(experiment, tmp_path, forgetting_factor=lam) == []
 
 
+def test_each_table_is_hashed_once_per_version(experiment, tmp_path, monkeypatch):
+    hashed = []
+    real = cache.file_sha256
+    monkeypatch.setattr(cache, "file_sha256", lambda path: hashed.append(str(path)) or real(path))
+    ran(experiment, tmp_path, until=None)
+    assert len(hashed) == len(set(hashed)), "ingest.parquet is read by four stages but hashed once"
+    assert any(h.endswith("ingest.parquet") for h in hashed)
+
+
 def test_records_are_json_with_hashes(experiment, tmp_path):
     ran(experiment, tmp_path)
     record = json.loads((tmp_path / "processed" / "exp" / ".stages" / "ingest.json").read_text())
