@@ -122,8 +122,3 @@ def interval_statistics(
     IntervalStatistics
     """
     return IntervalSums().add(y, yr_lo, yr_hi).statistics(true_range_m)
-
-
-def true_range(yr_lo: np.ndarray, yr_hi: np.ndarray) -> tuple[float, float]:
-    """The true range of Table III: ``(mean(yr_lo), mean(yr_hi))`` [m]."""
-    return float(np.mean(yr_lo)), float(np.mean(yr_hi))

@@ -144,11 +144,6 @@ class ExperimentConfig:
         """The reference system (the manipulator): the first one."""
         return self.systems[0]
 
-    def section_hash(self, *keys: str) -> str:
-        """SHA-256 of the named top-level sections of the parsed document."""
-        part = {key: self.document.get(key) for key in keys}
-        return hashlib.sha256(json.dumps(part, sort_keys=True).encode()).hexdigest()
-
     @property
     def config_hash(self) -> str:
         """SHA-256 of the whole parsed document (comments and layout ignored)."""

@@ -44,16 +44,25 @@ def params(ctx: StageContext) -> dict[str, Any]:
     return {"systems": systems, "laser": asdict(ctx.config.laser)}
 
 
-def _system_counts(system: SystemConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Times and unwrapped counts (n, k) of one system, checked."""
-    data = read_columns(system.file, [system.time_column, *system.columns])
-    t = data[system.time_column]
-    check_increasing(system.file, system.time_column, t)
+def _read_logs(systems: tuple[SystemConfig, ...]) -> dict[tuple[Path, str], dict[str, np.ndarray]]:
+    """Each log file read once, with every column its systems use, its time checked."""
+    wanted: dict[tuple[Path, str], list[str]] = {}
+    for system in systems:
+        wanted.setdefault((system.file, system.time_column), []).extend(system.columns)
+    logs = {}
+    for (file, time_column), columns in wanted.items():
+        logs[file, time_column] = read_columns(file, [time_column, *dict.fromkeys(columns)])
+        check_increasing(file, time_column, logs[file, time_column][time_column])
+    return logs
+
+
+def _system_counts(system: SystemConfig, log: dict[str, np.ndarray]) -> np.ndarray:
+    """Unwrapped counts (n, k) of one system from its log."""
     counts = []
     for column in system.columns:
-        check_integral(system.file, column, data[column])
-        counts.append(unwrap_counts(data[column], system.counter_bits))
-    return t, np.stack(counts, axis=1)
+        check_integral(system.file, column, log[column])
+        counts.append(unwrap_counts(log[column], system.counter_bits))
+    return np.stack(counts, axis=1)
 
 
 def _angles(system: SystemConfig, counts: np.ndarray) -> np.ndarray:
@@ -80,14 +89,18 @@ def _laser(ctx: StageContext, timeline: np.ndarray) -> tuple[np.ndarray, np.ndar
 def compute(ctx: StageContext) -> dict[str, np.ndarray]:
     """All columns of ingest.parquet, in order."""
     reference = ctx.config.reference
-    timeline, reference_counts = _system_counts(reference)
+    logs = _read_logs(ctx.config.systems)
+    reference_log = logs[reference.file, reference.time_column]
+    timeline = reference_log[reference.time_column]
     keep = np.ones(timeline.size, dtype=bool)
-    counts = {reference.name: reference_counts}
-    for system in ctx.config.systems[1:]:
-        if system.file == reference.file and system.time_column == reference.time_column:
-            counts[system.name] = _system_counts(system)[1]
+    counts = {}
+    for system in ctx.config.systems:
+        log = logs[system.file, system.time_column]
+        own = _system_counts(system, log)
+        if log is reference_log:
+            counts[system.name] = own
             continue
-        t, own = _system_counts(system)
+        t = log[system.time_column]
         keep &= within_span(timeline, t)
         counts[system.name] = np.stack([resample(timeline, t, own[:, j]) for j in range(system.n_joints)], axis=1)
     if not keep.any():

@@ -8,9 +8,9 @@ from typing import Any
 
 import numpy as np
 
+from plpipe.core.fusion import singular_samples
 from plpipe.core.kinematics import pose_and_jacobian, resolution_covariance
 from plpipe.errors import NumericalError
-from plpipe.core.fusion import singular_samples
 from plpipe.io.config import SystemConfig
 from plpipe.io.parquet import read_metadata
 from plpipe.stages.context import StageContext
