@@ -7,7 +7,11 @@ Conventions, for a chain of k revolute joints:
 - posture angle ``phi = a_k`` (the last link's absolute angle).
 
 Angles in [rad], lengths in [m]. Arrays of samples come first: ``theta`` has
-shape (n, k).
+shape (n, k). Inside, every quantity is held joint-major, one contiguous
+column over the samples per joint (whole-column operations, no strided
+writes); the Jacobian is returned as a samples-first view of that buffer.
+Rows are written as ``out[j, ...]``, which stays an array view even for a
+single pose (theta of shape (k,)).
 """
 
 from __future__ import annotations
@@ -39,17 +43,16 @@ def encoder_resolution(pulses_per_rev: float, quadrature: float = 4.0, gear_rati
     return TWO_PI / (pulses_per_rev * quadrature * gear_ratio)
 
 
-def _running_sum(values: np.ndarray) -> np.ndarray:
-    """Cumulative sums along the last axis, one column at a time.
+def _link_angle_rows(theta: np.ndarray, base_angle: float, out: np.ndarray) -> np.ndarray:
+    """Absolute link angles written joint-major into ``out``, shape (k, ...): row j is a_j.
 
-    The same sums in the same order as ``np.cumsum``, but on (n, k) arrays
-    with a handful of joints k the column additions run much faster than
-    the row-by-row cumulative sum over the short axis.
+    Each row is contiguous, so the running sum over the joints adds whole
+    columns instead of walking the short joint axis of every sample.
     """
-    out = np.empty_like(values)
-    out[..., 0] = values[..., 0]
-    for j in range(1, values.shape[-1]):
-        np.add(out[..., j - 1], values[..., j], out=out[..., j])  # s_j = s_(j-1) + v_j
+    out[0, ...] = theta[..., 0]
+    for j in range(1, out.shape[0]):
+        np.add(out[j - 1], theta[..., j], out=out[j, ...])  # s_j = s_(j-1) + theta_j
+    out += base_angle  # a_j = base_angle + s_j
     return out
 
 
@@ -66,15 +69,12 @@ def absolute_link_angles(theta: np.ndarray, base_angle: float = 0.0) -> np.ndarr
     Returns
     -------
     ndarray, shape (n, k)
-        ``a_j = base_angle + theta_1 + ... + theta_j`` [rad].
+        ``a_j = base_angle + theta_1 + ... + theta_j`` [rad] (a view of a
+        joint-major array).
     """
-    return base_angle + _running_sum(np.asarray(theta, dtype=float))
-
-
-def _link_cos_sin(theta: np.ndarray, base_angle: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Absolute link angles a and their cosines and sines, each shape (n, k)."""
-    a = absolute_link_angles(theta, base_angle)
-    return a, np.cos(a), np.sin(a)
+    theta = np.asarray(theta, dtype=float)
+    rows = np.empty((theta.shape[-1],) + theta.shape[:-1])
+    return np.moveaxis(_link_angle_rows(theta, base_angle, rows), 0, -1)
 
 
 def joint_positions(
@@ -101,34 +101,50 @@ def joint_positions(
     ndarray, shape (n, k + 1, 2)
         ``[..., 0, :]`` is the base, ``[..., j, :]`` the end of link j [m].
     """
-    _, cos_a, sin_a = _link_cos_sin(theta, base_angle)
+    a = absolute_link_angles(theta, base_angle)
     lengths = np.asarray(link_lengths, dtype=float)
-    steps = np.stack([lengths * cos_a, lengths * sin_a], axis=-1)  # (n, k, 2)
+    steps = np.stack([lengths * np.cos(a), lengths * np.sin(a)], axis=-1)  # (n, k, 2)
     base = np.broadcast_to(np.asarray(base_xy, dtype=float), steps[..., :1, :].shape)
     return np.concatenate([base, base + np.cumsum(steps, axis=-2)], axis=-2)
 
 
-def _end_effector(
-    a: np.ndarray, cos_a: np.ndarray, sin_a: np.ndarray, lengths: np.ndarray, base_xy: tuple[float, float]
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """x, y, phi from the link angles and their cosines and sines."""
-    x = base_xy[0] + cos_a @ lengths  # x = x0 + sum l_j cos a_j
-    y = base_xy[1] + sin_a @ lengths  # y = y0 + sum l_j sin a_j
-    return x, y, a[..., -1]
+def _jacobian_rows(theta: np.ndarray, link_lengths: np.ndarray, base_angle: float) -> tuple[np.ndarray, np.ndarray]:
+    """Posture angle phi (...) and the Jacobian joint-major, shape (2, k, ...) (Eq. 1-2).
 
-
-def _jacobian(cos_a: np.ndarray, sin_a: np.ndarray, lengths: np.ndarray) -> np.ndarray:
-    """J (n, 2, k) from the link cosines and sines: column j sums the links m >= j, from the last link back."""
-    k = cos_a.shape[-1]
-    length_cos, length_sin = lengths * cos_a, lengths * sin_a  # l_m cos a_m, l_m sin a_m
-    jacobian = np.empty(cos_a.shape[:-1] + (2, k))
-    dx, dy = jacobian[..., 0, :], jacobian[..., 1, :]
-    np.negative(length_sin[..., k - 1], out=dx[..., k - 1])
-    dy[..., k - 1] = length_cos[..., k - 1]
+    ``rows[0, j] = dx/dtheta_j`` and ``rows[1, j] = dy/dtheta_j``, each a
+    contiguous column over the samples. Joint j moves every link from j on,
+    so column j sums the link terms from the last link back to j; column 0
+    sums them all, which is the end-effector offset from the base.
+    """
+    theta = np.asarray(theta, dtype=float)
+    k = theta.shape[-1]
+    rows = np.empty((2, k) + theta.shape[:-1])
+    dx, dy = rows[0], rows[1]
+    _link_angle_rows(theta, base_angle, out=dx)  # dx holds a_j until its sines replace it
+    phi = dx[-1].copy()  # phi = a_k
+    lengths = np.asarray(link_lengths, dtype=float).reshape((k,) + (1,) * (theta.ndim - 1))
+    np.cos(dx, out=dy)
+    np.sin(dx, out=dx)
+    dy *= lengths  # l_m cos a_m
+    dx *= -lengths  # -l_m sin a_m
     for j in range(k - 2, -1, -1):
-        np.subtract(dx[..., j + 1], length_sin[..., j], out=dx[..., j])  # dx/dtheta_j = -sum_{m>=j} l_m sin a_m
-        np.add(dy[..., j + 1], length_cos[..., j], out=dy[..., j])  # dy/dtheta_j = sum_{m>=j} l_m cos a_m
-    return jacobian
+        np.add(dx[j + 1], dx[j], out=dx[j, ...])  # dx/dtheta_j = -sum_{m>=j} l_m sin a_m
+        np.add(dy[j + 1], dy[j], out=dy[j, ...])  # dy/dtheta_j = sum_{m>=j} l_m cos a_m
+    return phi, rows
+
+
+def _pose(
+    phi: np.ndarray, rows: np.ndarray, base_xy: tuple[float, float]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """x, y, phi from the joint-major Jacobian: its column 0 sums every link."""
+    x = base_xy[0] + rows[1, 0]  # x = x0 + sum_j l_j cos a_j
+    y = base_xy[1] - rows[0, 0]  # y = y0 + sum_j l_j sin a_j
+    return x, y, phi
+
+
+def _as_samples_first(rows: np.ndarray) -> np.ndarray:
+    """The joint-major (2, k, ...) Jacobian viewed with the samples first, shape (..., 2, k)."""
+    return np.moveaxis(rows, (0, 1), (-2, -1))
 
 
 def forward_kinematics(
@@ -157,8 +173,7 @@ def forward_kinematics(
     phi : ndarray, shape (n,)
         Absolute angle of the last link [rad].
     """
-    a, cos_a, sin_a = _link_cos_sin(theta, base_angle)
-    return _end_effector(a, cos_a, sin_a, np.asarray(link_lengths, dtype=float), base_xy)
+    return _pose(*_jacobian_rows(theta, link_lengths, base_angle), base_xy)
 
 
 def position_jacobian(theta: np.ndarray, link_lengths: np.ndarray, base_angle: float = 0.0) -> np.ndarray:
@@ -179,10 +194,10 @@ def position_jacobian(theta: np.ndarray, link_lengths: np.ndarray, base_angle: f
     Returns
     -------
     ndarray, shape (n, 2, k)
-        Jacobian [m/rad].
+        Jacobian [m/rad]; a view of a joint-major array (each ``J[:, i, j]``
+        is contiguous), so not C-contiguous.
     """
-    _, cos_a, sin_a = _link_cos_sin(theta, base_angle)
-    return _jacobian(cos_a, sin_a, np.asarray(link_lengths, dtype=float))
+    return _as_samples_first(_jacobian_rows(theta, link_lengths, base_angle)[1])
 
 
 def pose_and_jacobian(
@@ -214,11 +229,10 @@ def pose_and_jacobian(
     phi : ndarray, shape (n,)
         Absolute angle of the last link [rad].
     jacobian : ndarray, shape (n, 2, k)
-        Jacobian [m/rad].
+        Jacobian [m/rad], laid out as by :func:`position_jacobian`.
     """
-    a, cos_a, sin_a = _link_cos_sin(theta, base_angle)
-    lengths = np.asarray(link_lengths, dtype=float)
-    return (*_end_effector(a, cos_a, sin_a, lengths, base_xy), _jacobian(cos_a, sin_a, lengths))
+    phi, rows = _jacobian_rows(theta, link_lengths, base_angle)
+    return (*_pose(phi, rows, base_xy), _as_samples_first(rows))
 
 
 def resolution_covariance(jacobian: np.ndarray, resolution: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -236,12 +250,12 @@ def resolution_covariance(jacobian: np.ndarray, resolution: float) -> tuple[np.n
     sxx, sxy, syy : ndarray, shape (n,)
         The three distinct entries of the symmetric 2x2 Sigma [m^2].
     """
-    jx = jacobian[..., 0, :]
-    jy = jacobian[..., 1, :]
+    jx, jy = np.moveaxis(np.asarray(jacobian, dtype=float), (-2, -1), (0, 1))  # rows (k, ...), joint-major
     r2 = resolution * resolution
-    sxx = r2 * np.einsum("...k,...k->...", jx, jx)  # r^2 J_x . J_x
-    sxy = r2 * np.einsum("...k,...k->...", jx, jy)  # r^2 J_x . J_y
-    syy = r2 * np.einsum("...k,...k->...", jy, jy)  # r^2 J_y . J_y
+    sxx, sxy, syy = (np.einsum("j...,j...->...", u, v) for u, v in ((jx, jx), (jx, jy), (jy, jy)))  # sum over joints
+    sxx *= r2  # r^2 J_x . J_x
+    sxy *= r2  # r^2 J_x . J_y
+    syy *= r2  # r^2 J_y . J_y
     return sxx, sxy, syy
 
 

@@ -20,8 +20,12 @@ COVARIANCE_KEYS = ("sxx", "sxy", "syy")
 
 
 def theta_matrix(system: SystemConfig, block: dict[str, np.ndarray]) -> np.ndarray:
-    """Joint angles (m, k) of one system from an ingest block."""
-    return np.column_stack([block[c] for c in system.theta_columns()])
+    """Joint angles (m, k) of one system from an ingest block.
+
+    Column-major (a transposed (k, m) stack): each joint's column stays
+    contiguous, as the kinematics reads it.
+    """
+    return np.stack([block[c] for c in system.theta_columns()]).T
 
 
 def pose_columns(system: SystemConfig, theta: np.ndarray, suffix: str = "") -> dict[str, np.ndarray]:
