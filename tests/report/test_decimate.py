@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from plpipe.errors import InputError
-from plpipe.report.decimate import band_envelope, bucket_starts, envelope_indices, minmax_envelope
+from plpipe.report.decimate import band_envelope, bucket_starts, envelope_indices, minmax_envelope, time_buckets
 
 SETTINGS = settings(max_examples=60, deadline=None)
 finite = st.floats(-1e6, 1e6, allow_nan=False)
@@ -33,10 +33,11 @@ def bucket_ranges(t: np.ndarray, buckets: int) -> list[range]:
 @given(series())
 def test_output_is_a_time_ordered_subset_of_at_most_two_per_bucket(data):
     t, y, buckets = data
-    index = envelope_indices(t, y, buckets)
+    axis = time_buckets(t, buckets)
+    index = envelope_indices(axis, y)
     assert index.size <= max(2 * buckets, 0)
     assert np.all(np.diff(index) > 0)
-    t_out, y_out = minmax_envelope(t, y, buckets)
+    t_out, y_out = minmax_envelope(axis, y)
     np.testing.assert_array_equal(t_out, t[index])
     np.testing.assert_array_equal(y_out, y[index])
 
@@ -45,12 +46,13 @@ def test_output_is_a_time_ordered_subset_of_at_most_two_per_bucket(data):
 @given(series(min_size=1))
 def test_every_bucket_keeps_its_minimum_and_maximum(data):
     t, y, buckets = data
-    kept = set(envelope_indices(t, y, buckets).tolist())
+    axis = time_buckets(t, buckets)
+    kept = set(envelope_indices(axis, y).tolist())
     for bucket in bucket_ranges(t, buckets):
         values = y[list(bucket)]
         kept_values = [y[i] for i in bucket if i in kept]
         assert values.min() in kept_values and values.max() in kept_values
-    t_out, y_out = minmax_envelope(t, y, buckets)
+    t_out, y_out = minmax_envelope(axis, y)
     assert y_out.min() == y.min() and y_out.max() == y.max()
     assert t_out[0] >= t[0] and t_out[-1] <= t[-1]
 
@@ -60,7 +62,7 @@ def test_every_bucket_keeps_its_minimum_and_maximum(data):
 def test_short_series_come_back_unchanged(data):
     t, y, buckets = data
     buckets = max(buckets, (t.size + 1) // 2)  # n <= 2 * buckets
-    t_out, y_out = minmax_envelope(t, y, buckets)
+    t_out, y_out = minmax_envelope(time_buckets(t, buckets), y)
     np.testing.assert_array_equal(t_out, t)
     np.testing.assert_array_equal(y_out, y)
 
@@ -68,7 +70,7 @@ def test_short_series_come_back_unchanged(data):
 def test_known_envelope_of_a_small_series():
     t = np.arange(8.0)
     y = np.array([5.0, 1.0, 2.0, 2.0, -3.0, 9.0, 0.0, 0.5])
-    t_out, y_out = minmax_envelope(t, y, 3)  # 8 > 2 * 3 samples; buckets of 7/3 s: [0..2], [3, 4], [5..7]
+    t_out, y_out = minmax_envelope(time_buckets(t, 3), y)  # 8 > 2 * 3 samples; buckets of 7/3 s: [0..2], [3, 4], [5..7]
     np.testing.assert_array_equal(t_out, [0.0, 1.0, 3.0, 4.0, 5.0, 6.0])
     np.testing.assert_array_equal(y_out, [5.0, 1.0, 2.0, -3.0, 9.0, 0.0])
 
@@ -82,7 +84,7 @@ def test_bucket_starts_match_equal_time_intervals():
 def test_nan_samples_are_dropped_and_all_nan_buckets_vanish():
     t = np.arange(9.0)
     y = np.array([1.0, np.nan, 3.0, np.nan, np.nan, np.nan, 4.0, 2.0, np.nan])
-    t_out, y_out = minmax_envelope(t, y, 3)  # buckets [0..2], [3..5] all NaN, [6..8]
+    t_out, y_out = minmax_envelope(time_buckets(t, 3), y)  # buckets [0..2], [3..5] all NaN, [6..8]
     np.testing.assert_array_equal(t_out, [0.0, 2.0, 6.0, 7.0])
     np.testing.assert_array_equal(y_out, [1.0, 3.0, 4.0, 2.0])
 
@@ -92,7 +94,7 @@ def test_long_series_is_bounded_and_keeps_a_single_spike():
     t = np.linspace(0.0, 100.0, 1_000_000)
     y = rng.normal(0.0, 1.0, t.size)
     y[123_457] = 50.0  # one spike in a million samples
-    t_out, y_out = minmax_envelope(t, y, 500)
+    t_out, y_out = minmax_envelope(time_buckets(t, 500), y)
     assert t_out.size <= 1000
     assert 50.0 in y_out and t[123_457] in t_out
 
@@ -102,7 +104,7 @@ def test_long_series_is_bounded_and_keeps_a_single_spike():
 def test_band_covers_every_sample_interval(data, width):
     t, lower, buckets = data
     upper = lower + width
-    t_out, lo_out, hi_out = band_envelope(t, lower, upper, buckets)
+    t_out, lo_out, hi_out = band_envelope(time_buckets(t, buckets), lower, upper)
     if t.size <= 2 * buckets:
         assert t_out.size == t.size
         np.testing.assert_array_equal(lo_out, lower)
@@ -118,7 +120,7 @@ def test_band_covers_every_sample_interval(data, width):
 def test_band_keeps_gaps_where_the_laser_has_no_data():
     t = np.arange(12.0)
     lower = np.r_[np.full(4, np.nan), np.arange(8.0)]
-    t_out, lo_out, hi_out = band_envelope(t, lower, lower + 1.0, 3)  # buckets of 4 samples
+    t_out, lo_out, hi_out = band_envelope(time_buckets(t, 3), lower, lower + 1.0)  # buckets of 4 samples
     np.testing.assert_array_equal(t_out, [0, 3, 4, 7, 8, 11])
     np.testing.assert_array_equal(lo_out, [np.nan, np.nan, 0, 0, 4, 4])
     np.testing.assert_array_equal(hi_out, [np.nan, np.nan, 4, 4, 8, 8])
@@ -136,6 +138,27 @@ def test_band_keeps_gaps_where_the_laser_has_no_data():
 )
 def test_bad_input_is_an_input_error(t, y, buckets, message):
     with pytest.raises(InputError, match=message):
-        minmax_envelope(np.asarray(t), np.asarray(y), buckets)
+        minmax_envelope(time_buckets(np.asarray(t), buckets), np.asarray(y))
     with pytest.raises(InputError, match=message):
-        band_envelope(np.asarray(t), np.asarray(y), np.asarray(y), buckets)
+        band_envelope(time_buckets(np.asarray(t), buckets), np.asarray(y), np.asarray(y))
+
+
+@SETTINGS
+@given(series(min_size=1))
+def test_single_precision_values_give_the_same_samples_in_double(data):
+    t, y, buckets = data
+    axis = time_buckets(t, buckets)
+    single = y.astype(np.float32)
+    t_out, y_out = minmax_envelope(axis, single)
+    index = envelope_indices(axis, single.astype(float))  # the same series converted first
+    assert y_out.dtype == np.float64
+    np.testing.assert_array_equal(t_out, t[index])
+    np.testing.assert_array_equal(y_out, single[index].astype(float))
+    band = band_envelope(axis, single, single)
+    np.testing.assert_array_equal(band[1], band_envelope(axis, single.astype(float), single.astype(float))[1])
+
+
+def test_integer_values_are_drawn_as_floats():
+    t_out, y_out = minmax_envelope(time_buckets(np.arange(4.0), 1), np.array([3, 1, 2, 5]))
+    np.testing.assert_array_equal(t_out, [1.0, 3.0])
+    assert y_out.dtype == np.float64 and list(y_out) == [1.0, 5.0]

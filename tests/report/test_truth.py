@@ -19,6 +19,16 @@ def test_truth_is_interpolated_linearly_and_nan_outside():
     np.testing.assert_allclose(y, [np.nan, 1.0, 1.0, 0.0, -1.0, np.nan])
 
 
+def test_truth_on_the_sample_times_is_the_truth_itself():
+    rng = np.random.default_rng(0)
+    t = np.cumsum(rng.uniform(0.001, 0.002, 1000))
+    truth_x, truth_y = rng.normal(0.4, 0.01, t.size), rng.normal(0.05, 0.001, t.size)
+    x, y = truth_on_samples(t, t.copy(), truth_x, truth_y)
+    np.testing.assert_array_equal(x, truth_x)
+    np.testing.assert_array_equal(y, truth_y)
+    np.testing.assert_array_equal(x, np.interp(t, t, truth_x))  # what interpolation at the knots gives
+
+
 @pytest.mark.parametrize("truth_t", [np.array([0.0]), np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0])])
 def test_truth_times_must_increase(truth_t):
     with pytest.raises(InputError, match="strictly increasing"):
@@ -33,6 +43,13 @@ def test_error_statistics_closed_form():
     assert mean_ey == pytest.approx(4.0 / 3.0, abs=1e-15)
     assert rms == pytest.approx(np.sqrt((25.0 + 2.0 + 2.0) / 3.0), abs=1e-15)
     assert all(np.isnan(error_statistics(np.array([np.nan]), np.array([1.0]))))
+
+
+def test_error_statistics_of_finite_samples_closed_form():
+    mean_ex, mean_ey, rms = error_statistics(np.array([3.0, -1.0, 1.0]), np.array([4.0, 1.0, -1.0]))
+    assert mean_ex == pytest.approx(1.0, abs=1e-15)
+    assert mean_ey == pytest.approx(4.0 / 3.0, abs=1e-15)
+    assert rms == pytest.approx(np.sqrt((25.0 + 2.0 + 2.0) / 3.0), abs=1e-15)
 
 
 def test_table_rows_in_micrometres():

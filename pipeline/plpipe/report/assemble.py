@@ -71,11 +71,10 @@ def _y_figure(inputs: ReportInputs, when: str) -> FigureSpec:
     positions = inputs.xy_before() if when == "before" else inputs.xy_after()
     means = {name: float(check["systems"][name][f"mean_y_{when}_m"]) for name in inputs.estimates}
     window = tuple(float(v) for v in check["window_s"])
-    laser = tuple(inputs.ingest[c].to_numpy(float) for c in ("t", "yr_lo", "yr_hi"))
     number, action = (9, "before") if when == "before" else (10, "after")
     paper = f"Fig. {number}"
     figure = figures.y_over_time(
-        inputs.t, {n: xy[1] for n, xy in positions.items()}, laser, means,
+        inputs.t, {n: xy[1] for n, xy in positions.items()}, inputs.laser(), means,
         tuple(float(v) for v in check["true_range_m"]), window, f"{action} bias removal",
     )
     caption = (

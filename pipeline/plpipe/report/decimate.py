@@ -9,25 +9,59 @@ stays visible) at a cost bounded by the number of buckets, so a figure of a
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from plpipe.errors import InputError
 
 
-def _as_series(buckets: int, t: np.ndarray, *columns: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Validate a bucket count, a time column and same-length value columns; return float arrays."""
+@dataclass(frozen=True)
+class TimeBuckets:
+    """Equal-duration time buckets of one checked time axis, shared by every series drawn against it.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n,)
+        Sample times, finite and non-decreasing [s].
+    buckets : int
+        Number of equal time intervals spanning ``[t[0], t[-1]]``.
+    starts : ndarray of int, shape (m,), m <= buckets, or None
+        First sample index of every non-empty bucket (see
+        :func:`bucket_starts`); None when ``n <= 2 * buckets``: every sample is kept.
+    """
+
+    t: np.ndarray
+    buckets: int
+    starts: np.ndarray | None
+
+
+def time_buckets(t: np.ndarray, buckets: int) -> TimeBuckets:
+    """Check a time axis once and split it into ``buckets`` equal time intervals.
+
+    Raises
+    ------
+    InputError
+        ``buckets < 1``, ``t`` not 1-D, not finite or decreasing somewhere.
+    """
     if buckets < 1:
         raise InputError(f"buckets must be at least 1, got {buckets}")
     t = np.asarray(t, dtype=float)
-    arrays = tuple(np.asarray(c, dtype=float) for c in columns)
-    if t.ndim != 1 or any(a.shape != t.shape for a in arrays):
-        shapes = [t.shape] + [a.shape for a in arrays]
-        raise InputError(f"time and values must be 1-D of equal length, got shapes {shapes}")
+    if t.ndim != 1:
+        raise InputError(f"time and values must be 1-D of equal length, got time of shape {t.shape}")
     if not np.all(np.isfinite(t)):
         raise InputError("time column holds non-finite values", where="t")
-    if np.any(np.diff(t) < 0):
+    if np.any(t[1:] < t[:-1]):
         raise InputError("time column is not non-decreasing", where="t")
-    return (t, *arrays)
+    return TimeBuckets(t, buckets, bucket_starts(t, buckets) if t.size > 2 * buckets else None)
+
+
+def _values(axis: TimeBuckets, y: np.ndarray) -> np.ndarray:
+    """A value column of the axis's length, floating point (float32 kept: no copy of a long log)."""
+    y = np.asarray(y)
+    if y.shape != axis.t.shape:
+        raise InputError(f"time and values must be 1-D of equal length, got shapes {[axis.t.shape, y.shape]}")
+    return y if np.issubdtype(y.dtype, np.floating) else y.astype(float)
 
 
 def bucket_starts(t: np.ndarray, buckets: int) -> np.ndarray:
@@ -59,58 +93,51 @@ def _first_extreme_index(y: np.ndarray, starts: np.ndarray, extreme: np.ufunc) -
     return np.where(first < ends, first, n)  # a hit beyond the bucket means the bucket is all NaN
 
 
-def envelope_indices(t: np.ndarray, y: np.ndarray, buckets: int) -> np.ndarray:
+def envelope_indices(axis: TimeBuckets, y: np.ndarray) -> np.ndarray:
     """Indices of the min and max sample of every time bucket, in time order.
 
     Parameters
     ----------
-    t : ndarray, shape (n,)
-        Sample times, non-decreasing [s].
+    axis : TimeBuckets
+        The time axis of ``y`` and its buckets (about the plot width in pixels).
     y : ndarray, shape (n,)
         Values (any unit); NaN samples are dropped unless the series is short.
-    buckets : int
-        Number of equal time buckets (about the plot width in pixels).
 
     Returns
     -------
     ndarray of int, shape (m,), m <= 2 * buckets
         Increasing sample indices; every index when ``n <= 2 * buckets``.
     """
-    t, y = _as_series(buckets, t, y)
-    if t.size <= 2 * buckets:
-        return np.arange(t.size)
-    starts = bucket_starts(t, buckets)
-    lowest = _first_extreme_index(y, starts, np.fmin)
-    highest = _first_extreme_index(y, starts, np.fmax)
+    y = _values(axis, y)
+    if axis.starts is None:
+        return np.arange(y.size)
+    lowest = _first_extreme_index(y, axis.starts, np.fmin)
+    highest = _first_extreme_index(y, axis.starts, np.fmax)
     kept = np.unique(np.concatenate([lowest, highest]))  # sorted: time order
-    return kept[kept < t.size]  # drop the marker of all-NaN buckets
+    return kept[kept < y.size]  # drop the marker of all-NaN buckets
 
 
-def minmax_envelope(t: np.ndarray, y: np.ndarray, buckets: int) -> tuple[np.ndarray, np.ndarray]:
+def minmax_envelope(axis: TimeBuckets, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Min/max envelope of a series for display.
 
     Parameters
     ----------
-    t : ndarray, shape (n,)
-        Sample times, non-decreasing [s].
+    axis : TimeBuckets
+        The time axis of ``y`` and its buckets.
     y : ndarray, shape (n,)
         Values (any unit).
-    buckets : int
-        Number of equal time buckets.
 
     Returns
     -------
-    t_out, y_out : ndarray, shape (m,), m <= 2 * buckets
+    t_out, y_out : ndarray of float, shape (m,), m <= 2 * buckets
         The samples holding each bucket's minimum and maximum, in time
-        order; the input itself when ``n <= 2 * buckets``.
+        order; the whole series when ``n <= 2 * buckets``.
     """
-    index = envelope_indices(t, y, buckets)
-    return np.asarray(t, dtype=float)[index], np.asarray(y, dtype=float)[index]
+    index = envelope_indices(axis, y)
+    return axis.t[index], np.asarray(y)[index].astype(float)
 
 
-def band_envelope(
-    t: np.ndarray, lower: np.ndarray, upper: np.ndarray, buckets: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def band_envelope(axis: TimeBuckets, lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Outer envelope of a band ``lower <= y <= upper`` for display.
 
     Every bucket becomes a flat step from its first to its last sample time,
@@ -120,24 +147,22 @@ def band_envelope(
 
     Parameters
     ----------
-    t : ndarray, shape (n,)
-        Sample times, non-decreasing [s].
+    axis : TimeBuckets
+        The time axis of the band and its buckets.
     lower, upper : ndarray, shape (n,)
         Band bounds (any unit).
-    buckets : int
-        Number of equal time buckets.
 
     Returns
     -------
-    t_out, lower_out, upper_out : ndarray, shape (m,), m <= 2 * buckets
-        Step outline of the band; the input itself when ``n <= 2 * buckets``.
+    t_out, lower_out, upper_out : ndarray of float, shape (m,), m <= 2 * buckets
+        Step outline of the band; the band itself when ``n <= 2 * buckets``.
     """
-    t, lower, upper = _as_series(buckets, t, lower, upper)
-    if t.size <= 2 * buckets:
-        return t, lower, upper
-    starts = bucket_starts(t, buckets)
-    ends = np.append(starts[1:], t.size) - 1  # last sample of every bucket
-    t_out = np.column_stack([t[starts], t[ends]]).ravel()
-    lower_out = np.repeat(np.fmin.reduceat(lower, starts), 2)  # bucket min of the lower bound
-    upper_out = np.repeat(np.fmax.reduceat(upper, starts), 2)  # bucket max of the upper bound
+    lower, upper = _values(axis, lower), _values(axis, upper)
+    if axis.starts is None:
+        return axis.t, lower.astype(float), upper.astype(float)
+    starts = axis.starts
+    ends = np.append(starts[1:], axis.t.size) - 1  # last sample of every bucket
+    t_out = np.column_stack([axis.t[starts], axis.t[ends]]).ravel()
+    lower_out = np.repeat(np.fmin.reduceat(lower, starts), 2).astype(float)  # bucket min of the lower bound
+    upper_out = np.repeat(np.fmax.reduceat(upper, starts), 2).astype(float)  # bucket max of the upper bound
     return t_out, lower_out, upper_out

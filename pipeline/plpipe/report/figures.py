@@ -9,15 +9,17 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
+import matplotlib
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from plpipe.report.decimate import band_envelope, envelope_indices, minmax_envelope
+from plpipe.report.decimate import band_envelope, envelope_indices, minmax_envelope, time_buckets
 from plpipe.report.ellipses import display_scale, ellipse_outline, largest_semi_axis
 from plpipe.report.numbers import MM_PER_M
 from plpipe.report.style import LASER_COLOUR, display_name, series_colours
+from plpipe.report.ticks import plain_log_labels
 from plpipe.report.truth import UM_PER_M
 
 DISPLAY_BUCKETS = 1000  # time buckets per plotted series (about the plot width in pixels)
@@ -41,11 +43,17 @@ GAP_ROWS_IN = 0.6  # between stacked panels: the lower one's title, the upper on
 GAP_COLUMNS_IN = 0.95  # between side-by-side panels: the right one's y labels
 
 
+# Titles sit at the top of their axes (no tick labels up there): matplotlib's automatic title placement
+# would lay out every tick label of the axes once more at every save to check for a clash.
+AXES_STYLE = {"axes.titley": 1.0}
+
+
 def new_figure(height_in: float, columns: int = 1, rows: int = 1, **subplot_options) -> tuple[Figure, np.ndarray]:
     """A figure with its own Agg canvas and a grid of axes (always a 2-D array), fixed margins."""
     figure = Figure(figsize=(FIGURE_WIDTH_IN, height_in))
     FigureCanvasAgg(figure)
-    axes = figure.subplots(rows, columns, squeeze=False, **subplot_options)
+    with matplotlib.rc_context(AXES_STYLE):
+        axes = figure.subplots(rows, columns, squeeze=False, **subplot_options)
     panel_w = (FIGURE_WIDTH_IN - MARGIN_LEFT_IN - MARGIN_RIGHT_IN - (columns - 1) * GAP_COLUMNS_IN) / columns
     panel_h = (height_in - MARGIN_BOTTOM_IN - MARGIN_TOP_IN - (rows - 1) * GAP_ROWS_IN) / rows
     figure.subplots_adjust(
@@ -103,13 +111,15 @@ def y_over_time(
     figure, axes = new_figure(4.2)
     ax = axes[0, 0]
     colours = series_colours(list(y))
-    t_band, lower, upper = band_envelope(*laser, DISPLAY_BUCKETS)
+    axis = time_buckets(t, DISPLAY_BUCKETS)
+    laser_t, laser_lo, laser_hi = laser
+    t_band, lower, upper = band_envelope(time_buckets(laser_t, DISPLAY_BUCKETS), laser_lo, laser_hi)
     ax.fill_between(t_band, lower * MM_PER_M, upper * MM_PER_M, color=LASER_COLOUR, alpha=0.3, linewidth=0,
                     label="laser range Yr")
     for bound in true_range:
         ax.axhline(bound * MM_PER_M, color=LASER_COLOUR, linestyle="--", linewidth=MEAN_LINE_WIDTH)
     for name, values in y.items():
-        t_shown, y_shown = minmax_envelope(t, values, DISPLAY_BUCKETS)
+        t_shown, y_shown = minmax_envelope(axis, values)
         ax.plot(t_shown, y_shown * MM_PER_M, color=colours[name], linewidth=LINE_WIDTH, label=display_name(name))
         ax.axhline(means[name] * MM_PER_M, color=colours[name], linestyle="--", linewidth=MEAN_LINE_WIDTH)
     _shade_outside_window(ax, t, window)
@@ -130,9 +140,10 @@ def bias_convergence(t: np.ndarray, biases: Mapping[str, Mapping[str, np.ndarray
         Bias estimate of every joint [rad].
     """
     figure, axes = new_figure(1.0 + 1.9 * len(biases), rows=len(biases), sharex=True)
+    axis = time_buckets(t, DISPLAY_BUCKETS)
     for ax, (system, joints) in zip(axes[:, 0], biases.items()):
         for label, values in joints.items():
-            t_shown, b_shown = minmax_envelope(t, values, DISPLAY_BUCKETS)
+            t_shown, b_shown = minmax_envelope(axis, values)
             ax.plot(t_shown, b_shown * MRAD_PER_RAD, linewidth=LINE_WIDTH, label=label)
         ax.set(ylabel="bias [mrad]", title=display_name(system))
         ax.margins(x=0)
@@ -156,8 +167,9 @@ def rls_diagnostics(t: np.ndarray, traces: Mapping[str, np.ndarray], eigenvalues
     """
     panels = len(traces) + (eigenvalues is not None)
     figure, axes = new_figure(1.0 + 1.9 * panels, rows=panels)
+    axis = time_buckets(t, DISPLAY_BUCKETS)
     for ax, (name, values) in zip(axes[:, 0], traces.items()):
-        t_shown, v_shown = minmax_envelope(t, values, DISPLAY_BUCKETS)
+        t_shown, v_shown = minmax_envelope(axis, values)
         ax.plot(t_shown, v_shown, color="0.2", linewidth=LINE_WIDTH)
         ax.set(xlabel="t [s]", ylabel=name.removeprefix("trace_").replace("_", " "))
         ax.margins(x=0)
@@ -166,6 +178,7 @@ def rls_diagnostics(t: np.ndarray, traces: Mapping[str, np.ndarray], eigenvalues
         index = np.arange(1, eigenvalues.size + 1)
         positive = eigenvalues > 0
         ax.semilogy(index[positive], eigenvalues[positive], marker="o", color="tab:purple", linewidth=LINE_WIDTH)
+        plain_log_labels(ax.yaxis)
         ax.set(xlabel="eigenvalue number (ascending)", ylabel="information eigenvalue", xticks=index)
     return figure
 
@@ -216,8 +229,9 @@ def path_with_ellipses(
     semi_axis = max(largest_semi_axis(*(c[samples] for c in covariances[name])) for name in paths)
     span = _plot_span(paths)
     scale = max(display_scale(semi_axis, span, ELLIPSE_SHARE), 1.0) if span > 0 else 1.0  # never shrink
+    axis = time_buckets(t, DISPLAY_BUCKETS)
     for name, (x, y) in paths.items():
-        shown = np.union1d(envelope_indices(t, x, DISPLAY_BUCKETS), envelope_indices(t, y, DISPLAY_BUCKETS))
+        shown = np.union1d(envelope_indices(axis, x), envelope_indices(axis, y))
         ax_path.plot(x[shown] * MM_PER_M, y[shown] * MM_PER_M, color=colours[name], linewidth=LINE_WIDTH,
                      label=display_name(name))
         dx, dy = ellipse_outline(*(c[samples] for c in covariances[name]), scale=scale)
@@ -248,9 +262,10 @@ def truth_errors(t: np.ndarray, before: Mapping[str, np.ndarray], after: Mapping
     """
     figure, axes = new_figure(5.4, rows=2, sharex=True)
     colours = series_colours(list(before))
+    axis = time_buckets(t, DISPLAY_BUCKETS)
     for ax, errors, title in zip(axes[:, 0], (before, after), ("before bias removal", "after bias removal")):
         for name, values in errors.items():
-            t_shown, e_shown = minmax_envelope(t, values, DISPLAY_BUCKETS)
+            t_shown, e_shown = minmax_envelope(axis, values)
             ax.plot(t_shown, e_shown * UM_PER_M, color=colours[name], linewidth=LINE_WIDTH, label=display_name(name))
         ax.axhline(0.0, color="0.4", linewidth=0.6)
         ax.set(ylabel="y − y_true [µm]", title=title)

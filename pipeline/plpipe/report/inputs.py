@@ -39,13 +39,13 @@ class ReportInputs:
         ``check.json``: window, true range, per-system means and the
         ``resolution`` dict at the mean pose.
     ingest : DataFrame
-        ``t`` [s], ``<system>_theta<j>`` [rad], ``yr_lo``, ``yr_hi`` [m] (laser range, Eq. 31).
+        ``yr_lo``, ``yr_hi`` [m] (laser range, Eq. 31).
     positions : DataFrame
-        ``t``, ``<system>_x|_y|_phi|_sxx|_sxy|_syy`` [m, rad, m^2].
+        ``t`` [s] (the time axis of every frame), ``<system>_x|_y|_sxx|_sxy|_syy`` [m, m^2].
     fused : DataFrame
-        ``t``, ``mle_x|_y|_sxx|_sxy|_syy`` (Eq. 11-12).
+        ``mle_x|_y|_sxx|_sxy|_syy`` (Eq. 11-12).
     bias : DataFrame
-        ``t``, ``<system>_bias<j>`` [rad], ``<system>_x_corr|_y_corr``, ``mle_x_corr|_y_corr`` [m] (Eq. 35).
+        ``<system>_bias<j>`` [rad], ``<system>_x_corr|_y_corr``, ``mle_x_corr|_y_corr`` [m] (Eq. 35).
     provenance : dict
         ``plpipe_version, config_hash, inputs [{path, sha256, bytes}], lambda, mode, engine, created_utc``.
     rls_diagnostics : dict
@@ -55,7 +55,8 @@ class ReportInputs:
     truth : DataFrame or None
         ``t``, ``x``, ``y`` [s, m] of the true end-effector (simulated data only).
 
-    All frames must have the same number of rows, sample for sample.
+    All frames must have the same number of rows, sample for sample; other
+    columns (their own ``t``...) are allowed and ignored.
     """
 
     check: Mapping[str, Any]
@@ -78,12 +79,12 @@ class ReportInputs:
             entry = required_field(self.check["systems"], name, "check.systems")
             for key in ESTIMATE_KEYS:
                 required_field(entry, key, f"check.systems.{name}")
-        _require_columns(self.ingest, ["t", "yr_lo", "yr_hi"], "ingest")
+        _require_columns(self.ingest, ["yr_lo", "yr_hi"], "ingest")
         position_columns = [f"{s}_{q}" for s in systems for q in ("x", "y", *COVARIANCE)]
         _require_columns(self.positions, ["t", *position_columns], "positions")
-        _require_columns(self.fused, ["t"] + [f"{MLE}_{q}" for q in ("x", "y", *COVARIANCE)], "fused")
+        _require_columns(self.fused, [f"{MLE}_{q}" for q in ("x", "y", *COVARIANCE)], "fused")
         corrected = [f"{s}_{q}_corr" for s in (*systems, MLE) for q in ("x", "y")]
-        _require_columns(self.bias, ["t", *corrected], "bias")
+        _require_columns(self.bias, corrected, "bias")
         if self.truth is not None:
             _require_columns(self.truth, ["t", "x", "y"], "truth")
         lengths = {name: len(getattr(self, name)) for name in ("ingest", "positions", "fused", "bias")}
@@ -109,6 +110,10 @@ class ReportInputs:
     def t(self) -> np.ndarray:
         """Sample times [s], shape (n,)."""
         return self.positions["t"].to_numpy(dtype=float)
+
+    def laser(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Times and bounds of the laser range of existence of the true y (Eq. 31) [s, m, m]."""
+        return self.t, self.ingest["yr_lo"].to_numpy(), self.ingest["yr_hi"].to_numpy()
 
     def _column(self, name: str, quantity: str) -> np.ndarray:
         """``<name>_<quantity>`` from the fused frame for the MLE, else from positions."""

@@ -48,6 +48,8 @@ def truth_on_samples(t: np.ndarray, truth_t: np.ndarray, truth_x: np.ndarray, tr
     truth_t = np.asarray(truth_t, dtype=float)
     if truth_t.size < 2 or np.any(np.diff(truth_t) <= 0):
         raise InputError("truth times must be at least two strictly increasing values", where="t")
+    if np.array_equal(t, truth_t):  # simulated on the sample times: the truth itself, no interpolation
+        return np.asarray(truth_x, dtype=float), np.asarray(truth_y, dtype=float)
     x = np.interp(t, truth_t, truth_x, left=np.nan, right=np.nan)
     y = np.interp(t, truth_t, truth_y, left=np.nan, right=np.nan)
     return x, y
@@ -69,7 +71,8 @@ def error_statistics(ex: np.ndarray, ey: np.ndarray) -> tuple[float, float, floa
     finite = np.isfinite(ex) & np.isfinite(ey)
     if not np.any(finite):
         return np.nan, np.nan, np.nan
-    ex, ey = ex[finite], ey[finite]
+    if not np.all(finite):  # copy out the finite samples only when some are not
+        ex, ey = ex[finite], ey[finite]
     return float(np.mean(ex)), float(np.mean(ey)), float(np.sqrt(np.mean(ex * ex + ey * ey)))
 
 

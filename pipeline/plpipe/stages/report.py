@@ -60,17 +60,15 @@ def _frames(ctx: StageContext, samples: int) -> dict[str, Any]:
     names = [s.name for s in ctx.config.systems]
     folder = ctx.processed
     biases = [c.replace("_theta", "_bias") for s in ctx.config.systems for c in s.theta_columns()]
-    wanted = {
-        ingest.OUTPUT: ["t", "yr_lo", "yr_hi"],
+    wanted = {  # the report's time axis comes from positions: the other tables' rows line up with it
+        ingest.OUTPUT: ["yr_lo", "yr_hi"],
         positions.OUTPUT: ["t"] + [f"{n}_{q}" for n in names for q in ("x", "y", *COVARIANCE)],
-        fuse.OUTPUT: ["t"] + [f"mle_{q}" for q in ("x", "y", *COVARIANCE)],
-        bias.OUTPUT: ["t", *biases] + [f"{n}_{q}_corr" for n in [*names, "mle"] for q in ("x", "y")],
+        fuse.OUTPUT: [f"mle_{q}" for q in ("x", "y", *COVARIANCE)],
+        bias.OUTPUT: [*biases] + [f"{n}_{q}_corr" for n in [*names, "mle"] for q in ("x", "y")],
     }
     frames = {}
     for key, (output, columns) in zip(("ingest", "positions", "fused", "bias"), wanted.items()):
-        # the report's time axis comes from positions: the other frames' t only has to line up
-        keep = {"t"} if output == positions.OUTPUT else set()
-        single = [c for c in columns if c not in keep] if samples > FULL_PRECISION_SAMPLES else []
+        single = [c for c in columns if c != "t"] if samples > FULL_PRECISION_SAMPLES else []
         frames[key] = read_table(folder / output, columns, single_precision=single)
     return frames
 
