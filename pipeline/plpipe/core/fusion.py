@@ -8,7 +8,11 @@ gives, generalised to N systems (Eq. 11-12)::
     Sigma = (sum_i n_i Sigma_i^-1)^-1
     xbar  = Sigma sum_i n_i Sigma_i^-1 x_i
 
-Every 2x2 inverse is written in closed form over whole columns of samples.
+Every 2x2 inverse is written in closed form over columns of samples, taken
+TILE_SAMPLES at a time: whole-column numpy on each tile, whose temporaries
+stay in cache (the same numbers as on the whole columns at once). The input
+checks run on sums and minima; only when one fails are the stacked masks
+built that name the system and the sample.
 
 Singular rule: a covariance counts as singular, and fusion refuses it, when
 it is not positive definite or when ``det Sigma_i <= SINGULAR_RTOL * (trace
@@ -18,14 +22,17 @@ Sigma_i)^2``, i.e. its condition number exceeds about ``1 / SINGULAR_RTOL``
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from functools import reduce
 
 import numpy as np
 
 from plpipe.errors import ConfigError, InputError, NumericalError
 
 SINGULAR_RTOL = 1e-12  # [1] det / trace^2 at or below which Sigma_i is singular
+TILE_SAMPLES = 16_384  # [1] samples fused at a time: a tile's ~20 temporaries stay in the L2 cache
+COVARIANCE_LABELS = ("sxx", "sxy", "syy")
 
 
 @dataclass(frozen=True)
@@ -62,8 +69,21 @@ def inverse_symmetric_2x2(
     ixx, ixy, iyy : ndarray
         Entries of ``A^-1`` [1/u]; the caller guarantees ``det A != 0``.
     """
-    det = axx * ayy - axy * axy  # det A
-    return ayy / det, -axy / det, axx / det  # A^-1 = adj(A) / det A
+    return _inverse_given_det(axx, axy, ayy, _determinant(axx, axy, ayy))
+
+
+def _determinant(axx: np.ndarray, axy: np.ndarray, ayy: np.ndarray) -> np.ndarray:
+    """``det A = axx ayy - axy^2`` of symmetric 2x2 matrices."""
+    det = axx * ayy
+    det -= axy * axy  # det A = axx ayy - axy^2
+    return det
+
+
+def _inverse_given_det(
+    axx: np.ndarray, axy: np.ndarray, ayy: np.ndarray, det: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``A^-1 = adj(A) / det A`` entry-wise, det given."""
+    return ayy / det, -axy / det, axx / det
 
 
 def information_matrix(
@@ -83,9 +103,19 @@ def information_matrix(
     ixx, ixy, iyy : ndarray, shape (N, n)
         Entries of ``n_i Sigma_i^-1`` [1/m^2].
     """
-    ixx, ixy, iyy = inverse_symmetric_2x2(sxx, sxy, syy)
     w = np.asarray(weight, dtype=float)[:, np.newaxis]
-    return w * ixx, w * ixy, w * iyy
+    return _weighted_information(sxx, sxy, syy, _determinant(sxx, sxy, syy), w)
+
+
+def _weighted_information(
+    sxx: np.ndarray, sxy: np.ndarray, syy: np.ndarray, det: np.ndarray, weight: np.ndarray | float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``n Sigma^-1`` entry-wise from the entries, det Sigma and n (broadcast)."""
+    ixx, ixy, iyy = _inverse_given_det(sxx, sxy, syy, det)
+    ixx *= weight  # n Sigma^-1
+    ixy *= weight
+    iyy *= weight
+    return ixx, ixy, iyy
 
 
 def singular_samples(sxx: np.ndarray, sxy: np.ndarray, syy: np.ndarray) -> np.ndarray:
@@ -115,6 +145,25 @@ def _as_stack(values: np.ndarray | Sequence[np.ndarray], label: str) -> np.ndarr
     return stack
 
 
+def _as_rows(values: np.ndarray | Sequence[np.ndarray], label: str) -> list[np.ndarray]:
+    """Inputs as N float arrays of one shape (n,): the caller's own arrays when given so (no stacking copy)."""
+    if not isinstance(values, np.ndarray) and all(isinstance(v, np.ndarray) and v.ndim == 1 for v in values):
+        rows = [np.asarray(v, dtype=float) for v in values]
+        if rows and all(row.shape == rows[0].shape for row in rows):
+            return rows
+    return list(_as_stack(values, label))  # rows of an (N, n) array, or the shape error
+
+
+def _shape(rows: list[np.ndarray]) -> tuple[int, ...]:
+    """(N, n) of N rows."""
+    return (len(rows), *rows[0].shape) if rows else (0,)
+
+
+def _stacks(rows: dict[str, list[np.ndarray]], labels: Iterable[str]) -> dict[str, np.ndarray]:
+    """The named inputs stacked (N, n), to locate a bad sample."""
+    return {label: np.asarray(rows[label]) for label in labels}
+
+
 def _system_names(names: Sequence[str] | None, count: int) -> list[str]:
     """The given names, or ``system 0``, ``system 1``, ..."""
     if names is None:
@@ -130,20 +179,53 @@ def _first_bad(bad: np.ndarray) -> tuple[int, int]:
     return int(np.argmax(bad[:, sample])), sample
 
 
-def _validate(stacks: dict[str, np.ndarray], weights: np.ndarray, names: list[str]) -> None:
-    """Raise for mismatched shapes, bad weights, non-finite values or singular Sigma_i."""
-    shape = stacks["x"].shape
-    for label, stack in stacks.items():
-        if stack.shape != shape:
-            raise InputError(f"{label} has shape {stack.shape}, x has {shape}", where=label)
+def _check_layout(rows: dict[str, list[np.ndarray]], weights: np.ndarray) -> None:
+    """Raise for mismatched shapes, no systems or bad weights."""
+    shape = _shape(rows["x"])
+    for label, label_rows in rows.items():
+        if _shape(label_rows) != shape:
+            raise InputError(f"{label} has shape {_shape(label_rows)}, x has {shape}", where=label)
+    if shape[0] == 0:
+        raise ConfigError("fusion needs at least one system", where="weights")
     if weights.shape != (shape[0],) or not np.all(np.isfinite(weights)) or np.any(weights <= 0.0):
         raise ConfigError(
             f"weights must be {shape[0]} finite positive numbers, got {weights.tolist()}", where="weights"
         )
+
+
+def _all_finite(rows: dict[str, list[np.ndarray]]) -> bool:
+    """True when every value is finite: a finite sum proves it without a mask (False may be an overflow)."""
+    with np.errstate(over="ignore", invalid="ignore"):  # an overflow only sends the caller to the exact check
+        return all(np.isfinite(np.sum(row)) for label_rows in rows.values() for row in label_rows)
+
+
+def _refuse_non_finite(stacks: dict[str, np.ndarray], names: list[str]) -> None:
+    """Raise InputError at the earliest non-finite value, if any (first system at that sample)."""
     not_finite = ~np.logical_and.reduce([np.isfinite(stack) for stack in stacks.values()])
     if np.any(not_finite):
         system, sample = _first_bad(not_finite)
         raise InputError(f"non-finite position or covariance of system '{names[system]}'", where=f"sample {sample}")
+
+
+def _clearly_regular(sxx: np.ndarray, syy: np.ndarray, det: np.ndarray) -> bool:
+    """True when no sample of one Sigma_i is singular by the module's rule, from two minima (no masks).
+
+    ``min(det - SINGULAR_RTOL trace^2) > 0`` holds exactly when ``det >
+    SINGULAR_RTOL trace^2`` everywhere (a difference of finite doubles is
+    positive exactly when the first is larger, and a NaN fails both); with
+    ``min(sxx) > 0`` every Sigma_i is positive definite. On finite entries,
+    False therefore means :func:`singular_samples` finds a singular sample.
+    """
+    if det.size == 0:
+        return True
+    margin = SINGULAR_RTOL * (sxx + syy)
+    margin *= sxx + syy  # SINGULAR_RTOL trace^2, multiplied in the order of singular_samples
+    np.subtract(det, margin, out=margin)  # det - SINGULAR_RTOL trace^2
+    return bool(np.min(sxx) > 0.0 and np.min(margin) > 0.0)
+
+
+def _refuse_singular(stacks: dict[str, np.ndarray], names: list[str]) -> None:
+    """Raise NumericalError at the earliest singular Sigma_i, if any (first system at that sample)."""
     singular = singular_samples(stacks["sxx"], stacks["sxy"], stacks["syy"])
     if np.any(singular):
         system, sample = _first_bad(singular)
@@ -153,6 +235,27 @@ def _validate(stacks: dict[str, np.ndarray], weights: np.ndarray, names: list[st
             f"sxy={stacks['sxy'][system, sample]:.3e}, syy={stacks['syy'][system, sample]:.3e} m^2",
             where=f"sample {sample}",
         )
+
+
+def _fuse_tile(rows: dict[str, list[np.ndarray]], det: list[np.ndarray], weights: np.ndarray, out: dict[str, np.ndarray]) -> None:
+    """Eq. 11-12 on one tile of samples, written into ``out`` (views of the results).
+
+    Every sum over the systems is taken in system order, as ``np.sum``
+    over the first axis of their stack would.
+    """
+    covariances = zip(rows["sxx"], rows["sxy"], rows["syy"], det, weights)
+    ixx, ixy, iyy = zip(*(_weighted_information(*entries) for entries in covariances))  # n_i Sigma_i^-1
+    px, py = rows["x"], rows["y"]
+    bx = reduce(np.add, (a * u + b * v for a, b, u, v in zip(ixx, ixy, px, py)))  # b = sum_i n_i Sigma_i^-1 x_i
+    by = reduce(np.add, (b * u + c * v for b, c, u, v in zip(ixy, iyy, px, py)))
+    # Sigma = (sum_i n_i Sigma_i^-1)^-1
+    out["sxx"][...], out["sxy"][...], out["syy"][...] = inverse_symmetric_2x2(
+        reduce(np.add, ixx), reduce(np.add, ixy), reduce(np.add, iyy)
+    )
+    np.multiply(out["sxx"], bx, out=out["x"])  # xbar = Sigma b
+    out["x"] += out["sxy"] * by
+    np.multiply(out["sxy"], bx, out=out["y"])
+    out["y"] += out["syy"] * by
 
 
 def fuse_mle(
@@ -187,25 +290,25 @@ def fuse_mle(
     InputError
         Mismatched shapes or a non-finite value (names system and sample).
     ConfigError
-        Weights not finite and positive, or wrong number of names.
+        No systems, weights not finite and positive, or wrong number of names.
     NumericalError
         Some Sigma_i is singular by the module's rule (names the system and
         the earliest such sample; at that sample, the first such system).
     """
     inputs = {"x": x, "y": y, "sxx": sxx, "sxy": sxy, "syy": syy}
-    stacks = {label: _as_stack(values, label) for label, values in inputs.items()}
+    rows = {label: _as_rows(values, label) for label, values in inputs.items()}
     weights = np.asarray(weights, dtype=float)
-    _validate(stacks, weights, _system_names(names, stacks["x"].shape[0]))
-    ixx, ixy, iyy = information_matrix(stacks["sxx"], stacks["sxy"], stacks["syy"], weights)
-    px, py = stacks["x"], stacks["y"]
-    bx = np.sum(ixx * px + ixy * py, axis=0)  # b = sum_i n_i Sigma_i^-1 x_i
-    by = np.sum(ixy * px + iyy * py, axis=0)
-    # Sigma = (sum_i n_i Sigma_i^-1)^-1
-    fxx, fxy, fyy = inverse_symmetric_2x2(ixx.sum(axis=0), ixy.sum(axis=0), iyy.sum(axis=0))
-    return FusedEstimate(
-        x=fxx * bx + fxy * by,  # xbar = Sigma b
-        y=fxy * bx + fyy * by,
-        sxx=fxx,
-        sxy=fxy,
-        syy=fyy,
-    )
+    names = _system_names(names, len(rows["x"]))
+    _check_layout(rows, weights)
+    if not _all_finite(rows):
+        _refuse_non_finite(_stacks(rows, inputs), names)
+    samples = _shape(rows["x"])[1]
+    fused = {label: np.empty(samples) for label in inputs}
+    for start in range(0, samples, TILE_SAMPLES):  # tiles, not samples: each step is whole-column numpy
+        tile = slice(start, start + TILE_SAMPLES)
+        tile_rows = {label: [row[tile] for row in label_rows] for label, label_rows in rows.items()}
+        det = [_determinant(*entries) for entries in zip(tile_rows["sxx"], tile_rows["sxy"], tile_rows["syy"])]
+        if not all(_clearly_regular(a, c, d) for a, c, d in zip(tile_rows["sxx"], tile_rows["syy"], det)):
+            _refuse_singular(_stacks(rows, COVARIANCE_LABELS), names)  # raises: the tile holds a singular sample
+        _fuse_tile(tile_rows, det, weights, {label: column[tile] for label, column in fused.items()})
+    return FusedEstimate(**fused)

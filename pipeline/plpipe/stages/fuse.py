@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from plpipe.core.fusion import fuse_mle
+from plpipe.errors import PlpipeError
 from plpipe.io.parquet import iter_chunks, write_chunks
 from plpipe.stages import positions
 from plpipe.stages.context import StageContext
@@ -23,11 +24,19 @@ FIELDS = ("x", "y", "sxx", "sxy", "syy")
 
 
 def fuse_block(ctx: StageContext, block: dict[str, np.ndarray], offset: int, suffix: str = "") -> dict[str, np.ndarray]:
-    """MLE of one block of per-system columns (``<system>_x<suffix>``, ...) as ``mle_*<suffix>``."""
-    refuse_singular(ctx, block, offset, suffix)
+    """MLE of one block of per-system columns (``<system>_x<suffix>``, ...) as ``mle_*<suffix>``.
+
+    A singular Sigma_i is reported as :func:`refuse_singular` words it (system,
+    sample over the whole log, time); fuse_mle's own checks find it first, so
+    the block's covariances are scanned for it only when fusion fails.
+    """
     systems = ctx.config.systems
     stacks = {f: [block[f"{s.name}_{f}{suffix}"] for s in systems] for f in FIELDS}
-    fused = fuse_mle(**stacks, weights=[s.weight for s in systems], names=[s.name for s in systems])
+    try:
+        fused = fuse_mle(**stacks, weights=[s.weight for s in systems], names=[s.name for s in systems])
+    except PlpipeError:
+        refuse_singular(ctx, block, offset, suffix)  # the stage's message when a Sigma_i is singular
+        raise
     return {f"mle_{f}{suffix}": getattr(fused, f) for f in FIELDS}
 
 
