@@ -486,16 +486,3 @@ def test_bad_engine_and_settings():
     with pytest.raises(NumericalError, match="no samples"):
         rls.rls_bias(H[:0], z[:0], 1.0, np.full(9, P0))
 
-
-@pytest.mark.parametrize("lam", [1.0, 1 - 1e-6, 0.9999, 0.999, 0.99, 0.9, 0.3])
-def test_discounted_cumsum_is_the_recursion(lam):
-    from plpipe.core.rls import discounted_cumsum
-
-    rng = np.random.default_rng(0)
-    x, initial = rng.normal(size=(3, 3000)), rng.normal(size=3)
-    expected = np.empty_like(x)
-    previous = initial.copy()
-    for n in range(x.shape[1]):  # y_n = lambda y_{n-1} + x_n, literally
-        previous = lam * previous + x[:, n]
-        expected[:, n] = previous
-    np.testing.assert_allclose(discounted_cumsum(x, initial, lam), expected, rtol=1e-12, atol=1e-12)

@@ -22,12 +22,13 @@ gives P/lambda and its update the gain above, the same recursion.
 
     A_n = lambda A_{n-1} + H_n^T H_n,   b_n = lambda b_{n-1} + H_n^T z_n,   Theta_n = A_n^-1 b_n
 
-(A_0 = P_0^-1, b_0 = 0), with the weighted sums run in C by
-``scipy.signal.lfilter`` and a Cholesky solve per sample vectorised over the
-samples of a block. It agrees with FILTERPY to ~1e-13 rad on well-excited
-logs: forming H^T H squares the condition number, which stays far from
-costing 1e-10 rad there. Both engines carry the same information-form state
-(S_n, b_n, Theta_n) from one chunk to the next.
+(A_0 = P_0^-1, b_0 = 0), compiled in C (``_rls_kernel.c``: the sums sample
+by sample, then a Cholesky solve per sample vectorised over the samples of
+a block). It agrees with FILTERPY to ~1e-13 rad on
+well-excited logs: forming H^T H squares the condition number, which stays
+far from costing 1e-10 rad there. Both engines carry the same
+information-form state (S_n, b_n, Theta_n) from one chunk to the next
+(FILTERPY's S_n and b_n are direct weighted sums over the chunk).
 
 Wind-up bound
 -------------
@@ -63,8 +64,8 @@ from enum import Enum
 from typing import Any
 
 import numpy as np
-from scipy.linalg import cho_factor, cho_solve
 
+from plpipe.core import _rls_kernel
 from plpipe.errors import ConfigError, NumericalError
 
 COVARIANCE_CAP = 1e6  # [1] P never exceeds this multiple of P_0 (floor on the prior's weight)
@@ -74,8 +75,7 @@ UNOBSERVABLE_RATIO = 1e-8  # [1] ... at or below which only second-order effects
 CONDITION_LIMIT = 1.0 / np.finfo(float).eps  # [1] condition number reported for a singular matrix
 CONVERGENCE_TOLERANCE_RAD = 1e-6  # [rad] default settling band around the final bias
 TRACE_POINTS = 200  # [1] points of the convergence trace of a whole log
-SHORTEST_STRETCH = 64  # [1] below this many samples per stretch (lambda < 0.989), scipy's lfilter is used
-FAST_BLOCK_SAMPLES = 8192  # [1] samples per vectorised block: (p, p, block) temporaries stay cache-sized
+UPDATE_BLOCK_SAMPLES = 65_536  # [1] samples per engine call within rls_update: bounds the Theta/probe temporaries
 DEFAULT_CHUNK_SAMPLES = 262_144  # [1] samples per rls_update call in rls_bias
 GROWTH_PROBE_STRIDE = 16  # [1] diag(P) is evaluated every this many samples (and at trace block ends)
 LARGEST_COMPONENTS = 3  # [1] eigenvector components named in a weak-direction warning
@@ -365,7 +365,7 @@ class RlsState:
 
     def covariance(self) -> np.ndarray:
         """``P_n = A_n^-1``, shape (p, p) [rad^2]."""
-        return cho_solve(cho_factor(self.information_with_prior()), np.eye(self.unknowns))
+        return np.linalg.solve(self.information_with_prior(), np.eye(self.unknowns))
 
 
 def trace_stride_for(samples: int) -> int:
@@ -399,96 +399,6 @@ def rls_initial_state(prior_variance: np.ndarray, trace_stride: int = 1000) -> R
 # --- the two engines ---------------------------------------------------------------------
 
 
-def _contributing_rows(H_t: np.ndarray) -> list[tuple[int, int]]:
-    """For each packed entry (pairs i <= j of H^T H row-major, then H^T z): the rows ``[lo, hi)`` that can contribute.
-
-    Column i of H is zero outside rows ``[first_i, last_i]`` in this block, so
-    ``sum_r H_ri H_rj`` needs only the overlap of two such ranges, which is
-    empty for systems that share no equation (the J_1 and J_2 columns of Eq. 32).
-    """
-    nonzero = np.any(H_t != 0.0, axis=2)  # (q, p): row r of column i is non-zero somewhere in the block
-    used = nonzero.any(axis=0)
-    first = np.where(used, np.argmax(nonzero, axis=0), nonzero.shape[0])
-    stop = np.where(used, nonzero.shape[0] - np.argmax(nonzero[::-1], axis=0), 0)
-    rows, cols = np.triu_indices(H_t.shape[1])
-    pairs = [(max(first[i], first[j]), min(stop[i], stop[j])) for i, j in zip(rows, cols)]
-    return pairs + [(first[i], stop[i]) for i in range(H_t.shape[1])]
-
-
-def _weighted_sums(H_t: np.ndarray, z_t: np.ndarray, carry: np.ndarray, lam: float) -> np.ndarray:
-    """Running sums ``y_n = lambda y_{n-1} + x_n`` of the entries of H_n^T H_n (packed) and H_n^T z_n.
-
-    H_t has shape (q, p, m) and z_t (q, m), samples last; ``carry`` (packed,
-    shape (p (p + 1) / 2 + p,)) is y_0.
-
-    Returns
-    -------
-    ndarray, shape (p (p + 1) / 2 + p, m)
-        S_n (upper triangle, row-major) then b_n, after each sample.
-    """
-    rows, cols = np.triu_indices(H_t.shape[1])
-    factors = [(H_t[:, i], H_t[:, j]) for i, j in zip(rows, cols)] + [(H_t[:, i], z_t) for i in range(H_t.shape[1])]
-    products = np.empty((len(factors), H_t.shape[2]))
-    for out, (left, right), (lo, hi) in zip(products, factors, _contributing_rows(H_t)):
-        if lo < hi:
-            np.einsum("rm,rm->m", left[lo:hi], right[lo:hi], out=out)  # (H^T H)_ij = sum_r H_ri H_rj, (H^T z)_i
-        else:
-            out[:] = 0.0
-    return discounted_cumsum(products, carry, lam)
-
-
-def discounted_cumsum(x: np.ndarray, initial: np.ndarray, lam: float) -> np.ndarray:
-    """The recursion ``y_n = lambda y_{n-1} + x_n`` along the last axis, from ``y_{-1} = initial``.
-
-    Within a stretch of L samples, ``y_j = lambda^j (lambda y_{-1} + sum_{i<=j} lambda^-i x_i)``
-    is a scaled cumulative sum. L is chosen so that ``lambda^-L <= 2``: the
-    scale factors stay within a factor of two and no precision is lost
-    (lambda = 1: one plain cumulative sum).
-
-    Parameters
-    ----------
-    x : ndarray, shape (c, m)
-        Inputs of c independent channels, samples last.
-    initial : ndarray, shape (c,)
-        y before the first sample.
-    lam : float
-        lambda in (0, 1].
-
-    Returns
-    -------
-    ndarray, shape (c, m)
-    """
-    samples = x.shape[-1]
-    stretch = samples if lam == 1.0 else int(math.log(2.0) / -math.log(lam))
-    if stretch < SHORTEST_STRETCH:  # a memory of a few samples: a compiled filter beats many short sums
-        from scipy.signal import lfilter  # slow to import, so only here
-
-        return lfilter([1.0], [1.0, -lam], x, axis=-1, zi=lam * np.asarray(initial, dtype=float)[:, None])[0]
-    out = np.empty_like(x)
-    previous = np.asarray(initial, dtype=float)
-    for start in range(0, samples, stretch):
-        block = slice(start, min(start + stretch, samples))
-        powers = lam ** np.arange(block.stop - block.start, dtype=float)  # lambda^j
-        # y_j = lambda^j (lambda y_prev + cumsum(x_i lambda^-i))
-        out[:, block] = powers * (lam * previous[:, None] + np.cumsum(x[:, block] / powers, axis=-1))
-        previous = out[:, block.stop - 1]
-    return out
-
-
-def _packed(state: RlsState) -> np.ndarray:
-    """S_n (upper triangle, row-major) and b_n as one vector, the filter's carry."""
-    return np.r_[state.information[np.triu_indices(state.unknowns)], state.information_vector]
-
-
-def _unpacked(packed: np.ndarray, unknowns: int) -> tuple[np.ndarray, np.ndarray]:
-    """Inverse of :func:`_packed`: (S, b)."""
-    rows, cols = np.triu_indices(unknowns)
-    information = np.zeros((unknowns, unknowns))
-    information[rows, cols] = packed[: rows.size]
-    information[cols, rows] = packed[: rows.size]
-    return information, packed[rows.size :]
-
-
 def _prior_weights(prior_weight: float, lam: float, samples: int) -> tuple[np.ndarray, np.ndarray]:
     """w_n for the next ``samples`` samples, ``max(lambda w_{n-1}, 1 / COVARIANCE_CAP)``, and where the floor holds it."""
     decayed = prior_weight * lam ** np.arange(1.0, samples + 1.0)  # lambda^j w_0
@@ -496,86 +406,43 @@ def _prior_weights(prior_weight: float, lam: float, samples: int) -> tuple[np.nd
     return np.where(floored, 1.0 / COVARIANCE_CAP, decayed), floored
 
 
-def _row_starts(unknowns: int) -> list[int]:
-    """Where row i of the packed upper triangle (row-major) starts: entry (i, k >= i) is at start_i + k - i."""
-    return [i * unknowns - i * (i - 1) // 2 for i in range(unknowns)]
+def _fast_run(
+    state: RlsState, H: np.ndarray, z: np.ndarray, lam: float, weights: np.ndarray, probes: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The recursion in information form, compiled (``plpipe/core/_rls_kernel.c``).
 
-
-def _cholesky(packed: np.ndarray, unknowns: int, first_sample: int) -> np.ndarray:
-    """Cholesky factor ``A = U^T U`` of a stack of SPD matrices, in place.
-
-    packed has shape (p (p + 1) / 2, m): the upper triangle of A row-major,
-    samples last; it is replaced by U in the same layout, so every step works
-    on contiguous rows. Returns ``1 / U_jj``, shape (p, m).
+    Returns S and b after the block, Theta (m, p) [rad] and diag(P_n) at the probes (len(probes), p) [rad^2].
     """
-    start = _row_starts(unknowns)
-    inverse_diagonal = np.empty((unknowns, packed.shape[1]))
-    for j in range(unknowns):
-        pivot = packed[start[j]]
-        if not np.all(pivot > 0.0):
-            raise NumericalError(
-                "the information matrix is not positive definite (prior variance too large for the excitation?)",
-                where=f"sample {first_sample + int(np.argmax(~(pivot > 0.0)))}",
-            )
-        inverse_diagonal[j] = 1.0 / np.sqrt(pivot)  # 1 / U_jj
-        row_j = packed[start[j] : start[j] + unknowns - j]
-        row_j *= inverse_diagonal[j]  # U_jk = A_jk / U_jj for k >= j
-        for i in range(j + 1, unknowns):
-            packed[start[i] : start[i] + unknowns - i] -= row_j[i - j] * row_j[i - j :]  # A_ik -= U_ji U_jk for k >= i
-    return inverse_diagonal
+    information = np.array(state.information)  # carried in, updated in place
+    information_vector = np.array(state.information_vector)
+    theta = np.empty((H.shape[0], state.unknowns))
+    variance = np.empty((probes.size, state.unknowns))
+    failed = _rls_kernel.information_recursion(
+        np.ascontiguousarray(H), np.ascontiguousarray(z), lam, 1.0 / state.prior_variance, np.ascontiguousarray(weights),
+        information, information_vector, np.ascontiguousarray(probes, dtype=np.int64), theta, variance, *H.shape,
+    )
+    if failed != _rls_kernel.NO_FAILURE:
+        raise NumericalError(
+            "the information matrix is not positive definite (prior variance too large for the excitation?)",
+            where=f"sample {state.samples + failed}",
+        )
+    return information, information_vector, theta, variance
 
 
-def _cholesky_solve(packed: np.ndarray, inverse_diagonal: np.ndarray, vector: np.ndarray) -> np.ndarray:
-    """``A^-1 b`` from the factor of :func:`_cholesky`; b and the result have shape (p, m)."""
-    unknowns = vector.shape[0]
-    start = _row_starts(unknowns)
-    solution = vector.copy()
-    for i in range(unknowns):  # U^T y = b, forward
-        solution[i] *= inverse_diagonal[i]
-        solution[i + 1 :] -= packed[start[i] + 1 : start[i] + unknowns - i] * solution[i]
-    for i in reversed(range(unknowns)):  # U x = y, backward: x_i = (y_i - sum_{k>i} U_ik x_k) / U_ii
-        solution[i] -= np.einsum("km,km->m", packed[start[i] + 1 : start[i] + unknowns - i], solution[i + 1 :])
-        solution[i] *= inverse_diagonal[i]
-    return solution
-
-
-def _inverse_diagonal(packed: np.ndarray, inverse_diagonal: np.ndarray) -> np.ndarray:
-    """``diag(A^-1)`` from the factor of :func:`_cholesky`, shape (p, m)."""
-    unknowns = inverse_diagonal.shape[0]
-    rows, cols = np.triu_indices(unknowns)
-    factor = np.zeros((unknowns, unknowns, packed.shape[1]))
-    factor[rows, cols] = packed  # U, dense
-    inverse = np.zeros_like(factor)  # V = U^-1, upper triangular
-    for i in reversed(range(unknowns)):
-        inverse[i, i] = inverse_diagonal[i]
-        # V_ik = -(sum_{i<l<=k} U_il V_lk) / U_ii for k > i  (U V = I)
-        inverse[i, i + 1 :] = -np.einsum("lm,lkm->km", factor[i, i + 1 :], inverse[i + 1 :, i + 1 :]) * inverse_diagonal[i]
-    return np.einsum("jkm,jkm->jm", inverse, inverse)  # (A^-1)_jj = sum_k V_jk^2
-
-
-def _fast_solve(
-    sums: np.ndarray, weights: np.ndarray, prior_variance: np.ndarray, probes: np.ndarray, first_sample: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """Theta_n = A_n^-1 b_n for every sample of a block, diag(P_n) at the probe samples (information form).
-
-    ``sums`` holds S_n (packed) then b_n per sample and is overwritten.
-    Returns Theta (m, p) [rad] and diag(P_n) at the probes (len(probes), p) [rad^2].
-    """
-    unknowns = prior_variance.size
-    packed = sums[: unknowns * (unknowns + 1) // 2]
-    for i, start in enumerate(_row_starts(unknowns)):
-        packed[start] += weights / prior_variance[i]  # A_n = S_n + w_n P_0^-1
-    inverse_diagonal = _cholesky(packed, unknowns, first_sample)
-    theta = _cholesky_solve(packed, inverse_diagonal, sums[packed.shape[0] :])  # A_n Theta_n = b_n
-    return theta.T, _inverse_diagonal(packed[:, probes], inverse_diagonal[:, probes]).T
+def _weighted_sums(state: RlsState, H: np.ndarray, z: np.ndarray, lam: float) -> tuple[np.ndarray, np.ndarray]:
+    """S and b after the block by direct sums (reference engine): ``S_m = lambda^m S_0 + sum_n lambda^(m-1-n) H_n^T H_n``."""
+    decay = lam ** np.arange(H.shape[0] - 1, -1.0, -1.0)  # lambda^(m-1-n)
+    scale = lam ** H.shape[0]
+    information = scale * state.information + np.einsum("n,nri,nrj->ij", decay, H, H)
+    return information, scale * state.information_vector + np.einsum("n,nri,nr->i", decay, H, z)
 
 
 def _filterpy_run(
     state: RlsState, H: np.ndarray, z: np.ndarray, lam: float, weights: np.ndarray, floored: np.ndarray, probes: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The recursion sample by sample with filterpy's KalmanFilter (reference engine).
 
-    Returns Theta (m, p) [rad] and diag(P_n) at the probes (len(probes), p) [rad^2].
+    Returns S and b after the block, Theta (m, p) [rad] and diag(P_n) at the probes (len(probes), p) [rad^2].
     """
     from filterpy.kalman import KalmanFilter, update as kalman_update  # imported when the reference engine is used
 
@@ -599,7 +466,7 @@ def _filterpy_run(
             kf.x, kf.P = kalman_update(kf.x, kf.P, np.zeros(p), np.eye(p), floor_rows)
         theta[n] = kf.x[:, 0]
         variance[n] = np.diag(kf.P)
-    return theta, variance[probes]
+    return (*_weighted_sums(state, H, z, lam), theta, variance[probes])
 
 
 def _probes(first_sample: int, samples: int, trace_stride: int) -> np.ndarray:
@@ -614,8 +481,8 @@ def _probes(first_sample: int, samples: int, trace_stride: int) -> np.ndarray:
 
 def _solve_block(
     state: RlsState, H: np.ndarray, z: np.ndarray, lam: float, engine: RlsEngine, probes: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Last weighted sums (the next carry), prior weights (and where floored), Theta history and probe variances.
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """S and b after the block, prior weights (and where floored), Theta history and probe variances.
 
     Non-finite data surface here (NaN spreads through the sums, numpy's
     warnings about it are silenced); they are then located in H and z for
@@ -623,13 +490,11 @@ def _solve_block(
     """
     weights, floored = _prior_weights(state.prior_weight, lam, H.shape[0])
     with np.errstate(invalid="ignore", over="ignore"):
-        sums = _weighted_sums(np.ascontiguousarray(H.transpose(1, 2, 0)), np.ascontiguousarray(z.T), _packed(state), lam)
-        carry = sums[:, -1].copy()  # the FAST solve overwrites the sums
         try:
             if engine is RlsEngine.FAST:
-                theta, variance = _fast_solve(sums, weights, state.prior_variance, probes, state.samples)
+                information, information_vector, theta, variance = _fast_run(state, H, z, lam, weights, probes)
             else:
-                theta, variance = _filterpy_run(state, H, z, lam, weights, floored, probes)
+                information, information_vector, theta, variance = _filterpy_run(state, H, z, lam, weights, floored, probes)
             bad = np.zeros(H.shape[0], dtype=bool)
             bad[probes] = ~np.isfinite(variance).all(axis=1)
             bad |= ~np.isfinite(theta).all(axis=1)
@@ -641,19 +506,18 @@ def _solve_block(
             _check_finite(H, "H", state.samples)  # a bad input explains it better
             _check_finite(z, "z", state.samples)
             raise
-    return carry, weights, floored, theta, variance
+    return information, information_vector, weights, floored, theta, variance
 
 
 def _advance(state: RlsState, H: np.ndarray, z: np.ndarray, lam: float, engine: RlsEngine) -> tuple[RlsState, np.ndarray]:
     """One block of samples: the new state and Theta after each sample (m, p)."""
     probes = _probes(state.samples, H.shape[0], state.trace.stride)
-    carry, weights, floored, theta, variance = _solve_block(state, H, z, lam, engine, probes)
+    information, information_vector, weights, floored, theta, variance = _solve_block(state, H, z, lam, engine, probes)
     growth = variance / state.prior_variance  # P_jj / P0_jj at the probes
     per_sample = np.zeros(H.shape[0])
     per_sample[probes] = growth.max(axis=1, initial=0.0)
     peak = np.unravel_index(int(np.argmax(growth)), growth.shape) if probes.size else (0, 0)
     better_peak = bool(probes.size and growth[peak] > state.peak_growth)
-    information, information_vector = _unpacked(carry, state.unknowns)
     floor_sample = state.floor_sample
     if floor_sample is None and floored.any():
         floor_sample = state.samples + int(np.argmax(floored))
@@ -693,7 +557,7 @@ def rls_update(
 
     Processing a log chunk by chunk gives the same Theta as in one piece; the
     chunk may be of any length (it is worked through in blocks of
-    FAST_BLOCK_SAMPLES, so temporaries stay small).
+    UPDATE_BLOCK_SAMPLES, so temporaries stay small).
 
     Parameters
     ----------
@@ -719,8 +583,8 @@ def rls_update(
     engine = _as_enum(RlsEngine, engine, "engine")
     H, z = _check_chunk(H_chunk, z_chunk, state.unknowns)
     history = np.empty((H.shape[0], state.unknowns))
-    for start in range(0, H.shape[0], FAST_BLOCK_SAMPLES):
-        block = slice(start, start + FAST_BLOCK_SAMPLES)
+    for start in range(0, H.shape[0], UPDATE_BLOCK_SAMPLES):
+        block = slice(start, start + UPDATE_BLOCK_SAMPLES)
         state, history[block] = _advance(state, H[block], z[block], lam, engine)
     return state, history
 

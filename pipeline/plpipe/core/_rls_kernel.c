@@ -1,0 +1,246 @@
+/*
+ * Compiled per-sample recursion of plpipe's FAST RLS engine (information form, paper Eq. 34).
+ *
+ * The recursion is sequential in the samples, so it cannot be a whole-column numpy
+ * expression. Per sample n, with S and b carried from sample n - 1:
+ *
+ *     S_n = lambda S_{n-1} + H_n^T H_n          b_n = lambda b_{n-1} + H_n^T z_n
+ *     A_n = S_n + w_n P_0^-1 = L L^T            Theta_n = A_n^-1 b_n
+ *
+ * and at the probe samples diag(P_n) = diag(A_n^-1) from L^-1. Samples are taken in
+ * blocks of BLOCK_SAMPLES: first the running sums of the block, then the factorisations
+ * and solves of all its samples with the sample index innermost (independent samples,
+ * so the compiler vectorises them). Validation, the prior's weights and the diagnostics
+ * are in plpipe/core/rls.py; this file only sees flat float64 / int64 buffers.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+
+#define BLOCK_SAMPLES 1024 /* samples per block: the (p (p + 1) / 2, BLOCK_SAMPLES) work array stays in cache */
+#define NO_FAILURE (-1)
+
+/* Position of entry (i, j), j <= i, in the packed lower triangle (row-major). */
+static inline Py_ssize_t packed_index(Py_ssize_t i, Py_ssize_t j) { return i * (i + 1) / 2 + j; }
+
+typedef struct {
+    Py_ssize_t m, q, p, stretch;
+    const double *H, *z, *prior_information, *weights;
+    double *S, *b; /* carried: S (p, p) symmetric, b (p) */
+    double *A, *rhs, *inverse_pivot, *V; /* work: (pp, B), (p, B), (p, B), (p, p) with pp = p (p + 1) / 2 */
+    double *base, *running; /* work: (pp + p) each, the scaled cumulative sums of block_sums */
+} Recursion;
+
+/* Samples per stretch of the scaled cumulative sums: lambda^-stretch <= 2 (all samples for lambda = 1). */
+static Py_ssize_t stretch_length(double lam, Py_ssize_t m) {
+    if (lam == 1.0) return m > 0 ? m : 1;
+    const double length = floor(log(2.0) / -log(lam));
+    return length < 1.0 ? 1 : (length > (double)m ? (m > 0 ? m : 1) : (Py_ssize_t)length);
+}
+
+/* Running sums of samples [start, start + count): A[c][n] = S_n[i][j] (packed), rhs[i][n] = b_n[i].
+ *
+ * y_n = lambda y_{n-1} + x_n is evaluated as a scaled cumulative sum: within a stretch of
+ * samples s = 0, 1, ... starting from y_prev, y_s = lambda^s (lambda y_prev + sum_{t<=s} x_t lambda^-t),
+ * with the stretch short enough that lambda^-s <= 2. The accumulator is only added to, never
+ * rescaled per sample, which keeps weakly excited directions of S accurate under wind-up
+ * (the plain recursion loses about two digits more there). The entries (H_n^T H_n)_ij are
+ * summed over the rows before they are added. */
+static inline void block_sums(Recursion *r, double lam, Py_ssize_t start, Py_ssize_t count) {
+    const Py_ssize_t q = r->q, p = r->p, entries = p * (p + 1) / 2 + p;
+    double *restrict S = r->S, *restrict b = r->b, *restrict A = r->A, *restrict rhs = r->rhs;
+    double *restrict base = r->base, *restrict running = r->running;
+    for (Py_ssize_t n = 0; n < count; n++) {
+        const Py_ssize_t s = (start + n) % r->stretch;
+        if (s == 0) { /* a new stretch from y_prev = the sums after the previous sample */
+            for (Py_ssize_t i = 0, c = 0; i < p; i++)
+                for (Py_ssize_t j = 0; j <= i; j++, c++) base[c] = lam * S[i * p + j];
+            for (Py_ssize_t i = 0; i < p; i++) base[entries - p + i] = lam * b[i];
+            for (Py_ssize_t c = 0; c < entries; c++) running[c] = 0.0;
+        }
+        const double power = lam == 1.0 ? 1.0 : pow(lam, (double)s), inverse_power = 1.0 / power; /* lambda^s, lambda^-s */
+        const double *restrict H_n = r->H + (start + n) * q * p, *restrict z_n = r->z + (start + n) * q;
+        for (Py_ssize_t i = 0, c = 0; i < p; i++) {
+            for (Py_ssize_t j = 0; j <= i; j++, c++) {
+                double product = 0.0;
+                for (Py_ssize_t k = 0; k < q; k++) product += H_n[k * p + i] * H_n[k * p + j]; /* (H_n^T H_n)_ij */
+                running[c] += product * inverse_power;
+                const double sum = power * (base[c] + running[c]); /* S_n */
+                S[i * p + j] = sum;
+                A[c * BLOCK_SAMPLES + n] = sum;
+            }
+        }
+        for (Py_ssize_t i = 0; i < p; i++) {
+            double product = 0.0;
+            for (Py_ssize_t k = 0; k < q; k++) product += H_n[k * p + i] * z_n[k]; /* (H_n^T z_n)_i */
+            const Py_ssize_t c = entries - p + i;
+            running[c] += product * inverse_power;
+            b[i] = power * (base[c] + running[c]); /* b_n */
+            rhs[i * BLOCK_SAMPLES + n] = b[i];
+        }
+    }
+    for (Py_ssize_t i = 0; i < p; i++)
+        for (Py_ssize_t j = 0; j < i; j++) S[j * p + i] = S[i * p + j];
+}
+
+/* A_n = L_n L_n^T for every sample of the block, L over A; the first failing sample or NO_FAILURE. */
+static inline Py_ssize_t block_cholesky(Recursion *r, Py_ssize_t count) {
+    const Py_ssize_t p = r->p;
+    for (Py_ssize_t i = 0; i < p; i++) {
+        for (Py_ssize_t j = 0; j <= i; j++) {
+            double *restrict a = r->A + packed_index(i, j) * BLOCK_SAMPLES;
+            for (Py_ssize_t k = 0; k < j; k++) {
+                const double *restrict left = r->A + packed_index(i, k) * BLOCK_SAMPLES;
+                const double *restrict right = r->A + packed_index(j, k) * BLOCK_SAMPLES;
+                for (Py_ssize_t n = 0; n < count; n++) a[n] -= left[n] * right[n]; /* A_ij - sum_k L_ik L_jk */
+            }
+            double *restrict pivot = r->inverse_pivot + j * BLOCK_SAMPLES;
+            if (i == j) {
+                for (Py_ssize_t n = 0; n < count; n++)
+                    if (!(a[n] > 0.0)) return n; /* not positive definite, or NaN */
+                for (Py_ssize_t n = 0; n < count; n++) {
+                    a[n] = sqrt(a[n]); /* L_ii */
+                    pivot[n] = 1.0 / a[n];
+                }
+            } else {
+                for (Py_ssize_t n = 0; n < count; n++) a[n] *= pivot[n]; /* L_ij = (...) / L_jj */
+            }
+        }
+    }
+    return NO_FAILURE;
+}
+
+/* rhs <- A_n^-1 rhs for every sample: forward L y = b, then backward L^T Theta = y. */
+static inline void block_solve(Recursion *r, Py_ssize_t count) {
+    const Py_ssize_t p = r->p;
+    for (Py_ssize_t i = 0; i < p; i++) {
+        double *restrict x = r->rhs + i * BLOCK_SAMPLES;
+        for (Py_ssize_t k = 0; k < i; k++) {
+            const double *restrict l = r->A + packed_index(i, k) * BLOCK_SAMPLES, *restrict y = r->rhs + k * BLOCK_SAMPLES;
+            for (Py_ssize_t n = 0; n < count; n++) x[n] -= l[n] * y[n];
+        }
+        const double *pivot = r->inverse_pivot + i * BLOCK_SAMPLES;
+        for (Py_ssize_t n = 0; n < count; n++) x[n] *= pivot[n];
+    }
+    for (Py_ssize_t i = p - 1; i >= 0; i--) {
+        double *restrict x = r->rhs + i * BLOCK_SAMPLES;
+        for (Py_ssize_t k = i + 1; k < p; k++) {
+            const double *restrict l = r->A + packed_index(k, i) * BLOCK_SAMPLES, *restrict y = r->rhs + k * BLOCK_SAMPLES;
+            for (Py_ssize_t n = 0; n < count; n++) x[n] -= l[n] * y[n];
+        }
+        const double *pivot = r->inverse_pivot + i * BLOCK_SAMPLES;
+        for (Py_ssize_t n = 0; n < count; n++) x[n] *= pivot[n];
+    }
+}
+
+/* diag(A_n^-1)_j = sum_i (L^-1)_ij^2 for sample n of the block, V = L^-1 column by column. */
+static void inverse_diagonal(Recursion *r, Py_ssize_t n, double *out) {
+    const Py_ssize_t p = r->p;
+    double *V = r->V;
+    for (Py_ssize_t j = 0; j < p; j++) {
+        V[j * p + j] = r->inverse_pivot[j * BLOCK_SAMPLES + n];
+        for (Py_ssize_t i = j + 1; i < p; i++) {
+            double s = 0.0;
+            for (Py_ssize_t k = j; k < i; k++) s -= r->A[packed_index(i, k) * BLOCK_SAMPLES + n] * V[k * p + j]; /* (L V)_ij = 0 */
+            V[i * p + j] = s * r->inverse_pivot[i * BLOCK_SAMPLES + n];
+        }
+    }
+    for (Py_ssize_t j = 0; j < p; j++) {
+        double s = 0.0;
+        for (Py_ssize_t i = j; i < p; i++) s += V[i * p + j] * V[i * p + j];
+        out[j] = s;
+    }
+}
+
+/* The whole recursion; returns the first sample without a positive definite A_n, or NO_FAILURE.
+ * Compiled twice (AVX2 + FMA and baseline x86-64), chosen at load time by the CPU. */
+__attribute__((target_clones("arch=haswell", "default")))
+static Py_ssize_t run(Recursion *r, double lam, const int64_t *probes, Py_ssize_t probe_count, double *theta, double *variance) {
+    const Py_ssize_t p = r->p;
+    Py_ssize_t probe = 0;
+    for (Py_ssize_t start = 0; start < r->m; start += BLOCK_SAMPLES) {
+        const Py_ssize_t count = r->m - start < BLOCK_SAMPLES ? r->m - start : BLOCK_SAMPLES;
+        block_sums(r, lam, start, count);
+        for (Py_ssize_t i = 0; i < p; i++) {
+            double *a = r->A + packed_index(i, i) * BLOCK_SAMPLES;
+            for (Py_ssize_t n = 0; n < count; n++) a[n] += r->weights[start + n] * r->prior_information[i]; /* + w_n P_0^-1 */
+        }
+        const Py_ssize_t failed = block_cholesky(r, count);
+        if (failed != NO_FAILURE) return start + failed;
+        block_solve(r, count);
+        for (Py_ssize_t n = 0; n < count; n++)
+            for (Py_ssize_t i = 0; i < p; i++) theta[(start + n) * p + i] = r->rhs[i * BLOCK_SAMPLES + n];
+        for (; probe < probe_count && probes[probe] < start + count; probe++)  /* ascending, from rls.py */
+            inverse_diagonal(r, probes[probe] - start, variance + probe * p);
+    }
+    return NO_FAILURE;
+}
+
+static int check_size(const Py_buffer *buffer, Py_ssize_t items, Py_ssize_t item_size, const char *name) {
+    if (buffer->len != items * item_size) {
+        PyErr_Format(PyExc_ValueError, "%s: expected %zd items of %zd bytes, got %zd bytes", name, items, item_size, buffer->len);
+        return 0;
+    }
+    return 1;
+}
+
+PyDoc_STRVAR(information_recursion_doc,
+    "information_recursion(H, z, lam, prior_information, weights, S, b, probes, theta, variance, m, q, p) -> int\n\n"
+    "Eq. 34 in information form over m samples. Buffers are C-contiguous: H (m, q, p), z (m, q),\n"
+    "prior_information (p,) = 1 / diag(P_0), weights (m,) = w_n, S (p, p) and b (p,) carried and\n"
+    "updated in place, probes (k,) int64 ascending, theta (m, p) and variance (k, p) written.\n"
+    "Returns -1, or the first sample whose A_n is not positive definite.");
+
+static PyObject *information_recursion(PyObject *self, PyObject *args) {
+    Py_buffer H, z, prior, weights, S, b, probes, theta, variance;
+    double lam;
+    Py_ssize_t m, q, p;
+    if (!PyArg_ParseTuple(args, "y*y*dy*y*w*w*y*w*w*nnn", &H, &z, &lam, &prior, &weights, &S, &b, &probes, &theta, &variance, &m, &q, &p))
+        return NULL;
+    Py_buffer *all[] = {&H, &z, &prior, &weights, &S, &b, &probes, &theta, &variance};
+    const Py_ssize_t probe_count = probes.len / (Py_ssize_t)sizeof(int64_t);
+    PyObject *result = NULL;
+    double *work = NULL;
+    const Py_ssize_t packed = p * (p + 1) / 2;
+    if (m < 0 || q < 1 || p < 1) {
+        PyErr_SetString(PyExc_ValueError, "need m >= 0 samples, q >= 1 rows and p >= 1 unknowns");
+    } else if (check_size(&H, m * q * p, 8, "H") && check_size(&z, m * q, 8, "z") && check_size(&prior, p, 8, "prior_information") &&
+               check_size(&weights, m, 8, "weights") && check_size(&S, p * p, 8, "S") && check_size(&b, p, 8, "b") &&
+               check_size(&probes, probe_count, 8, "probes") && check_size(&theta, m * p, 8, "theta") &&
+               check_size(&variance, probe_count * p, 8, "variance")) {
+        work = malloc(sizeof(double) * ((packed + 2 * p) * BLOCK_SAMPLES + p * p + 2 * (packed + p)));
+        if (work == NULL) {
+            PyErr_NoMemory();
+        } else {
+            double *V = work + (packed + 2 * p) * BLOCK_SAMPLES, *base = V + p * p;
+            Recursion r = {m, q, p, stretch_length(lam, m), H.buf, z.buf, prior.buf, weights.buf, S.buf, b.buf,
+                           work, work + packed * BLOCK_SAMPLES, work + (packed + p) * BLOCK_SAMPLES, V, base, base + packed + p};
+            Py_ssize_t failed;
+            Py_BEGIN_ALLOW_THREADS
+            failed = run(&r, lam, probes.buf, probe_count, theta.buf, variance.buf);
+            Py_END_ALLOW_THREADS
+            result = PyLong_FromSsize_t(failed);
+            free(work);
+        }
+    }
+    for (size_t i = 0; i < sizeof(all) / sizeof(all[0]); i++) PyBuffer_Release(all[i]);
+    return result;
+}
+
+static PyMethodDef methods[] = {
+    {"information_recursion", information_recursion, METH_VARARGS, information_recursion_doc},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_rls_kernel", "Compiled RLS recursion (information form, Eq. 34).", -1, methods};
+
+PyMODINIT_FUNC PyInit__rls_kernel(void) {
+    PyObject *mod = PyModule_Create(&module);
+    if (mod != NULL && (PyModule_AddIntConstant(mod, "NO_FAILURE", NO_FAILURE) < 0 || PyModule_AddIntConstant(mod, "BLOCK_SAMPLES", BLOCK_SAMPLES) < 0)) {
+        Py_DECREF(mod);
+        return NULL;
+    }
+    return mod;
+}
