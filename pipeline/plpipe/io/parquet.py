@@ -9,17 +9,20 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable, Collection, Iterable, Iterator, Mapping
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
 from plpipe.errors import InputError
 from plpipe.io.atomic import atomic_path
 from plpipe.io.contract import table_units
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 METADATA_KEY = b"plpipe"
 # floats: byte-stream split then light zstd writes twice as fast as default zstd, and smaller
@@ -57,20 +60,34 @@ def write_chunks(
         JSON-serialisable document stored under the file metadata key
         ``plpipe``; a callable is called after the last chunk, so a stage can
         store what it learnt while streaming (diagnostics, sample counts).
+
+    Notes
+    -----
+    Each chunk is encoded and compressed in a background thread while the
+    next one is computed (Arrow releases the GIL), at most one write in
+    flight; a failed write is raised here, and a failing producer leaves no
+    file behind.
     """
-    with atomic_path(path) as tmp:
+    with atomic_path(path) as tmp, ThreadPoolExecutor(max_workers=1, thread_name_prefix="parquet-writer") as background:
         writer = None
+        pending: Future | None = None
         try:
             for chunk in chunks:
                 if writer is None:
                     schema = _schema(list(chunk), table_units(table, chunk))
                     writer = pq.ParquetWriter(tmp, schema, **WRITE_OPTIONS)
-                writer.write_batch(_batch(schema, chunk))
+                batch = _batch(schema, chunk)
+                if pending is not None:
+                    pending.result()  # the previous chunk is written (or its error raised)
+                pending = background.submit(writer.write_batch, batch)
             if writer is None:
                 raise ValueError("write_chunks needs at least one chunk")
+            pending.result()
             document = metadata() if callable(metadata) else metadata
             writer.add_key_value_metadata({METADATA_KEY: json.dumps(document, sort_keys=True, allow_nan=False)})
         finally:
+            if pending is not None:
+                pending.exception()  # a producer error: let the write in flight finish before closing
             if writer is not None:
                 writer.close()
 
@@ -128,6 +145,8 @@ def read_table(path: str | Path, columns: list[str] | None = None, single_precis
     ``single_precision`` are returned as float32, halving the memory of a
     long log where full precision is not needed (drawing).
     """
+    import pandas as pd  # only the report reads whole tables: pandas stays out of the other stages' start-up
+
     try:
         handle = pq.ParquetFile(path)
         names = handle.schema_arrow.names if columns is None else columns

@@ -1,0 +1,67 @@
+"""Parquet writer: chunks written in the background, atomically, errors surfacing."""
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from plpipe.io.parquet import iter_chunks, read_metadata, write_chunks
+
+ROWS = 1000
+
+
+def _chunks(count, fail_at=None):
+    rng = np.random.default_rng(0)
+    for k in range(count):
+        if k == fail_at:
+            raise RuntimeError("producer failed")
+        yield {"t": np.arange(k * ROWS, (k + 1) * ROWS) * 1e-3, "mle_x": rng.normal(size=ROWS), "mle_y": rng.normal(size=ROWS)}
+
+
+def test_chunks_arrive_in_order_with_units_and_metadata(tmp_path):
+    target = tmp_path / "fused.parquet"
+    write_chunks(target, _chunks(5), "fused", lambda: {"samples": 5 * ROWS})
+    expected = {name: np.concatenate([c[name] for c in _chunks(5)]) for name in ("t", "mle_x", "mle_y")}
+    got = next(iter_chunks(target, ["t", "mle_x", "mle_y"], 10 * ROWS))
+    for name, values in expected.items():
+        np.testing.assert_array_equal(got[name], values)
+    assert pq.ParquetFile(target).metadata.num_row_groups == 5
+    assert pq.read_schema(target).field("mle_x").metadata[b"unit"] == b"m"
+    assert read_metadata(target) == {"samples": 5 * ROWS}
+
+
+@pytest.mark.parametrize("fail_at", [0, 1, 3])
+def test_failing_producer_keeps_the_previous_file(tmp_path, fail_at):
+    target = tmp_path / "fused.parquet"
+    write_chunks(target, _chunks(2), "fused", {"run": "previous"})
+    before = target.read_bytes()
+    with pytest.raises(RuntimeError, match="producer failed"):
+        write_chunks(target, _chunks(5, fail_at=fail_at), "fused", {"run": "new"})
+    assert target.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fused.parquet"]  # no temporary file left
+
+
+def test_a_chunk_that_does_not_match_the_first_is_an_error(tmp_path):
+    target = tmp_path / "fused.parquet"
+
+    def chunks():
+        yield {"t": np.zeros(3), "mle_x": np.zeros(3)}
+        yield {"t": np.zeros(3)}  # mle_x missing
+
+    with pytest.raises(KeyError, match="mle_x"):
+        write_chunks(target, chunks(), "fused", {})
+    assert not target.exists()
+
+
+def test_a_failing_background_write_is_raised(tmp_path, monkeypatch):
+    target = tmp_path / "fused.parquet"
+    calls = []
+
+    def failing_write(self, batch, *args, **kwargs):
+        calls.append(batch.num_rows)
+        raise OSError("disk full")
+
+    monkeypatch.setattr(pq.ParquetWriter, "write_batch", failing_write)
+    with pytest.raises(OSError, match="disk full"):
+        write_chunks(target, _chunks(4), "fused", {})
+    assert calls and len(calls) <= 2  # stopped at the first failed write (at most one more in flight)
+    assert not target.exists()
