@@ -196,7 +196,10 @@ def split_unknowns(theta: np.ndarray, joint_counts: Sequence[int]) -> list[np.nd
 
 def _check_finite(array: np.ndarray, name: str, first_sample: int = 0) -> None:
     """NumericalError naming the first sample of ``array`` (samples first) that is not finite."""
-    bad = ~np.isfinite(array).reshape(array.shape[0], -1).all(axis=1)
+    finite = np.isfinite(array)
+    if finite.all():
+        return
+    bad = ~finite.reshape(array.shape[0], -1).all(axis=1)
     if np.any(bad):
         raise NumericalError(f"{name} is not finite", where=f"sample {first_sample + int(np.argmax(bad))}")
 

@@ -2,8 +2,8 @@
 
 ``processed/<experiment>/bias.parquet``: ``t``, ``<system>_bias<j>`` [rad],
 ``<system>_x_corr``, ``<system>_y_corr``, ``mle_x_corr``, ``mle_y_corr`` [m]
-(plus the corrected posture and covariances). The RLS diagnostics are
-stored in the file metadata under ``diagnostics``.
+and the fused covariance ``mle_s(xx|xy|yy)_corr`` [m^2]. The RLS diagnostics
+are stored in the file metadata under ``diagnostics``.
 
 Online mode corrects sample n with Theta_n; offline mode runs the recursion
 over the whole log first and corrects every sample with Theta_N.
@@ -39,6 +39,7 @@ from plpipe.stages.tables import CHUNK_ROWS, numbered, pose_columns, theta_matri
 NAME = "bias"
 OUTPUT = "bias.parquet"
 TABLE = "bias"
+REGRESSOR_ROWS = 65_536  # [1] samples whose regressors H (n, q, p) are built at once
 
 
 def inputs(ctx: StageContext) -> list[Path]:
@@ -72,35 +73,46 @@ def _wanted(ctx: StageContext) -> list[str]:
     return ["t"] + [c for s in ctx.config.systems for c in s.theta_columns()]
 
 
-def _regressors(ctx: StageContext, block: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """H and z of Eq. 32 for one block, from J and x at the measured angles."""
+def _measured_poses(ctx: StageContext, block: dict[str, np.ndarray]) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """J and (x, y) of every system at its measured angles, for the regressors of Eq. 32."""
     jacobians, points = [], []
     for system in ctx.config.systems:
         theta = theta_matrix(system, block)
         x, y, _, jacobian = pose_and_jacobian(theta, system.links_m, system.base_m, system.base_angle_rad)
         jacobians.append(jacobian)
         points.append(np.stack([x, y], axis=1))
-    return bias_regressors(jacobians, points)
+    return jacobians, points
 
 
 def _corrected(ctx: StageContext, block: dict[str, np.ndarray], theta_bias: np.ndarray, offset: int) -> dict[str, np.ndarray]:
-    """Corrected angles (Eq. 35) through FK, Sigma_i and the MLE again."""
+    """Corrected angles (Eq. 35) through FK, Sigma_i and the MLE again; the columns of bias.parquet."""
     systems = ctx.config.systems
     theta_bias = np.broadcast_to(theta_bias, (block["t"].size, theta_bias.shape[-1]))  # offline: one row for all
-    out = {"t": block["t"], **dict(zip(bias_labels(ctx), theta_bias.T))}
+    poses = {}
     for system, dtheta in zip(systems, split_unknowns(theta_bias, [s.n_joints for s in systems])):
         corrected = theta_matrix(system, block) + dtheta  # theta + dtheta  (Eq. 35)
-        out.update(pose_columns(system, corrected, suffix="_corr"))
-    out.update(fuse_block(ctx, out, offset, suffix="_corr"))
-    return out
+        poses.update(pose_columns(system, corrected, suffix="_corr"))
+    fused = fuse_block(ctx, {"t": block["t"], **poses}, offset, suffix="_corr")
+    kept = {f"{s.name}_{q}_corr": poses[f"{s.name}_{q}_corr"] for s in systems for q in ("x", "y")}
+    return {"t": block["t"], **dict(zip(bias_labels(ctx), theta_bias.T)), **kept, **fused}
 
 
 def _estimates(ctx: StageContext, source: Path, state: Any) -> Iterator[tuple[int, dict[str, np.ndarray], Any, np.ndarray]]:
-    """Run the recursion block by block: (offset, block, state after it, Theta_n of each sample)."""
+    """Run the recursion block by block: (offset, block, state after it, Theta_n of each sample).
+
+    H is built REGRESSOR_ROWS samples at a time, so the (n, q, p) regressors
+    of a whole block are never held at once.
+    """
     rls = ctx.rls
     for offset, block in numbered(iter_chunks(source, _wanted(ctx), CHUNK_ROWS)):
-        state, theta = rls_update(state, *_regressors(ctx, block), rls.forgetting_factor, RlsEngine(rls.engine))
-        yield offset, block, state, theta
+        jacobians, points = _measured_poses(ctx, block)
+        history = []
+        for start in range(0, block["t"].size, REGRESSOR_ROWS):
+            part = slice(start, start + REGRESSOR_ROWS)
+            H, z = bias_regressors([j[part] for j in jacobians], [x[part] for x in points])
+            state, theta = rls_update(state, H, z, rls.forgetting_factor, RlsEngine(rls.engine))
+            history.append(theta)
+        yield offset, block, state, np.concatenate(history)
 
 
 def run(ctx: StageContext) -> Path:

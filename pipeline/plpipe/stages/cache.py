@@ -105,6 +105,19 @@ def input_stamps(inputs: list[Path], record: dict[str, Any] | None) -> list[File
     return [stamp(path, known.get(str(path))) for path in inputs]
 
 
+def decide_without_inputs(record: dict[str, Any] | None, params: str, force: bool) -> Decision | None:
+    """The decision when it does not depend on the input files (force, no record, new version or settings), else None."""
+    if force:
+        return Decision(True, "--force")
+    if record is None:
+        return Decision(True, "never run (no record)")
+    if record.get("plpipe_version") != __version__:
+        return Decision(True, f"plpipe version changed ({record.get('plpipe_version')} -> {__version__})")
+    if record.get("params") != params:
+        return Decision(True, "its settings in experiment.toml or on the command line changed")
+    return None
+
+
 def decide(
     record: dict[str, Any] | None,
     inputs: list[FileStamp | None],
@@ -114,14 +127,9 @@ def decide(
     force: bool,
 ) -> Decision:
     """Compare the current inputs with a stage's record."""
-    if force:
-        return Decision(True, "--force")
-    if record is None:
-        return Decision(True, "never run (no record)")
-    if record.get("plpipe_version") != __version__:
-        return Decision(True, f"plpipe version changed ({record.get('plpipe_version')} -> {__version__})")
-    if record.get("params") != params:
-        return Decision(True, "its settings in experiment.toml or on the command line changed")
+    settled = decide_without_inputs(record, params, force)
+    if settled is not None:
+        return settled
     recorded = _known(record, "inputs")
     for path, current in zip(input_paths, inputs):
         previous = recorded.get(str(path))

@@ -8,6 +8,7 @@ module with ``NAME``, ``inputs(ctx)``, ``outputs(ctx)``, ``params(ctx)`` and
 from __future__ import annotations
 
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
@@ -49,20 +50,27 @@ class ExperimentRun:
 
 
 def _stage(ctx: StageContext, stage: ModuleType, upstream_ran: str | None) -> StageReport:
-    """Decide and, unless it is a dry run, run one stage."""
+    """Decide and, unless it is a dry run, run one stage.
+
+    The inputs are hashed in a background thread: when the decision does not
+    need their hashes (--force, first run, new settings) the stage runs
+    meanwhile, and the hashes are only awaited for its record.
+    """
     inputs = stage.inputs(ctx)
     record = cache.load_record(ctx.processed, stage.NAME)
-    stamps = cache.input_stamps(inputs, record)
     params = cache.params_hash(stage.params(ctx))
     outputs = stage.outputs(ctx)
-    decision = cache.decide(record, stamps, inputs, params, outputs, ctx.options.force)
-    if ctx.options.dry_run:
-        if not decision.run and upstream_ran is not None:
-            decision = cache.Decision(True, f"upstream stage {upstream_ran} would run")
-        return StageReport(stage.NAME, decision.run, decision.reason, tuple(outputs))
-    if decision.run:
-        stage.run(ctx)
-        cache.write_record(ctx.processed, stage.NAME, stamps, params, outputs)
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="input-hashes") as hasher:
+        stamps = hasher.submit(cache.input_stamps, inputs, record)
+        decision = cache.decide_without_inputs(record, params, ctx.options.force)
+        if decision is None:
+            decision = cache.decide(record, stamps.result(), inputs, params, outputs, ctx.options.force)
+        if ctx.options.dry_run:
+            if not decision.run and upstream_ran is not None:
+                decision = cache.Decision(True, f"upstream stage {upstream_ran} would run")
+        elif decision.run:
+            stage.run(ctx)
+            cache.write_record(ctx.processed, stage.NAME, stamps.result(), params, outputs)
     return StageReport(stage.NAME, decision.run, decision.reason, tuple(outputs))
 
 
