@@ -89,3 +89,18 @@ def test_diagnostics_are_stored_in_the_metadata(constant_bias_experiment, tmp_pa
     assert np.isfinite(diagnostics["condition_number"]) and diagnostics["windup"] is False
     assert meta["rls"]["lambda"] == 0.999999 and meta["rls"]["mode"] == "online"
     assert meta["provenance"]["config_hash"]
+
+
+@pytest.mark.parametrize("mode", ["online", "offline"])
+def test_blocking_does_not_change_the_table(constant_bias_experiment, tmp_path, monkeypatch, mode):
+    from plpipe.stages import bias
+
+    whole = read_table(run_bias(constant_bias_experiment, tmp_path / "whole", mode=mode) / "bias.parquet")
+    monkeypatch.setattr(bias, "BLOCK_ROWS", 301)  # blocks of the prefetched RLS pass
+    monkeypatch.setattr(bias, "REGRESSOR_ROWS", 77)  # and regressor pieces within them
+    blocked = read_table(run_bias(constant_bias_experiment, tmp_path / "blocked", mode=mode) / "bias.parquet")
+    assert list(blocked.columns) == list(whole.columns)
+    biases = [c for c in whole.columns if "_bias" in c]
+    np.testing.assert_allclose(blocked[biases], whole[biases], rtol=0, atol=1e-12)  # [rad]
+    positions = [c for c in whole.columns if c.endswith(("_x_corr", "_y_corr"))]
+    np.testing.assert_allclose(blocked[positions], whole[positions], rtol=0, atol=1e-12)  # [m]

@@ -32,14 +32,16 @@ from plpipe.core.rls import (
 )
 from plpipe.io.parquet import iter_chunks, read_metadata, write_chunks
 from plpipe.stages import ingest
+from plpipe.stages.background import prefetched
 from plpipe.stages.context import StageContext
 from plpipe.stages.fuse import fuse_block
-from plpipe.stages.tables import CHUNK_ROWS, numbered, pose_columns, theta_matrix, upstream_provenance
+from plpipe.stages.tables import numbered, pose_columns, theta_matrix, upstream_provenance
 
 NAME = "bias"
 OUTPUT = "bias.parquet"
 TABLE = "bias"
 REGRESSOR_ROWS = 65_536  # [1] samples whose regressors H (n, q, p) are built at once
+BLOCK_ROWS = 131_072  # [1] rows per block: the RLS of the next block overlaps the correction of this one
 
 
 def inputs(ctx: StageContext) -> list[Path]:
@@ -104,7 +106,7 @@ def _estimates(ctx: StageContext, source: Path, state: Any) -> Iterator[tuple[in
     of a whole block are never held at once.
     """
     rls = ctx.rls
-    for offset, block in numbered(iter_chunks(source, _wanted(ctx), CHUNK_ROWS)):
+    for offset, block in numbered(iter_chunks(source, _wanted(ctx), BLOCK_ROWS)):
         jacobians, points = _measured_poses(ctx, block)
         history = []
         for start in range(0, block["t"].size, REGRESSOR_ROWS):
@@ -124,14 +126,14 @@ def run(ctx: StageContext) -> Path:
 
     def online() -> Iterator[dict[str, np.ndarray]]:
         nonlocal state
-        for offset, block, state, theta in _estimates(ctx, source, state):
+        for offset, block, state, theta in prefetched(_estimates(ctx, source, state)):
             yield _corrected(ctx, block, theta, offset)  # sample n corrected with Theta_n
 
     def offline() -> Iterator[dict[str, np.ndarray]]:
         nonlocal state
         for _, _, state, _ in _estimates(ctx, source, state):
             pass
-        for offset, block in numbered(iter_chunks(source, _wanted(ctx), CHUNK_ROWS)):
+        for offset, block in prefetched(numbered(iter_chunks(source, _wanted(ctx), BLOCK_ROWS))):
             yield _corrected(ctx, block, state.theta, offset)  # every sample with Theta_N
 
     def metadata() -> dict[str, Any]:  # called after the last block: the state is final
