@@ -29,11 +29,15 @@ def unwrap_counts(logged: np.ndarray, counter_bits: int) -> np.ndarray:
     counts = np.asarray(logged).astype(np.int64)
     if counter_bits == 0:
         return counts
-    modulus = np.int64(1) << counter_bits
-    half = modulus >> 1
-    first = ((counts[:1] + half) % modulus) - half  # two's complement of the first value
-    steps = ((np.diff(counts) + half) % modulus) - half  # each step into [-2^(B-1), 2^(B-1))
-    return np.concatenate([first, first + np.cumsum(steps)])
+    low_bits = (np.int64(1) << counter_bits) - 1  # x mod 2^B = x & (2^B - 1) in two's complement
+    half = np.int64(1) << (counter_bits - 1)
+    out = np.empty_like(counts)
+    out[:1] = ((counts[:1] + half) & low_bits) - half  # two's complement of the first value
+    steps = np.subtract(counts[1:], counts[:-1], out=out[1:])  # steps between samples
+    steps += half
+    steps &= low_bits
+    steps -= half  # each step into [-2^(B-1), 2^(B-1))
+    return np.cumsum(out, out=out)  # first value + running sum of the steps
 
 
 def counts_to_angles(counts: np.ndarray, home_rad: float, direction: int, resolution_rad: float) -> np.ndarray:
@@ -55,12 +59,29 @@ def counts_to_angles(counts: np.ndarray, home_rad: float, direction: int, resolu
     ndarray, shape (n,)
         Joint angle [rad].
     """
-    return home_rad + direction * np.asarray(counts, dtype=np.float64) * resolution_rad
+    angles = np.multiply(counts, direction, dtype=np.float64)  # direction * count, a new array for the rest in place
+    angles *= resolution_rad
+    angles += home_rad  # home + direction * count * r
+    return angles
 
 
-def within_span(timeline: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Mask of timeline samples inside the span [t[0], t[-1]] of another clock."""
-    return (timeline >= t[0]) & (timeline <= t[-1])
+def span_of(timeline: np.ndarray, t: np.ndarray) -> slice:
+    """The samples of a strictly increasing timeline inside the span [t[0], t[-1]] of another clock.
+
+    Parameters
+    ----------
+    timeline : ndarray, shape (m,)
+        Strictly increasing target times [s].
+    t : ndarray, shape (n,)
+        Strictly increasing times of the other clock [s].
+
+    Returns
+    -------
+    slice
+        ``timeline[span]`` is every sample with ``t[0] <= timeline <= t[-1]`` (a
+        contiguous run, since the timeline increases).
+    """
+    return slice(int(np.searchsorted(timeline, t[0], side="left")), int(np.searchsorted(timeline, t[-1], side="right")))
 
 
 def resample(timeline: np.ndarray, t: np.ndarray, values: np.ndarray, outside: float = np.nan) -> np.ndarray:

@@ -66,6 +66,33 @@ def _read_csv(path: Path, columns: list[str], as_text: bool = False) -> pd.DataF
     return _read_csv(path, columns, as_text=True)
 
 
+def _read_parquet_fast(path: Path, columns: list[str]) -> dict[str, np.ndarray] | None:
+    """The columns of a plain Parquet log as float64 straight from Arrow (no pandas frame).
+
+    None unless every column is present and integer or floating point, with
+    no nulls, only finite values and at least one row; the pandas path then
+    reads the file, or names the problem, exactly as without this shortcut.
+    Integers become float64 by numpy's cast, as in the pandas path.
+    """
+    try:
+        schema = pq.read_schema(path)
+        if not all(name in schema.names and _plain_number(schema.field(name).type) for name in columns):
+            return None
+        table = pq.read_table(path, columns=columns)
+    except (pa.ArrowException, OSError):
+        return None
+    if table.num_rows == 0 or any(table.column(name).null_count for name in columns):
+        return None
+    # one cast-and-copy pass per column, whatever its chunks
+    values = {name: np.concatenate([chunk.to_numpy() for chunk in table.column(name).chunks], dtype=np.float64) for name in columns}
+    return values if all(np.isfinite(column).all() for column in values.values()) else None
+
+
+def _plain_number(kind: pa.DataType) -> bool:
+    """An Arrow integer or floating-point type (not bool, decimal, text or time)."""
+    return pa.types.is_integer(kind) or pa.types.is_floating(kind)
+
+
 def _read_parquet(path: Path, columns: list[str]) -> pd.DataFrame:
     try:
         schema = pq.read_schema(path)
@@ -133,6 +160,9 @@ def read_columns(path: str | Path, columns: list[str]) -> dict[str, np.ndarray]:
             return fast
         frame = _read_csv(path, columns)
     elif suffix in PARQUET_SUFFIXES:
+        fast = _read_parquet_fast(path, columns)
+        if fast is not None:
+            return fast
         frame = _read_parquet(path, columns)
     else:
         raise InputError(f"unknown log format {suffix!r} (use .csv or .parquet)", path)

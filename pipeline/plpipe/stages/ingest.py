@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from plpipe.core.signals import counts_to_angles, laser_interval, resample, unwrap_counts, within_span
+from plpipe.core.signals import counts_to_angles, laser_interval, resample, span_of, unwrap_counts
 from plpipe.errors import InputError
 from plpipe.io.config import SystemConfig
 from plpipe.io.logs import check_increasing, check_integral, read_columns
@@ -56,22 +56,19 @@ def _read_logs(systems: tuple[SystemConfig, ...]) -> dict[tuple[Path, str], dict
     return logs
 
 
-def _system_counts(system: SystemConfig, log: dict[str, np.ndarray]) -> np.ndarray:
-    """Unwrapped counts (n, k) of one system from its log."""
+def _system_counts(system: SystemConfig, log: dict[str, np.ndarray]) -> list[np.ndarray]:
+    """Unwrapped counts of one system from its log, one array (n,) per joint."""
     counts = []
     for column in system.columns:
         check_integral(system.file, column, log[column])
         counts.append(unwrap_counts(log[column], system.counter_bits))
-    return np.stack(counts, axis=1)
+    return counts
 
 
-def _angles(system: SystemConfig, counts: np.ndarray) -> np.ndarray:
-    """Joint angles (n, k) from absolute (possibly interpolated) counts."""
+def _angles(system: SystemConfig, counts: list[np.ndarray]) -> list[np.ndarray]:
+    """Joint angles from absolute (possibly interpolated) counts, one array per joint."""
     r = system.resolution_rad
-    return np.stack(
-        [counts_to_angles(counts[:, j], system.home_rad[j], system.direction[j], r) for j in range(system.n_joints)],
-        axis=1,
-    )
+    return [counts_to_angles(c, home, direction, r) for c, home, direction in zip(counts, system.home_rad, system.direction)]
 
 
 def _laser(ctx: StageContext, timeline: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -86,30 +83,35 @@ def _laser(ctx: StageContext, timeline: np.ndarray) -> tuple[np.ndarray, np.ndar
     return laser_interval(readings)
 
 
+def _common_span(ctx: StageContext, logs: dict[tuple[Path, str], dict[str, np.ndarray]], timeline: np.ndarray) -> slice:
+    """The reference samples inside the time span of every other log (a contiguous run of the timeline)."""
+    reference = ctx.config.reference
+    start, stop = 0, timeline.size
+    for system in ctx.config.systems:
+        if (system.file, system.time_column) != (reference.file, reference.time_column):
+            span = span_of(timeline, logs[system.file, system.time_column][system.time_column])
+            start, stop = max(start, span.start), min(stop, span.stop)
+    if start >= stop:
+        offender = next(s for s in ctx.config.systems[1:] if s.file != reference.file)
+        raise InputError(f"no overlap in time with the reference log {reference.file.name}", offender.file)
+    return slice(start, stop)
+
+
 def compute(ctx: StageContext) -> dict[str, np.ndarray]:
     """All columns of ingest.parquet, in order."""
     reference = ctx.config.reference
     logs = _read_logs(ctx.config.systems)
     reference_log = logs[reference.file, reference.time_column]
-    timeline = reference_log[reference.time_column]
-    keep = np.ones(timeline.size, dtype=bool)
-    counts = {}
-    for system in ctx.config.systems:
+    all_counts = [_system_counts(system, logs[system.file, system.time_column]) for system in ctx.config.systems]
+    span = _common_span(ctx, logs, reference_log[reference.time_column])
+    columns = {"t": reference_log[reference.time_column][span]}
+    for system, counts in zip(ctx.config.systems, all_counts):
         log = logs[system.file, system.time_column]
-        own = _system_counts(system, log)
         if log is reference_log:
-            counts[system.name] = own
-            continue
-        t = log[system.time_column]
-        keep &= within_span(timeline, t)
-        counts[system.name] = np.stack([resample(timeline, t, own[:, j]) for j in range(system.n_joints)], axis=1)
-    if not keep.any():
-        offender = next(s for s in ctx.config.systems[1:] if s.file != reference.file)
-        raise InputError(f"no overlap in time with the reference log {reference.file.name}", offender.file)
-    columns = {"t": timeline[keep]}
-    for system in ctx.config.systems:
-        angles = _angles(system, counts[system.name][keep])
-        columns.update(zip(system.theta_columns(), angles.T))
+            counts = [c[span] for c in counts]
+        else:  # onto the timeline, inside the log's span by construction
+            counts = [resample(columns["t"], log[system.time_column], c) for c in counts]
+        columns.update(zip(system.theta_columns(), _angles(system, counts)))
     columns["yr_lo"], columns["yr_hi"] = _laser(ctx, columns["t"])
     return columns
 
