@@ -11,8 +11,9 @@ UNKNOWNS = 5
 ROWS = 4
 
 
-def information_recursion(H, *args):
-    return _compiled(H, *args, *H.shape)
+def information_recursion(H, z, *args):
+    """The kernel on H (m, q, p) and z (m, q), passed samples last as it reads them."""
+    return _compiled(np.ascontiguousarray(H.transpose(1, 2, 0)), np.ascontiguousarray(z.T), *args, *H.shape)
 
 
 def _problem(rng):
@@ -80,5 +81,5 @@ def test_indefinite_prior_fails_at_the_first_sample():
 def test_refuses_buffers_of_the_wrong_size():
     H = np.zeros((4, 2, 3))
     with pytest.raises(ValueError, match="theta"):
-        _compiled(H, np.zeros((4, 2)), 1.0, np.ones(3), np.ones(4), np.zeros((3, 3)), np.zeros(3),
+        _compiled(H, np.zeros((2, 4)), 1.0, np.ones(3), np.ones(4), np.zeros((3, 3)), np.zeros(3),
                   np.empty(0, dtype=np.int64), np.empty((3, 3)), np.empty((0, 3)), 4, 2, 3)

@@ -27,10 +27,12 @@ static inline Py_ssize_t packed_index(Py_ssize_t i, Py_ssize_t j) { return i * (
 
 typedef struct {
     Py_ssize_t m, q, p, stretch;
-    const double *H, *z, *prior_information, *weights;
-    double *S, *b; /* carried: S (p, p) symmetric, b (p) */
+    const double *H, *z, *prior_information, *weights; /* H (q, p, m) and z (q, m): samples last */
     double *A, *rhs, *inverse_pivot, *V; /* work: (pp, B), (p, B), (p, B), (p, p) with pp = p (p + 1) / 2 */
-    double *base, *running; /* work: (pp + p) each, the scaled cumulative sums of block_sums */
+    double *power, *inverse_power; /* work: (B) each, lambda^s and lambda^-s of the block's samples */
+    double *carry, *base, *running; /* (pp + p) each: S_n (packed) and b_n so far, and their stretch sums */
+    Py_ssize_t *left, *right; /* (pp + p): entry c is (H^T H)_{left, right}, or (H^T z)_left for c >= pp */
+    char *used; /* (pp + p, q): row k contributes to entry c (neither factor is zero throughout) */
 } Recursion;
 
 /* Samples per stretch of the scaled cumulative sums: lambda^-stretch <= 2 (all samples for lambda = 1). */
@@ -40,49 +42,82 @@ static Py_ssize_t stretch_length(double lam, Py_ssize_t m) {
     return length < 1.0 ? 1 : (length > (double)m ? (m > 0 ? m : 1) : (Py_ssize_t)length);
 }
 
+/* Whether row k of H column i (or of z, for i < 0) is not zero somewhere in the samples. */
+static int row_used(const Recursion *r, Py_ssize_t k, Py_ssize_t i) {
+    const double *row = i >= 0 ? r->H + (k * r->p + i) * r->m : r->z + k * r->m;
+    for (Py_ssize_t n = 0; n < r->m; n++)
+        if (row[n] != 0.0) return 1; /* also NaN: it must reach the sums */
+    return 0;
+}
+
+/* The entries (pairs of columns) and, for each, the rows that can contribute to it. */
+static void plan_entries(Recursion *r, const double *S, const double *b) {
+    const Py_ssize_t q = r->q, p = r->p, packed = p * (p + 1) / 2;
+    for (Py_ssize_t i = 0, c = 0; i < p; i++)
+        for (Py_ssize_t j = 0; j <= i; j++, c++) {
+            r->left[c] = i;
+            r->right[c] = j;
+            r->carry[c] = S[i * p + j];
+        }
+    for (Py_ssize_t i = 0; i < p; i++) {
+        r->left[packed + i] = i;
+        r->right[packed + i] = -1; /* z */
+        r->carry[packed + i] = b[i];
+    }
+    for (Py_ssize_t c = 0; c < packed + p; c++) {
+        r->base[c] = r->running[c] = 0.0;
+        for (Py_ssize_t k = 0; k < q; k++) r->used[c * q + k] = row_used(r, k, r->left[c]) && row_used(r, k, r->right[c]);
+    }
+}
+
+/* S (symmetric) and b after the last sample, from the carried entries. */
+static void store_carry(const Recursion *r, double *S, double *b) {
+    const Py_ssize_t p = r->p, packed = p * (p + 1) / 2;
+    for (Py_ssize_t c = 0; c < packed; c++) S[r->left[c] * p + r->right[c]] = S[r->right[c] * p + r->left[c]] = r->carry[c];
+    for (Py_ssize_t i = 0; i < p; i++) b[i] = r->carry[packed + i];
+}
+
 /* Running sums of samples [start, start + count): A[c][n] = S_n[i][j] (packed), rhs[i][n] = b_n[i].
  *
- * y_n = lambda y_{n-1} + x_n is evaluated as a scaled cumulative sum: within a stretch of
- * samples s = 0, 1, ... starting from y_prev, y_s = lambda^s (lambda y_prev + sum_{t<=s} x_t lambda^-t),
- * with the stretch short enough that lambda^-s <= 2. The accumulator is only added to, never
- * rescaled per sample, which keeps weakly excited directions of S accurate under wind-up
- * (the plain recursion loses about two digits more there). The entries (H_n^T H_n)_ij are
- * summed over the rows before they are added. */
+ * First the products (H_n^T H_n)_ij = sum_k H_ki H_kj (summed over the rows k that are not zero
+ * throughout, see shared_rows) for every sample, vectorised over the samples; then per entry
+ * y_n = lambda y_{n-1} + x_n as a scaled cumulative sum: within a stretch of samples s = 0, 1, ...
+ * starting from y_prev, y_s = lambda^s (lambda y_prev + sum_{t<=s} x_t lambda^-t), the stretch short
+ * enough that lambda^-s <= 2. The accumulator is only added to, never rescaled per sample, which
+ * keeps weakly excited directions of S accurate under wind-up (the plain recursion loses about two
+ * digits more there). */
 static inline void block_sums(Recursion *r, double lam, Py_ssize_t start, Py_ssize_t count) {
-    const Py_ssize_t q = r->q, p = r->p, entries = p * (p + 1) / 2 + p;
-    double *restrict S = r->S, *restrict b = r->b, *restrict A = r->A, *restrict rhs = r->rhs;
-    double *restrict base = r->base, *restrict running = r->running;
+    const Py_ssize_t q = r->q, p = r->p, m = r->m, packed = p * (p + 1) / 2;
+    double *restrict A = r->A, *restrict rhs = r->rhs, *restrict power = r->power, *restrict inverse_power = r->inverse_power;
     for (Py_ssize_t n = 0; n < count; n++) {
         const Py_ssize_t s = (start + n) % r->stretch;
-        if (s == 0) { /* a new stretch from y_prev = the sums after the previous sample */
-            for (Py_ssize_t i = 0, c = 0; i < p; i++)
-                for (Py_ssize_t j = 0; j <= i; j++, c++) base[c] = lam * S[i * p + j];
-            for (Py_ssize_t i = 0; i < p; i++) base[entries - p + i] = lam * b[i];
-            for (Py_ssize_t c = 0; c < entries; c++) running[c] = 0.0;
-        }
-        const double power = lam == 1.0 ? 1.0 : pow(lam, (double)s), inverse_power = 1.0 / power; /* lambda^s, lambda^-s */
-        const double *restrict H_n = r->H + (start + n) * q * p, *restrict z_n = r->z + (start + n) * q;
-        for (Py_ssize_t i = 0, c = 0; i < p; i++) {
-            for (Py_ssize_t j = 0; j <= i; j++, c++) {
-                double product = 0.0;
-                for (Py_ssize_t k = 0; k < q; k++) product += H_n[k * p + i] * H_n[k * p + j]; /* (H_n^T H_n)_ij */
-                running[c] += product * inverse_power;
-                const double sum = power * (base[c] + running[c]); /* S_n */
-                S[i * p + j] = sum;
-                A[c * BLOCK_SAMPLES + n] = sum;
-            }
-        }
-        for (Py_ssize_t i = 0; i < p; i++) {
-            double product = 0.0;
-            for (Py_ssize_t k = 0; k < q; k++) product += H_n[k * p + i] * z_n[k]; /* (H_n^T z_n)_i */
-            const Py_ssize_t c = entries - p + i;
-            running[c] += product * inverse_power;
-            b[i] = power * (base[c] + running[c]); /* b_n */
-            rhs[i * BLOCK_SAMPLES + n] = b[i];
-        }
+        power[n] = lam == 1.0 ? 1.0 : pow(lam, (double)s); /* lambda^s */
+        inverse_power[n] = 1.0 / power[n];
     }
-    for (Py_ssize_t i = 0; i < p; i++)
-        for (Py_ssize_t j = 0; j < i; j++) S[j * p + i] = S[i * p + j];
+    for (Py_ssize_t c = 0; c < packed + p; c++) {
+        double *restrict x = c < packed ? A + c * BLOCK_SAMPLES : rhs + (c - packed) * BLOCK_SAMPLES;
+        for (Py_ssize_t n = 0; n < count; n++) x[n] = 0.0;
+        for (Py_ssize_t k = 0; k < q; k++) {
+            if (!r->used[c * q + k]) continue;
+            const double *restrict left = r->H + (k * p + r->left[c]) * m + start; /* H_ki, samples contiguous */
+            const double *restrict right = c < packed ? r->H + (k * p + r->right[c]) * m + start : r->z + k * m + start;
+            for (Py_ssize_t n = 0; n < count; n++) x[n] += left[n] * right[n]; /* (H^T H)_ij or (H^T z)_i */
+        }
+        double previous = r->carry[c], base = r->base[c], running = r->running[c];
+        Py_ssize_t restart = (r->stretch - start % r->stretch) % r->stretch; /* first n with (start + n) % stretch == 0 */
+        for (Py_ssize_t n = 0; n < count; n++) {
+            if (n == restart) { /* a new stretch from y_prev, the sum after the previous sample */
+                base = lam * previous;
+                running = 0.0;
+                restart += r->stretch;
+            }
+            running += x[n] * inverse_power[n];
+            previous = x[n] = power[n] * (base + running); /* S_n or b_n */
+        }
+        r->carry[c] = previous;
+        r->base[c] = base;
+        r->running[c] = running;
+    }
 }
 
 /* A_n = L_n L_n^T for every sample of the block, L over A; the first failing sample or NO_FAILURE. */
@@ -188,10 +223,35 @@ static int check_size(const Py_buffer *buffer, Py_ssize_t items, Py_ssize_t item
 
 PyDoc_STRVAR(information_recursion_doc,
     "information_recursion(H, z, lam, prior_information, weights, S, b, probes, theta, variance, m, q, p) -> int\n\n"
-    "Eq. 34 in information form over m samples. Buffers are C-contiguous: H (m, q, p), z (m, q),\n"
-    "prior_information (p,) = 1 / diag(P_0), weights (m,) = w_n, S (p, p) and b (p,) carried and\n"
-    "updated in place, probes (k,) int64 ascending, theta (m, p) and variance (k, p) written.\n"
-    "Returns -1, or the first sample whose A_n is not positive definite.");
+    "Eq. 34 in information form over m samples. Buffers are C-contiguous, samples last for the data:\n"
+    "H (q, p, m), z (q, m), prior_information (p,) = 1 / diag(P_0), weights (m,) = w_n, S (p, p) and\n"
+    "b (p,) carried and updated in place, probes (k,) int64 ascending, theta (m, p) and variance (k, p)\n"
+    "written. Returns -1, or the first sample whose A_n is not positive definite.");
+
+/* Work arrays of one call (see Recursion), in two allocations. */
+static int allocate(Recursion *r) {
+    const Py_ssize_t q = r->q, p = r->p, entries = p * (p + 1) / 2 + p, B = BLOCK_SAMPLES;
+    double *work = malloc(sizeof(double) * ((entries + p) * B + p * p + 2 * B + 3 * entries));
+    Py_ssize_t *index = malloc(sizeof(Py_ssize_t) * 2 * entries + (size_t)(entries * q));
+    if (work == NULL || index == NULL) {
+        free(work);
+        free(index);
+        return 0;
+    }
+    r->A = work; /* entries x B: the packed S_n then b_n (rhs) of the block */
+    r->rhs = work + (entries - p) * B;
+    r->inverse_pivot = work + entries * B;
+    r->V = r->inverse_pivot + p * B;
+    r->power = r->V + p * p;
+    r->inverse_power = r->power + B;
+    r->carry = r->inverse_power + B;
+    r->base = r->carry + entries;
+    r->running = r->base + entries;
+    r->left = index;
+    r->right = index + entries;
+    r->used = (char *)(index + 2 * entries);
+    return 1;
+}
 
 static PyObject *information_recursion(PyObject *self, PyObject *args) {
     Py_buffer H, z, prior, weights, S, b, probes, theta, variance;
@@ -202,27 +262,25 @@ static PyObject *information_recursion(PyObject *self, PyObject *args) {
     Py_buffer *all[] = {&H, &z, &prior, &weights, &S, &b, &probes, &theta, &variance};
     const Py_ssize_t probe_count = probes.len / (Py_ssize_t)sizeof(int64_t);
     PyObject *result = NULL;
-    double *work = NULL;
-    const Py_ssize_t packed = p * (p + 1) / 2;
+    Recursion r = {m, q, p, stretch_length(lam, m), H.buf, z.buf, prior.buf, weights.buf};
     if (m < 0 || q < 1 || p < 1) {
         PyErr_SetString(PyExc_ValueError, "need m >= 0 samples, q >= 1 rows and p >= 1 unknowns");
     } else if (check_size(&H, m * q * p, 8, "H") && check_size(&z, m * q, 8, "z") && check_size(&prior, p, 8, "prior_information") &&
                check_size(&weights, m, 8, "weights") && check_size(&S, p * p, 8, "S") && check_size(&b, p, 8, "b") &&
                check_size(&probes, probe_count, 8, "probes") && check_size(&theta, m * p, 8, "theta") &&
                check_size(&variance, probe_count * p, 8, "variance")) {
-        work = malloc(sizeof(double) * ((packed + 2 * p) * BLOCK_SAMPLES + p * p + 2 * (packed + p)));
-        if (work == NULL) {
+        if (!allocate(&r)) {
             PyErr_NoMemory();
         } else {
-            double *V = work + (packed + 2 * p) * BLOCK_SAMPLES, *base = V + p * p;
-            Recursion r = {m, q, p, stretch_length(lam, m), H.buf, z.buf, prior.buf, weights.buf, S.buf, b.buf,
-                           work, work + packed * BLOCK_SAMPLES, work + (packed + p) * BLOCK_SAMPLES, V, base, base + packed + p};
             Py_ssize_t failed;
             Py_BEGIN_ALLOW_THREADS
+            plan_entries(&r, S.buf, b.buf);
             failed = run(&r, lam, probes.buf, probe_count, theta.buf, variance.buf);
+            store_carry(&r, S.buf, b.buf);
             Py_END_ALLOW_THREADS
             result = PyLong_FromSsize_t(failed);
-            free(work);
+            free(r.A);
+            free(r.left);
         }
     }
     for (size_t i = 0; i < sizeof(all) / sizeof(all[0]); i++) PyBuffer_Release(all[i]);

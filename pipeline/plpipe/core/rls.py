@@ -223,9 +223,10 @@ def bias_regressors(
     Returns
     -------
     H : ndarray, shape (n, 2 (N - 1), p)
-        Regressors, p = sum k_i, columns in config order [m/rad].
+        Regressors, p = sum k_i, columns in config order [m/rad]; a view
+        of memory laid out samples last, as the FAST engine reads it.
     z : ndarray, shape (n, 2 (N - 1))
-        Position differences x_i - x_0 [m].
+        Position differences x_i - x_0 [m], likewise.
     """
     if len(jacobians) < 2 or len(jacobians) != len(positions):
         raise NumericalError(f"need the Jacobians and positions of at least 2 systems, got {len(jacobians)} and {len(positions)}")
@@ -238,14 +239,14 @@ def bias_regressors(
         _check_finite(jac, f"system {i} Jacobian")
         _check_finite(pos, f"system {i} position")
     offsets = np.cumsum([0] + [jac.shape[2] for jac in jacobians])
-    H = np.zeros((n, 2 * (len(jacobians) - 1), offsets[-1]))
-    z = np.empty((n, 2 * (len(jacobians) - 1)))
+    H = np.zeros((2 * (len(jacobians) - 1), offsets[-1], n))  # samples last in memory (the RLS engine's layout)
+    z = np.empty((2 * (len(jacobians) - 1), n))
     for i in range(1, len(jacobians)):
         rows = slice(2 * (i - 1), 2 * i)
-        H[:, rows, : offsets[1]] = jacobians[0]  # J_0 dtheta_0
-        H[:, rows, offsets[i] : offsets[i + 1]] = -jacobians[i]  # - J_i dtheta_i
-        z[:, rows] = positions[i] - positions[0]  # = x_i - x_0
-    return H, z
+        H[rows, : offsets[1]] = jacobians[0].transpose(1, 2, 0)  # J_0 dtheta_0
+        np.negative(jacobians[i].transpose(1, 2, 0), out=H[rows, offsets[i] : offsets[i + 1]])  # - J_i dtheta_i
+        z[rows] = (positions[i] - positions[0]).T  # = x_i - x_0
+    return H.transpose(2, 0, 1), z.T
 
 
 # --- state -------------------------------------------------------------------------------
@@ -421,8 +422,9 @@ def _fast_run(
     theta = np.empty((H.shape[0], state.unknowns))
     variance = np.empty((probes.size, state.unknowns))
     failed = _rls_kernel.information_recursion(
-        np.ascontiguousarray(H), np.ascontiguousarray(z), lam, 1.0 / state.prior_variance, np.ascontiguousarray(weights),
-        information, information_vector, np.ascontiguousarray(probes, dtype=np.int64), theta, variance, *H.shape,
+        np.ascontiguousarray(H.transpose(1, 2, 0)), np.ascontiguousarray(z.T),  # samples last (free if H was built so)
+        lam, 1.0 / state.prior_variance, np.ascontiguousarray(weights), information, information_vector,
+        np.ascontiguousarray(probes, dtype=np.int64), theta, variance, *H.shape,
     )
     if failed != _rls_kernel.NO_FAILURE:
         raise NumericalError(
