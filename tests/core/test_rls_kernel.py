@@ -11,9 +11,15 @@ UNKNOWNS = 5
 ROWS = 4
 
 
-def information_recursion(H, z, *args):
-    """The kernel on H (m, q, p) and z (m, q), passed samples last as it reads them."""
-    return _compiled(np.ascontiguousarray(H.transpose(1, 2, 0)), np.ascontiguousarray(z.T), *args, *H.shape)
+def information_recursion(H, z, lam, prior_information, weights, S, b, probes, theta, variance):
+    """The kernel on H (m, q, p), z (m, q) and theta (m, p), passed samples last as it works on them."""
+    samples_last = np.empty(theta.shape[::-1])
+    failed = _compiled(
+        np.ascontiguousarray(H.transpose(1, 2, 0)), np.ascontiguousarray(z.T), lam, prior_information, weights, S, b,
+        probes, samples_last, variance, *H.shape,
+    )
+    theta[...] = samples_last.T
+    return failed
 
 
 def _problem(rng):

@@ -205,8 +205,8 @@ static Py_ssize_t run(Recursion *r, double lam, const int64_t *probes, Py_ssize_
         const Py_ssize_t failed = block_cholesky(r, count);
         if (failed != NO_FAILURE) return start + failed;
         block_solve(r, count);
-        for (Py_ssize_t n = 0; n < count; n++)
-            for (Py_ssize_t i = 0; i < p; i++) theta[(start + n) * p + i] = r->rhs[i * BLOCK_SAMPLES + n];
+        for (Py_ssize_t i = 0; i < p; i++)
+            for (Py_ssize_t n = 0; n < count; n++) theta[i * r->m + start + n] = r->rhs[i * BLOCK_SAMPLES + n]; /* samples last */
         for (; probe < probe_count && probes[probe] < start + count; probe++)  /* ascending, from rls.py */
             inverse_diagonal(r, probes[probe] - start, variance + probe * p);
     }
@@ -225,8 +225,8 @@ PyDoc_STRVAR(information_recursion_doc,
     "information_recursion(H, z, lam, prior_information, weights, S, b, probes, theta, variance, m, q, p) -> int\n\n"
     "Eq. 34 in information form over m samples. Buffers are C-contiguous, samples last for the data:\n"
     "H (q, p, m), z (q, m), prior_information (p,) = 1 / diag(P_0), weights (m,) = w_n, S (p, p) and\n"
-    "b (p,) carried and updated in place, probes (k,) int64 ascending, theta (m, p) and variance (k, p)\n"
-    "written. Returns -1, or the first sample whose A_n is not positive definite.");
+    "b (p,) carried and updated in place, probes (k,) int64 ascending; written: theta (p, m), samples\n"
+    "last, and variance (k, p). Returns -1, or the first sample whose A_n is not positive definite.");
 
 /* Work arrays of one call (see Recursion), in two allocations. */
 static int allocate(Recursion *r) {

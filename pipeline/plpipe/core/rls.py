@@ -419,7 +419,7 @@ def _fast_run(
     """
     information = np.array(state.information)  # carried in, updated in place
     information_vector = np.array(state.information_vector)
-    theta = np.empty((H.shape[0], state.unknowns))
+    theta = np.empty((state.unknowns, H.shape[0]))  # samples last: each unknown's history contiguous
     variance = np.empty((probes.size, state.unknowns))
     failed = _rls_kernel.information_recursion(
         np.ascontiguousarray(H.transpose(1, 2, 0)), np.ascontiguousarray(z.T),  # samples last (free if H was built so)
@@ -431,7 +431,7 @@ def _fast_run(
             "the information matrix is not positive definite (prior variance too large for the excitation?)",
             where=f"sample {state.samples + failed}",
         )
-    return information, information_vector, theta, variance
+    return information, information_vector, theta.T, variance
 
 
 def _weighted_sums(state: RlsState, H: np.ndarray, z: np.ndarray, lam: float) -> tuple[np.ndarray, np.ndarray]:
@@ -587,7 +587,7 @@ def rls_update(
     lam = check_forgetting_factor(forgetting_factor)
     engine = _as_enum(RlsEngine, engine, "engine")
     H, z = _check_chunk(H_chunk, z_chunk, state.unknowns)
-    history = np.empty((H.shape[0], state.unknowns))
+    history = np.empty((state.unknowns, H.shape[0])).T  # (m, p) view of memory laid out samples last
     for start in range(0, H.shape[0], UPDATE_BLOCK_SAMPLES):
         block = slice(start, start + UPDATE_BLOCK_SAMPLES)
         state, history[block] = _advance(state, H[block], z[block], lam, engine)

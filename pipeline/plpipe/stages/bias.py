@@ -92,7 +92,8 @@ def _corrected(ctx: StageContext, block: dict[str, np.ndarray], theta_bias: np.n
     theta_bias = np.broadcast_to(theta_bias, (block["t"].size, theta_bias.shape[-1]))  # offline: one row for all
     poses = {}
     for system, dtheta in zip(systems, split_unknowns(theta_bias, [s.n_joints for s in systems])):
-        corrected = theta_matrix(system, block) + dtheta  # theta + dtheta  (Eq. 35)
+        # theta + dtheta (Eq. 35), joint-major like theta_matrix: each joint's column contiguous
+        corrected = np.stack([block[name] + dtheta[:, j] for j, name in enumerate(system.theta_columns())]).T
         poses.update(pose_columns(system, corrected, suffix="_corr"))
     fused = fuse_block(ctx, {"t": block["t"], **poses}, offset, suffix="_corr")
     kept = {f"{s.name}_{q}_corr": poses[f"{s.name}_{q}_corr"] for s in systems for q in ("x", "y")}
