@@ -3,6 +3,7 @@
 import fcntl
 import json
 import os
+import select
 import shutil
 import subprocess
 import sys
@@ -81,6 +82,18 @@ def _plpipe(*args, **kwargs):
     return subprocess.Popen([sys.executable, "-m", "plpipe", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kwargs)
 
 
+def _stderr_until(proc, text, timeout_s):
+    """What the process wrote to stderr up to the line containing ``text`` (or until it exits or time runs out)."""
+    seen, deadline = "", time.monotonic() + timeout_s
+    while text not in seen and time.monotonic() < deadline:
+        ready, _, _ = select.select([proc.stderr], [], [], 0.1)
+        line = proc.stderr.readline() if ready else ""
+        if ready and not line:  # end of file: the process is gone
+            break
+        seen += line
+    return seen
+
+
 def test_two_concurrent_batches_do_not_corrupt(tmp_path, simulated):
     lab(tmp_path, simulated, good=("a", "b", "c"))
     procs = [_plpipe(*batch_args(tmp_path, "--jobs", "2")) for _ in range(2)]
@@ -102,12 +115,13 @@ def test_a_held_lock_makes_the_other_process_wait_and_say_so(tmp_path, simulated
     with open(lock_dir / ".lock", "w") as handle:
         fcntl.flock(handle, fcntl.LOCK_EX)
         proc = _plpipe("check", str(folder), "--processed", str(tmp_path / "processed"), "--reports", str(tmp_path / "reports"))
-        time.sleep(1.5)
+        said = _stderr_until(proc, "waiting for another plpipe process", timeout_s=120)  # however slow its start-up
+        time.sleep(0.5)
         assert proc.poll() is None, "it waits while the lock is held"
         fcntl.flock(handle, fcntl.LOCK_UN)
     out, err = proc.communicate(timeout=120)
-    assert proc.returncode == 0, err
-    assert "waiting for another plpipe process" in err
+    assert proc.returncode == 0, said + err
+    assert "waiting for another plpipe process" in said
 
 
 def test_lock_dies_with_its_holder(tmp_path, simulated):
