@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from report_fixtures import rls_diagnostics
 
-from plpipe.report.assemble import FIGURE_NAMES, numeric_vector, report_figures, report_tables, truth_positions
+from plpipe.report.assemble import FIGURE_NAMES, figure_builders, numeric_vector, report_tables, truth_positions
 
 
 @pytest.mark.parametrize(
@@ -17,6 +17,11 @@ from plpipe.report.assemble import FIGURE_NAMES, numeric_vector, report_figures,
 def test_numeric_vector(value, expected):
     result = numeric_vector(value)
     assert (result is None) if expected is None else np.array_equal(result, expected)
+
+
+def report_figures(inputs, truth_xy) -> list:
+    """Every figure the builders draw, in page order."""
+    return [spec for build in figure_builders(inputs, truth_xy) if (spec := build()) is not None]
 
 
 def names(inputs) -> list[str]:
@@ -63,7 +68,7 @@ def test_path_caption_states_the_magnification(make_inputs):
 
 def test_fig9_caption_names_colours_window_and_decimation(make_inputs):
     inputs = make_inputs(samples=3000)
-    spec = next(report_figures(inputs, None))
+    spec = figure_builders(inputs, None)[0]()
     assert "Manipulator black, PL1 red, PL2 blue, MLE purple" in spec.caption
     assert "t = 1.50 to 29.99 s" in spec.caption
     assert "The 3000 samples are drawn as a min/max envelope of 1000 time buckets" in spec.caption

@@ -215,3 +215,17 @@ def test_two_million_samples_give_a_bounded_page(make_inputs, tmp_path):
     for name in FIGURE_NAMES:
         assert (tmp_path / "figures" / f"{name}.svg").stat().st_size < 1_000_000
     assert "min/max envelope of 1000 time buckets" in report.read_text(encoding="utf-8")
+
+
+@pytest.mark.parametrize("truth", [True, False])
+def test_the_worker_process_changes_no_byte(make_inputs, tmp_path, truth):
+    """Half the figures drawn in a forked worker or all here: the same files, byte for byte."""
+    inputs = make_inputs(samples=3000, truth=truth)
+    files = {}
+    for parallel in (True, False):
+        out_dir = tmp_path / str(parallel)
+        render_report(inputs, out_dir, parallel=parallel)
+        files[parallel] = {p.relative_to(out_dir): p.read_bytes() for p in sorted(out_dir.rglob("*")) if p.is_file()}
+    assert list(files[True]) == list(files[False])
+    assert len(files[True]) == 1 + 2 * (len(FIGURE_NAMES) - (not truth)) + 3 * (2 + truth)
+    assert files[True] == files[False]

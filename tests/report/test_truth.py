@@ -52,6 +52,13 @@ def test_error_statistics_of_finite_samples_closed_form():
     assert rms == pytest.approx(np.sqrt((25.0 + 2.0 + 2.0) / 3.0), abs=1e-15)
 
 
+def test_rms_by_dot_products_equals_the_mean_of_squares():
+    rng = np.random.default_rng(0)
+    ex, ey = rng.normal(1e-5, 3e-6, 100_000), rng.normal(-2e-5, 1e-6, 100_000)
+    rms = error_statistics(ex, ey)[2]
+    assert rms == pytest.approx(np.sqrt(np.mean(ex * ex + ey * ey)), rel=1e-12, abs=0.0)
+
+
 def test_table_rows_in_micrometres():
     rng = np.random.default_rng(0)
     true_x, true_y = rng.normal(0.4, 0.01, 50), rng.normal(0.05, 0.001, 50)

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -176,16 +177,26 @@ def _truth_figure(inputs: ReportInputs, truth_xy: XY) -> FigureSpec:
     return FigureSpec("truth_errors", "Errors against the truth", caption, figure)
 
 
-def report_figures(inputs: ReportInputs, truth_xy: XY | None) -> Iterator[FigureSpec]:
-    """Every figure of the report, built one at a time (save and drop each before the next)."""
-    yield _y_figure(inputs, "before")
-    yield _y_figure(inputs, "after")
-    for optional in (_bias_figure(inputs), _rls_figure(inputs)):
-        if optional is not None:
-            yield optional
-    yield _path_figure(inputs)
+FigureBuilder = Callable[[], FigureSpec | None]  # builds one figure (None: nothing to draw)
+
+
+def figure_builders(inputs: ReportInputs, truth_xy: XY | None) -> list[FigureBuilder]:
+    """Every figure of the report in page order, as a function building it.
+
+    Each builder can run in any process holding ``inputs``, one at a time
+    (save and drop each figure before the next); the bias and RLS figures
+    give None when the inputs hold nothing to draw.
+    """
+    builders: list[FigureBuilder] = [
+        partial(_y_figure, inputs, "before"),
+        partial(_y_figure, inputs, "after"),
+        partial(_bias_figure, inputs),
+        partial(_rls_figure, inputs),
+        partial(_path_figure, inputs),
+    ]
     if truth_xy is not None:
-        yield _truth_figure(inputs, truth_xy)
+        builders.append(partial(_truth_figure, inputs, truth_xy))
+    return builders
 
 
 def report_tables(inputs: ReportInputs, truth_xy: XY | None) -> list[TableSpec]:

@@ -11,7 +11,10 @@ Every file is written atomically; report.html is written last.
 
 from __future__ import annotations
 
+import functools
+import time
 from collections.abc import Mapping, Sequence
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -21,8 +24,16 @@ from markupsafe import Markup
 
 import plpipe
 from plpipe.io.atomic import atomic_write_text
-from plpipe.report import context
-from plpipe.report.assemble import FIGURE_NAMES, TABLE_NAMES, TableSpec, report_figures, report_tables, truth_positions
+from plpipe.report import context, worker
+from plpipe.report.assemble import (
+    FIGURE_NAMES,
+    TABLE_NAMES,
+    FigureBuilder,
+    TableSpec,
+    figure_builders,
+    report_tables,
+    truth_positions,
+)
 from plpipe.report.figure_files import save_figure
 from plpipe.report.formatting import TableFormat, format_table
 from plpipe.report.inputs import ReportInputs
@@ -37,8 +48,9 @@ TABLE_DECIMALS = 2  # LaTeX/Markdown decimals of the report's tables, as the pap
 TRUTH_DECIMALS = 1  # [um] on the page
 
 
+@functools.cache
 def environment() -> jinja2.Environment:
-    """Jinja2 environment of the report templates, autoescaping everything."""
+    """Jinja2 environment of the report templates, autoescaping everything (one per process: it keeps them compiled)."""
     return jinja2.Environment(
         loader=jinja2.PackageLoader("plpipe.report", "templates"),
         autoescape=True,
@@ -46,6 +58,25 @@ def environment() -> jinja2.Environment:
         trim_blocks=True,
         lstrip_blocks=True,
     )
+
+
+def draw_figures(builders: Sequence[FigureBuilder], figures_dir: Path) -> list[dict[str, Any]]:
+    """Build and save figures one at a time, in order; what the page shows of each.
+
+    Returns
+    -------
+    list of dict
+        ``{"id", "title", "caption", "svg"}`` of every figure drawn (``svg``
+        the Markup ``<svg>`` element); builders giving None are left out.
+    """
+    shown = []
+    for build in builders:
+        spec = build()
+        if spec is not None:
+            saved = save_figure(spec.figure, spec.name, figures_dir)
+            shown.append({"id": spec.name, "title": spec.title, "caption": spec.caption,
+                          "svg": Markup(saved.svg_element)})
+    return shown
 
 
 def write_tables(tables: Sequence[TableSpec], tables_dir: Path) -> list[Path]:
@@ -74,6 +105,11 @@ def _truth_rows(frame: pd.DataFrame) -> list[dict[str, str]]:
     ]
 
 
+def page_template() -> jinja2.Template:
+    """The report page's template, compiled on first use (about 0.05 s)."""
+    return environment().get_template(TEMPLATE)
+
+
 def page_html(inputs: ReportInputs, figures: Sequence[Mapping[str, Any]], truth: pd.DataFrame | None) -> str:
     """The report page as text.
 
@@ -87,7 +123,7 @@ def page_html(inputs: ReportInputs, figures: Sequence[Mapping[str, Any]], truth:
     truth : DataFrame or None
         The truth-error table (:func:`plpipe.report.truth.truth_error_table`).
     """
-    return environment().get_template(TEMPLATE).render(
+    return page_template().render(
         experiment=context.metadata_view(inputs.metadata, inputs.experiment),
         check=inputs.check,
         verdict=context.verdict(inputs.check),
@@ -104,7 +140,7 @@ def page_html(inputs: ReportInputs, figures: Sequence[Mapping[str, Any]], truth:
     )
 
 
-def render_report(inputs: ReportInputs, out_dir: Path) -> Path:
+def render_report(inputs: ReportInputs, out_dir: Path, parallel: bool = True) -> Path:
     """Write the report of one experiment and return the path of report.html.
 
     Parameters
@@ -113,6 +149,10 @@ def render_report(inputs: ReportInputs, out_dir: Path) -> Path:
         Data, check results, diagnostics, provenance and metadata of the experiment.
     out_dir : Path
         ``reports/<experiment>``; created if missing.
+    parallel : bool
+        Draw the later half of the figures in a forked worker process while
+        this one draws the first half and writes the tables (see
+        :mod:`plpipe.report.worker`); the files are the same either way.
 
     Returns
     -------
@@ -121,12 +161,16 @@ def render_report(inputs: ReportInputs, out_dir: Path) -> Path:
     """
     out_dir = Path(out_dir)
     truth_xy = truth_positions(inputs)
-    shown = []
-    for spec in report_figures(inputs, truth_xy):
-        saved = save_figure(spec.figure, spec.name, out_dir / "figures")
-        shown.append({"id": spec.name, "title": spec.title, "caption": spec.caption, "svg": Markup(saved.svg_element)})
+    builders = figure_builders(inputs, truth_xy)
+    half = len(builders) // 2  # the later figures cost about as much as the earlier ones plus the tables
+    later = partial(draw_figures, builders[half:], out_dir / "figures")
+    child = worker.start(later) if parallel else None
+    started = time.monotonic()
+    shown = draw_figures(builders[:half], out_dir / "figures")
     tables = report_tables(inputs, truth_xy)
     write_tables(tables, out_dir / "tables")
+    page_template()  # compiled while the worker draws
+    shown += worker.finish(child, later, time.monotonic() - started)
     remove_stale(out_dir / "figures", FIGURE_NAMES, {f["id"] for f in shown}, FIGURE_SUFFIXES)
     remove_stale(out_dir / "tables", TABLE_NAMES, {t.name for t in tables}, tuple(TABLE_SUFFIX.values()))
     truth = next((t.frame for t in tables if t.name == "truth_errors"), None)

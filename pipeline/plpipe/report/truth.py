@@ -73,7 +73,8 @@ def error_statistics(ex: np.ndarray, ey: np.ndarray) -> tuple[float, float, floa
         return np.nan, np.nan, np.nan
     if not np.all(finite):  # copy out the finite samples only when some are not
         ex, ey = ex[finite], ey[finite]
-    return float(np.mean(ex)), float(np.mean(ey)), float(np.sqrt(np.mean(ex * ex + ey * ey)))
+    # rms = sqrt(sum(ex^2 + ey^2) / n), the sums of squares as dot products (no temporary arrays)
+    return float(np.mean(ex)), float(np.mean(ey)), float(np.sqrt((np.dot(ex, ex) + np.dot(ey, ey)) / ex.size))
 
 
 def truth_error_table(

@@ -8,13 +8,17 @@ against the truth.
 from __future__ import annotations
 
 import hashlib
+import importlib
+from concurrent.futures import ThreadPoolExecutor
 from importlib import resources
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import pyarrow.parquet as pq
 
 from plpipe.io.parquet import read_metadata, read_table
+from plpipe.report.inputs import ReportInputs
 from plpipe.stages import bias, check, fuse, ingest, positions
 from plpipe.stages.context import StageContext
 
@@ -23,6 +27,11 @@ OUTPUT = "report.html"
 TRUTH = "truth.parquet"
 COVARIANCE = ("sxx", "sxy", "syy")
 FULL_PRECISION_SAMPLES = 2_000_000  # above this, the report reads single precision (plenty to draw: 3e-8 relative)
+DRAWING_MODULES = (  # imported while the tables are read (~0.4 s); the backends savefig would import at first use
+    "plpipe.report.html",
+    "matplotlib.backends.backend_svg",
+    "matplotlib.backends.backend_pdf",
+)
 
 
 def truth_file(ctx: StageContext) -> Path:
@@ -81,12 +90,13 @@ def _truth(ctx: StageContext):
     return read_table(path, wanted)
 
 
-def run(ctx: StageContext) -> Path:
-    """Render the report; return the path of report.html."""
-    from plpipe.report.html import render_report  # matplotlib is imported only when a report is drawn
-    from plpipe.report.inputs import ReportInputs
+def _import_drawing() -> ModuleType:
+    """Import the modules that draw the report (matplotlib, only when a report is drawn); return the page module."""
+    return [importlib.import_module(name) for name in DRAWING_MODULES][0]
 
-    document = check.load(ctx)
+
+def _inputs(ctx: StageContext) -> ReportInputs:
+    """Read everything the report shows."""
     bias_meta = read_metadata(ctx.processed / bias.OUTPUT)
     rls = ctx.rls
     provenance = {
@@ -95,12 +105,22 @@ def run(ctx: StageContext) -> Path:
         "mode": rls.mode,
         "engine": rls.engine,
     }
-    report_inputs = ReportInputs(
-        check=document,
+    return ReportInputs(
+        check=check.load(ctx),
         provenance=provenance,
         rls_diagnostics=bias_meta.get("diagnostics", {}),
         metadata=ctx.config.metadata,
         truth=_truth(ctx),
         **_frames(ctx, int(read_metadata(ctx.processed / ingest.OUTPUT).get("samples", 0))),
     )
-    return render_report(report_inputs, ctx.reports)
+
+
+def run(ctx: StageContext) -> Path:
+    """Render the report; return the path of report.html."""
+    # Importing holds the interpreter, reading Parquet mostly does not: a thread imports while this one reads.
+    # It is joined before drawing starts (the drawing forks a worker process, see plpipe.report.worker).
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="report-imports") as pool:
+        drawing = pool.submit(_import_drawing)
+        report_inputs = _inputs(ctx)
+        page = drawing.result()  # an import error is raised here
+    return page.render_report(report_inputs, ctx.reports)
