@@ -7,7 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from plpipe.core.fusion import SINGULAR_RTOL, TILE_SAMPLES, fuse_mle, singular_samples
+from plpipe.core.fusion import SINGULAR_RTOL, fuse_mle, singular_samples
+from plpipe.core.tiles import TILE_SAMPLES
 from plpipe.errors import ConfigError, InputError, NumericalError
 
 SAMPLES = 2 * TILE_SAMPLES + 5  # two full tiles and a short one

@@ -1,4 +1,4 @@
-"""Kinematics on joint-major buffers (issue 7): the same numbers as the textbook formulas, whatever the layout."""
+"""Kinematics on joint-major buffers in cache-sized tiles (issue 7): the textbook numbers, whatever the layout or length."""
 
 from __future__ import annotations
 
@@ -9,10 +9,13 @@ from hypothesis import strategies as st
 
 from plpipe.core.kinematics import (
     absolute_link_angles,
+    forward_kinematics,
+    pose_and_covariance,
     pose_and_jacobian,
     position_jacobian,
     resolution_covariance,
 )
+from plpipe.core.tiles import TILE_SAMPLES
 
 ANGLE_TOL = 1e-15  # [rad] a running sum of a few angles below pi: exact up to the order of the additions
 POSITION_TOL = 1e-15  # [m] sums of a few link terms below 1 m
@@ -84,3 +87,50 @@ def test_covariance_does_not_depend_on_the_jacobian_layout():
         for value, reference in zip((sxx, sxy, syy), (explicit[:, 0, 0], explicit[:, 0, 1], explicit[:, 1, 1])):
             np.testing.assert_allclose(value / scale, reference / scale, rtol=0, atol=COVARIANCE_RTOL)
 
+
+
+LONG = 2 * TILE_SAMPLES + 3  # samples: two full tiles and a short one
+
+
+@pytest.mark.parametrize("samples", [1, TILE_SAMPLES - 1, LONG], ids=["one", "under a tile", "tiles and a tail"])
+def test_pose_and_covariance_is_pose_and_jacobian_then_covariance(samples):
+    rng = np.random.default_rng(0)
+    theta = np.asfortranarray(rng.uniform(-np.pi, np.pi, (samples, 3)))  # column-major, as the stages pass it
+    links, base_xy, base_angle, resolution = (0.335, 0.4395, 0.25), (0.01, -0.02), 0.05, 2 * np.pi / 4e5
+    x, y, phi, jacobian = pose_and_jacobian(theta, links, base_xy, base_angle)
+    expected = (x, y, phi, *resolution_covariance(jacobian, resolution))
+    for value, reference in zip(pose_and_covariance(theta, links, resolution, base_xy, base_angle), expected):
+        assert value.shape == (samples,)
+        np.testing.assert_array_equal(value, reference)
+
+
+def test_long_columns_match_the_textbook_formulas_across_tile_edges():
+    rng = np.random.default_rng(1)
+    theta = rng.uniform(-np.pi, np.pi, (LONG, 3))
+    links = np.array([0.246, 0.681, 0.223])
+    resolution = 2 * np.pi / 1.2e6  # [rad]
+    tx, ty, tphi, tjacobian = textbook(theta, links, (0.008, -0.025), 0.0)
+    x, y, phi, sxx, sxy, syy = pose_and_covariance(theta, links, resolution, (0.008, -0.025))
+    np.testing.assert_allclose(x, tx, rtol=0, atol=3 * POSITION_TOL)
+    np.testing.assert_allclose(y, ty, rtol=0, atol=3 * POSITION_TOL)
+    np.testing.assert_allclose(phi, tphi, rtol=0, atol=6 * ANGLE_TOL)
+    explicit = resolution**2 * np.einsum("nik,njk->nij", tjacobian, tjacobian)
+    scale = np.max(np.abs(explicit), axis=(1, 2))
+    for value, reference in zip((sxx, sxy, syy), (explicit[:, 0, 0], explicit[:, 0, 1], explicit[:, 1, 1])):
+        np.testing.assert_allclose(value / scale, reference / scale, rtol=0, atol=COVARIANCE_RTOL)
+    np.testing.assert_array_equal(forward_kinematics(theta, links, (0.008, -0.025))[0], x)  # one path for every entry point
+
+
+def test_pose_and_covariance_of_batches_and_of_one_pose():
+    rng = np.random.default_rng(2)
+    theta = rng.uniform(-np.pi, np.pi, (4, 5, 3))
+    links, resolution = (0.538, 0.364, 0.248), 1e-5
+    batched = pose_and_covariance(theta, links, resolution, (0.03, 0.0), 0.2)
+    flat = pose_and_covariance(theta.reshape(-1, 3), links, resolution, (0.03, 0.0), 0.2)
+    for value, reference in zip(batched, flat):
+        assert value.shape == (4, 5)
+        np.testing.assert_array_equal(value.reshape(-1), reference)
+    single = pose_and_covariance(theta[1, 2], links, resolution, (0.03, 0.0), 0.2)
+    for value, reference in zip(single, batched):
+        assert np.shape(value) == ()
+        assert float(value) == reference[1, 2]

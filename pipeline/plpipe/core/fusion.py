@@ -8,9 +8,9 @@ gives, generalised to N systems (Eq. 11-12)::
     Sigma = (sum_i n_i Sigma_i^-1)^-1
     xbar  = Sigma sum_i n_i Sigma_i^-1 x_i
 
-Every 2x2 inverse is written in closed form over columns of samples, taken
-TILE_SAMPLES at a time: whole-column numpy on each tile, whose temporaries
-stay in cache (the same numbers as on the whole columns at once). The input
+Every 2x2 inverse is written in closed form over columns of samples, taken a
+cache-sized tile at a time (:mod:`plpipe.core.tiles`; the same numbers as
+on the whole columns at once). The input
 checks run on sums and minima; only when one fails are the stacked masks
 built that name the system and the sample.
 
@@ -28,10 +28,10 @@ from functools import reduce
 
 import numpy as np
 
+from plpipe.core.tiles import tiles
 from plpipe.errors import ConfigError, InputError, NumericalError
 
 SINGULAR_RTOL = 1e-12  # [1] det / trace^2 at or below which Sigma_i is singular
-TILE_SAMPLES = 16_384  # [1] samples fused at a time: a tile's ~20 temporaries stay in the L2 cache
 COVARIANCE_LABELS = ("sxx", "sxy", "syy")
 
 
@@ -304,8 +304,7 @@ def fuse_mle(
         _refuse_non_finite(_stacks(rows, inputs), names)
     samples = _shape(rows["x"])[1]
     fused = {label: np.empty(samples) for label in inputs}
-    for start in range(0, samples, TILE_SAMPLES):  # tiles, not samples: each step is whole-column numpy
-        tile = slice(start, start + TILE_SAMPLES)
+    for tile in tiles(samples):  # each step whole-column numpy on a cache-sized tile
         tile_rows = {label: [row[tile] for row in label_rows] for label, label_rows in rows.items()}
         det = [_determinant(*entries) for entries in zip(tile_rows["sxx"], tile_rows["sxy"], tile_rows["syy"])]
         if not all(_clearly_regular(a, c, d) for a, c, d in zip(tile_rows["sxx"], tile_rows["syy"], det)):

@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from plpipe.core.tiles import TILE_SAMPLES, tiles
+
 TWO_PI = 2.0 * np.pi  # [rad] per revolution
 
 
@@ -108,20 +110,18 @@ def joint_positions(
     return np.concatenate([base, base + np.cumsum(steps, axis=-2)], axis=-2)
 
 
-def _jacobian_rows(theta: np.ndarray, link_lengths: np.ndarray, base_angle: float) -> tuple[np.ndarray, np.ndarray]:
-    """Posture angle phi (...) and the Jacobian joint-major, shape (2, k, ...) (Eq. 1-2).
+def _fill_jacobian_rows(theta: np.ndarray, link_lengths: np.ndarray, base_angle: float, rows: np.ndarray, phi: np.ndarray) -> None:
+    """Write the Jacobian joint-major into ``rows`` (2, k, ...) and the posture angle into ``phi`` (...) (Eq. 1-2).
 
     ``rows[0, j] = dx/dtheta_j`` and ``rows[1, j] = dy/dtheta_j``, each a
     contiguous column over the samples. Joint j moves every link from j on,
     so column j sums the link terms from the last link back to j; column 0
     sums them all, which is the end-effector offset from the base.
     """
-    theta = np.asarray(theta, dtype=float)
     k = theta.shape[-1]
-    rows = np.empty((2, k) + theta.shape[:-1])
     dx, dy = rows[0], rows[1]
     _link_angle_rows(theta, base_angle, out=dx)  # dx holds a_j until its sines replace it
-    phi = dx[-1].copy()  # phi = a_k
+    np.copyto(phi, dx[-1])  # phi = a_k
     lengths = np.asarray(link_lengths, dtype=float).reshape((k,) + (1,) * (theta.ndim - 1))
     np.cos(dx, out=dy)
     np.sin(dx, out=dx)
@@ -130,15 +130,30 @@ def _jacobian_rows(theta: np.ndarray, link_lengths: np.ndarray, base_angle: floa
     for j in range(k - 2, -1, -1):
         np.add(dx[j + 1], dx[j], out=dx[j, ...])  # dx/dtheta_j = -sum_{m>=j} l_m sin a_m
         np.add(dy[j + 1], dy[j], out=dy[j, ...])  # dy/dtheta_j = sum_{m>=j} l_m cos a_m
-    return phi, rows
+
+
+def _jacobian_rows(theta: np.ndarray, link_lengths: np.ndarray, base_angle: float) -> tuple[np.ndarray, np.ndarray]:
+    """Posture angle phi (...) and the joint-major Jacobian (2, k, ...) in new arrays (see :func:`_fill_jacobian_rows`).
+
+    Filled a cache-sized tile of samples at a time (:mod:`plpipe.core.tiles`).
+    """
+    theta = np.asarray(theta, dtype=float)
+    flat = theta.reshape(-1, theta.shape[-1])  # (n, k), samples of any leading shape in a row
+    rows = np.empty((2, flat.shape[1], flat.shape[0]))
+    phi = np.empty(flat.shape[0])
+    for tile in tiles(flat.shape[0]):  # a cache-sized tile at a time
+        _fill_jacobian_rows(flat[tile], link_lengths, base_angle, rows[:, :, tile], phi[tile])
+    # phi[()]: a scalar for a single pose, as indexing gives
+    return phi.reshape(theta.shape[:-1])[()], rows.reshape(rows.shape[:2] + theta.shape[:-1])
 
 
 def _pose(
-    phi: np.ndarray, rows: np.ndarray, base_xy: tuple[float, float]
+    phi: np.ndarray, rows: np.ndarray, base_xy: tuple[float, float], out: tuple[np.ndarray, np.ndarray] | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """x, y, phi from the joint-major Jacobian: its column 0 sums every link."""
-    x = base_xy[0] + rows[1, 0]  # x = x0 + sum_j l_j cos a_j
-    y = base_xy[1] - rows[0, 0]  # y = y0 + sum_j l_j sin a_j
+    """x, y, phi from the joint-major Jacobian: its column 0 sums every link (x, y into ``out`` if given)."""
+    x_out, y_out = (None, None) if out is None else out
+    x = np.add(base_xy[0], rows[1, 0], out=x_out)  # x = x0 + sum_j l_j cos a_j
+    y = np.subtract(base_xy[1], rows[0, 0], out=y_out)  # y = y0 + sum_j l_j sin a_j
     return x, y, phi
 
 
@@ -235,6 +250,21 @@ def pose_and_jacobian(
     return (*_pose(phi, rows, base_xy), _as_samples_first(rows))
 
 
+def _fill_covariance_rows(jx: np.ndarray, jy: np.ndarray, resolution: float, out: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+    """``r^2 (J_x . J_x, J_x . J_y, J_y . J_y)`` from joint-major rows (k, m) into ``out`` (Eq. 3-5).
+
+    Element-wise products added joint by joint, so every sample's sums are
+    the same whatever the layout or the tiling (einsum's are not).
+    """
+    r2 = resolution * resolution
+    term = np.empty_like(out[0])
+    for entry, u, v in zip(out, (jx, jx, jy), (jx, jy, jy)):
+        np.multiply(u[0], v[0], out=entry)
+        for j in range(1, u.shape[0]):
+            entry += np.multiply(u[j], v[j], out=term)  # sum_j u_j v_j
+        entry *= r2  # Sigma = J (r I)(r I)^T J^T
+
+
 def resolution_covariance(jacobian: np.ndarray, resolution: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Resolution covariance ``Sigma = J R R^T J^T`` with ``R = r I`` (Eq. 3-5).
 
@@ -250,13 +280,62 @@ def resolution_covariance(jacobian: np.ndarray, resolution: float) -> tuple[np.n
     sxx, sxy, syy : ndarray, shape (n,)
         The three distinct entries of the symmetric 2x2 Sigma [m^2].
     """
-    jx, jy = np.moveaxis(np.asarray(jacobian, dtype=float), (-2, -1), (0, 1))  # rows (k, ...), joint-major
-    r2 = resolution * resolution
-    sxx, sxy, syy = (np.einsum("j...,j...->...", u, v) for u, v in ((jx, jx), (jx, jy), (jy, jy)))  # sum over joints
-    sxx *= r2  # r^2 J_x . J_x
-    sxy *= r2  # r^2 J_x . J_y
-    syy *= r2  # r^2 J_y . J_y
+    jacobian = np.asarray(jacobian, dtype=float)
+    rows = np.moveaxis(jacobian, (-2, -1), (0, 1)).reshape(2, jacobian.shape[-1], -1)  # (2, k, n), joint-major
+    entries = [np.empty(rows.shape[-1]) for _ in range(3)]
+    for tile in tiles(rows.shape[-1]):  # a cache-sized tile at a time, as pose_and_covariance
+        _fill_covariance_rows(rows[0, :, tile], rows[1, :, tile], resolution, [entry[tile] for entry in entries])
+    sxx, sxy, syy = (entry.reshape(jacobian.shape[:-2]) for entry in entries)
     return sxx, sxy, syy
+
+
+def pose_and_covariance(
+    theta: np.ndarray,
+    link_lengths: np.ndarray,
+    resolution: float,
+    base_xy: tuple[float, float] = (0.0, 0.0),
+    base_angle: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """End-effector pose and resolution covariance, without keeping the Jacobian (Eq. 1-5).
+
+    The same numbers as :func:`pose_and_jacobian` followed by
+    :func:`resolution_covariance`, computed a cache-sized tile of samples at
+    a time (:mod:`plpipe.core.tiles`): only a tile's Jacobian ever exists.
+
+    Parameters
+    ----------
+    theta : ndarray, shape (n, k)
+        Joint angles [rad].
+    link_lengths : ndarray, shape (k,)
+        Link lengths [m].
+    resolution : float
+        Encoder resolution r of every joint of the chain [rad].
+    base_xy : (float, float)
+        Base position [m].
+    base_angle : float
+        Base frame angle [rad].
+
+    Returns
+    -------
+    x, y : ndarray, shape (n,)
+        End-effector position [m].
+    phi : ndarray, shape (n,)
+        Absolute angle of the last link [rad].
+    sxx, sxy, syy : ndarray, shape (n,)
+        Entries of the resolution covariance Sigma [m^2].
+    """
+    theta = np.asarray(theta, dtype=float)
+    flat = theta.reshape(-1, theta.shape[-1])  # (n, k), samples of any leading shape in a row
+    results = [np.empty(flat.shape[0]) for _ in range(6)]  # x, y, phi, sxx, sxy, syy
+    scratch = np.empty((2, flat.shape[1], TILE_SAMPLES))  # one tile's Jacobian, reused
+    for tile in tiles(flat.shape[0]):
+        x, y, phi, sxx, sxy, syy = (result[tile] for result in results)
+        rows = scratch[:, :, : x.size]
+        _fill_jacobian_rows(flat[tile], link_lengths, base_angle, rows, phi)
+        _pose(phi, rows, base_xy, out=(x, y))
+        _fill_covariance_rows(rows[0], rows[1], resolution, (sxx, sxy, syy))
+    x, y, phi, sxx, sxy, syy = (result.reshape(theta.shape[:-1]) for result in results)
+    return x, y, phi, sxx, sxy, syy
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from plpipe.core.fusion import singular_samples
-from plpipe.core.kinematics import pose_and_jacobian, resolution_covariance
+from plpipe.core.kinematics import pose_and_covariance
 from plpipe.errors import NumericalError
 from plpipe.io.config import SystemConfig
 from plpipe.io.parquet import read_metadata
@@ -33,8 +33,7 @@ def pose_columns(system: SystemConfig, theta: np.ndarray, suffix: str = "") -> d
 
     ``suffix`` is appended to every name (``"_corr"`` for bias-corrected angles).
     """
-    x, y, phi, jacobian = pose_and_jacobian(theta, system.links_m, system.base_m, system.base_angle_rad)
-    sxx, sxy, syy = resolution_covariance(jacobian, system.resolution_rad)
+    x, y, phi, sxx, sxy, syy = pose_and_covariance(theta, system.links_m, system.resolution_rad, system.base_m, system.base_angle_rad)
     values = {"x": x, "y": y, "phi": phi, "sxx": sxx, "sxy": sxy, "syy": syy}
     return {f"{system.name}_{key}{suffix}": value for key, value in values.items()}
 
