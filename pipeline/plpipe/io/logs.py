@@ -7,14 +7,17 @@ file and the column and line (CSV, 1 = header) or row (Parquet, 1 = first).
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 import pyarrow as pa
 import pyarrow.csv as pa_csv
 import pyarrow.parquet as pq
 
 from plpipe.errors import InputError
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 CSV_SUFFIXES = (".csv",)
 PARQUET_SUFFIXES = (".parquet", ".pq")
@@ -46,6 +49,7 @@ def _read_csv_fast(path: Path, columns: list[str]) -> dict[str, np.ndarray] | No
 
 def _read_csv(path: Path, columns: list[str], as_text: bool = False) -> pd.DataFrame:
     """Read columns of a CSV with pandas: as float64, or as text (to explain a failure)."""
+    import pandas as pd  # only off the Arrow fast paths: pandas stays out of the stages' start-up
     try:
         header = pd.read_csv(path, nrows=0).columns
     except pd.errors.EmptyDataError:
@@ -94,6 +98,7 @@ def _plain_number(kind: pa.DataType) -> bool:
 
 
 def _read_parquet(path: Path, columns: list[str]) -> pd.DataFrame:
+    """Read columns of a Parquet log into a pandas frame (any column types)."""
     try:
         schema = pq.read_schema(path)
         _require_columns(path, columns, schema.names)
@@ -110,6 +115,8 @@ def _require_columns(path: Path, wanted: list[str], present: list[str]) -> None:
 
 def _numeric(path: Path, name: str, values: pd.Series) -> np.ndarray:
     """Convert one column to float64; name the first empty or non-numeric value."""
+    import pandas as pd  # loaded already by the caller's frame
+
     if values.dtype == object:
         text = values.astype(str).str.strip()
         number = pd.to_numeric(text.where(text != "", None), errors="coerce").to_numpy(dtype=float)
