@@ -79,9 +79,10 @@ def test_path_ellipses_are_magnified_by_the_reported_scale():
 
 def test_truth_errors_figure_has_before_and_after_panels():
     t = np.linspace(0.0, 1.0, 20)
-    before = {"manipulator": np.full(t.size, 1.3e-3), "mle": np.full(t.size, 3e-4)}
-    after = {"manipulator": np.full(t.size, 1e-6), "mle": np.zeros(t.size)}
-    figure = figures.truth_errors(t, before, after)
+    true_y = 0.048 + 1e-3 * np.sin(t)
+    before = {"manipulator": true_y + 1.3e-3, "mle": true_y + 3e-4}
+    after = {"manipulator": true_y + 1e-6, "mle": true_y.copy()}
+    figure = figures.truth_errors(t, before, after, true_y)
     top, bottom = figure.axes[:2]
     assert (top.get_title(), bottom.get_title()) == ("before bias removal", "after bias removal")
     np.testing.assert_allclose(data_lines(top)[0].get_ydata(), 1300.0, atol=1e-9)  # [um]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 import re
 import xml.etree.ElementTree as ET
 from collections import Counter
@@ -12,6 +13,8 @@ import pytest
 from html_tree import parse
 from report_fixtures import UNTRUSTED
 
+from plpipe.errors import InputError
+from plpipe.report import html as html_module
 from plpipe.report.assemble import FIGURE_NAMES
 from plpipe.report.html import page_html, render_report
 
@@ -229,3 +232,14 @@ def test_the_worker_process_changes_no_byte(make_inputs, tmp_path, truth):
     assert list(files[True]) == list(files[False])
     assert len(files[True]) == 1 + 2 * (len(FIGURE_NAMES) - (not truth)) + 3 * (2 + truth)
     assert files[True] == files[False]
+
+
+def test_a_failed_report_leaves_no_worker_behind(make_inputs, tmp_path, monkeypatch):
+    def failing_tables(*args):
+        raise InputError("cannot write tables", where="tables")
+
+    monkeypatch.setattr(html_module, "write_tables", failing_tables)
+    with pytest.raises(InputError, match="cannot write tables"):
+        render_report(make_inputs(samples=3000), tmp_path)
+    with pytest.raises(ChildProcessError):  # no child process at all, not even a zombie
+        os.waitpid(-1, os.WNOHANG)

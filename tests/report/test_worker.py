@@ -99,3 +99,10 @@ def test_a_refused_fork_means_no_worker_and_no_leaked_pipe(monkeypatch):
     before = len(os.listdir("/proc/self/fd"))
     assert worker.start(os.getpid) is None
     assert len(os.listdir("/proc/self/fd")) == before
+
+
+def test_a_child_no_longer_wanted_is_killed_and_reaped():
+    child = worker.start(lambda: time.sleep(60))
+    worker.stop(child)
+    assert reaped(child.pid)
+    worker.stop(None)  # nothing forked: nothing to do

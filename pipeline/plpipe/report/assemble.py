@@ -166,14 +166,13 @@ def _path_figure(inputs: ReportInputs) -> FigureSpec:
 
 
 def _truth_figure(inputs: ReportInputs, truth_xy: XY) -> FigureSpec:
-    true_y = truth_xy[1]
-    before = {n: xy[1] - true_y for n, xy in inputs.xy_before().items()}
-    after = {n: xy[1] - true_y for n, xy in inputs.xy_after().items()}
     caption = (
         "Error of y against the simulated truth (truth.parquet) before (top) and after (bottom) bias removal, "
         f"{colour_key(inputs.estimates)}. {_decimation_note(inputs.t.size)}"
     )
-    figure = figures.truth_errors(inputs.t, before, after)
+    before = {n: xy[1] for n, xy in inputs.xy_before().items()}
+    after = {n: xy[1] for n, xy in inputs.xy_after().items()}
+    figure = figures.truth_errors(inputs.t, before, after, truth_xy[1])
     return FigureSpec("truth_errors", "Errors against the truth", caption, figure)
 
 

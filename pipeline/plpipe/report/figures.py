@@ -250,7 +250,9 @@ def path_with_ellipses(
     return figure, scale
 
 
-def truth_errors(t: np.ndarray, before: Mapping[str, np.ndarray], after: Mapping[str, np.ndarray]) -> Figure:
+def truth_errors(
+    t: np.ndarray, before: Mapping[str, np.ndarray], after: Mapping[str, np.ndarray], true_y: np.ndarray
+) -> Figure:
     """y error against the simulator's truth, before and after bias removal.
 
     Parameters
@@ -258,14 +260,16 @@ def truth_errors(t: np.ndarray, before: Mapping[str, np.ndarray], after: Mapping
     t : ndarray, shape (n,)
         Sample times [s].
     before, after : mapping of str to ndarray, shape (n,)
-        Estimate minus true y of every system and the MLE [m].
+        y of every system and the MLE before and after bias removal [m].
+    true_y : ndarray, shape (n,)
+        True y at the same samples [m].
     """
     figure, axes = new_figure(5.4, rows=2, sharex=True)
     colours = series_colours(list(before))
     axis = time_buckets(t, DISPLAY_BUCKETS)
-    for ax, errors, title in zip(axes[:, 0], (before, after), ("before bias removal", "after bias removal")):
-        for name, values in errors.items():
-            t_shown, e_shown = minmax_envelope(axis, values)
+    for ax, estimates, title in zip(axes[:, 0], (before, after), ("before bias removal", "after bias removal")):
+        for name, values in estimates.items():
+            t_shown, e_shown = minmax_envelope(axis, values - true_y)  # one error series in memory at a time
             ax.plot(t_shown, e_shown * UM_PER_M, color=colours[name], linewidth=LINE_WIDTH, label=display_name(name))
         ax.axhline(0.0, color="0.4", linewidth=0.6)
         ax.set(ylabel="y − y_true [µm]", title=title)

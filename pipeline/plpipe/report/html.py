@@ -166,10 +166,14 @@ def render_report(inputs: ReportInputs, out_dir: Path, parallel: bool = True) ->
     later = partial(draw_figures, builders[half:], out_dir / "figures")
     child = worker.start(later) if parallel else None
     started = time.monotonic()
-    shown = draw_figures(builders[:half], out_dir / "figures")
-    tables = report_tables(inputs, truth_xy)
-    write_tables(tables, out_dir / "tables")
-    page_template()  # compiled while the worker draws
+    try:
+        shown = draw_figures(builders[:half], out_dir / "figures")
+        tables = report_tables(inputs, truth_xy)
+        write_tables(tables, out_dir / "tables")
+        page_template()  # compiled while the worker draws
+    except BaseException:
+        worker.stop(child)  # no child left writing figures after a failed report
+        raise
     shown += worker.finish(child, later, time.monotonic() - started)
     remove_stale(out_dir / "figures", FIGURE_NAMES, {f["id"] for f in shown}, FIGURE_SUFFIXES)
     remove_stale(out_dir / "tables", TABLE_NAMES, {t.name for t in tables}, tuple(TABLE_SUFFIX.values()))

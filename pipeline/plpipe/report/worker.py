@@ -11,7 +11,8 @@ killed or hung) the parent runs the same work itself, so the output is the
 same either way and an error surfaces in the parent, raised by the same code
 with its own type and message. A child never outlives its use: it is reaped
 (killed first if it is still running) before :func:`finish` returns, even
-on KeyboardInterrupt.
+on KeyboardInterrupt; :func:`stop` kills and reaps it when the parent fails
+before it gets there.
 
 Fork without exec is used on Linux only. The child runs Python and numpy
 code only (no Arrow: the tables are read before the fork) and leaves with
@@ -26,6 +27,7 @@ import select
 import signal
 import sys
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, NoReturn, TypeVar
@@ -76,7 +78,11 @@ def start(work: Callable[[], Any]) -> Worker | None:
         return None
     read_end, write_end = os.pipe()
     try:
-        pid = os.fork()
+        with warnings.catch_warnings():
+            # Python >= 3.12 warns when a process with native threads forks; the only ones here are
+            # Arrow's idle readers, which the child never uses (Arrow resets its pools in a child anyway)
+            warnings.filterwarnings("ignore", message=r".*multi-threaded.*fork", category=DeprecationWarning)
+            pid = os.fork()
     except OSError:  # e.g. not enough memory for the child's page tables
         os.close(read_end)
         os.close(write_end)
@@ -108,6 +114,13 @@ def _reap(pid: int, kill: bool) -> int:
         os.kill(pid, signal.SIGKILL)
     _, status = os.waitpid(pid, 0)
     return os.waitstatus_to_exitcode(status)
+
+
+def stop(worker: Worker | None) -> None:
+    """Kill and reap a child whose result is no longer wanted (the parent failed in its own share)."""
+    if worker is not None:
+        os.close(worker.pipe)
+        _reap(worker.pid, kill=True)
 
 
 def finish(worker: Worker | None, work: Callable[[], T], own_seconds: float) -> T:
