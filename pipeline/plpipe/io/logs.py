@@ -15,6 +15,7 @@ import pyarrow.csv as pa_csv
 import pyarrow.parquet as pq
 
 from plpipe.errors import InputError
+from plpipe.io.arrow_numpy import column_values
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -41,10 +42,15 @@ def _read_csv_fast(path: Path, columns: list[str]) -> dict[str, np.ndarray] | No
         table = pa_csv.read_csv(path, convert_options=convert)
     except (pa.ArrowException, OSError):
         return None
-    values = {name: table.column(name).to_numpy() for name in columns}  # nulls become NaN
-    if table.num_rows == 0 or not all(np.isfinite(column).all() for column in values.values()):
+    return _finite_values(table, columns)
+
+
+def _finite_values(table: pa.Table, columns: list[str]) -> dict[str, np.ndarray] | None:
+    """The columns as float64 (through their buffers: no pandas), or None without rows or with a null or non-finite value."""
+    if table.num_rows == 0 or any(table.column(name).null_count for name in columns):
         return None
-    return values
+    values = {name: column_values(table.column(name)) for name in columns}
+    return values if all(np.isfinite(column).all() for column in values.values()) else None
 
 
 def _read_csv(path: Path, columns: list[str], as_text: bool = False) -> pd.DataFrame:
@@ -79,17 +85,14 @@ def _read_parquet_fast(path: Path, columns: list[str]) -> dict[str, np.ndarray] 
     Integers become float64 by numpy's cast, as in the pandas path.
     """
     try:
-        schema = pq.read_schema(path)
+        handle = pq.ParquetFile(path)  # not pq.read_table: its dataset layer imports pandas
+        schema = handle.schema_arrow
         if not all(name in schema.names and _plain_number(schema.field(name).type) for name in columns):
             return None
-        table = pq.read_table(path, columns=columns)
+        table = handle.read(columns=columns)
     except (pa.ArrowException, OSError):
         return None
-    if table.num_rows == 0 or any(table.column(name).null_count for name in columns):
-        return None
-    # one cast-and-copy pass per column, whatever its chunks
-    values = {name: np.concatenate([chunk.to_numpy() for chunk in table.column(name).chunks], dtype=np.float64) for name in columns}
-    return values if all(np.isfinite(column).all() for column in values.values()) else None
+    return _finite_values(table, columns)
 
 
 def _plain_number(kind: pa.DataType) -> bool:
