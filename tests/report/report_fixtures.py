@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import pandas as pd
 
 from plpipe.report.inputs import ReportInputs
 
@@ -64,10 +63,10 @@ def check_dict(experiment: str, samples: int, window: tuple[float, float], passe
     }
 
 
-def frames(samples: int, systems: tuple[str, ...] = SYSTEMS, seed: int = 0) -> dict[str, pd.DataFrame]:
-    """ingest, positions, fused, bias and truth frames of a weaving motion at RATE_HZ.
+def frames(samples: int, systems: tuple[str, ...] = SYSTEMS, seed: int = 0) -> dict[str, dict[str, np.ndarray]]:
+    """ingest, positions, fused, bias and truth columns of a weaving motion at RATE_HZ.
 
-    Columns that are equal share one array (``copy=False``), so millions of samples stay cheap.
+    Columns that are equal share one array, so millions of samples stay cheap.
     """
     rng = np.random.default_rng(seed)
     t = np.arange(samples) / RATE_HZ
@@ -96,7 +95,7 @@ def frames(samples: int, systems: tuple[str, ...] = SYSTEMS, seed: int = 0) -> d
         bias.update({f"{name}_x_corr": x_measured, f"{name}_y_corr": y_corrected})
     truth = {"t": t, "x": x_true, "y": y_true, "phi": phi}
     tables = {"ingest": ingest, "positions": positions, "fused": fused, "bias": bias, "truth": truth}
-    return {key: pd.DataFrame(columns, copy=False) for key, columns in tables.items()}
+    return tables
 
 
 def rls_diagnostics(samples: int) -> dict:
@@ -136,7 +135,7 @@ def build_inputs(samples: int = 600, truth: bool = True, passed: bool = True, me
                  diagnostics: dict | None = None, systems: tuple[str, ...] = SYSTEMS) -> ReportInputs:
     """ReportInputs of the synthetic weaving experiment (the laser starts after 5 % of the samples)."""
     data = frames(samples, systems)
-    t = data["positions"]["t"].to_numpy()
+    t = data["positions"]["t"]
     window = (float(t[samples // 20]), float(t[-1]))
     check = check_dict("demo-weaving", samples - samples // 20, window, passed)
     check["systems"] = {name: entry for name, entry in check["systems"].items() if name in (*systems, "mle")}

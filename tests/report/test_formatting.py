@@ -13,20 +13,16 @@ from hypothesis import strategies as st
 from plpipe.report.formatting import TableFormat, format_table, latex_escape, markdown_escape
 from plpipe.report.numbers import format_fixed, format_scientific, scientific_parts
 from plpipe.report.style import display_name, series_colours
+from plpipe.report.tables import Table
 
 SETTINGS = settings(max_examples=50, deadline=None)
 
 
 @pytest.fixture
-def tiny() -> pd.DataFrame:
-    return pd.DataFrame(
-        {
-            "name": ["pl_1", "a|b & 50%"],
-            "value_mm": [48.699999999999996, -0.004],
-            "res_mm": [6.0149e-3, np.nan],
-            "inside": [True, False],
-            "count": [3, 12],
-        }
+def tiny() -> Table:
+    return Table(
+        ("name", "value_mm", "res_mm", "inside", "count"),
+        (("pl_1", 48.699999999999996, 6.0149e-3, True, 3), ("a|b & 50%", -0.004, np.nan, False, 12)),
     )
 
 
@@ -63,8 +59,8 @@ def test_markdown_is_a_pipe_table(tiny):
 @SETTINGS
 @given(st.lists(st.floats(allow_nan=False, allow_infinity=False, width=64), min_size=1, max_size=20))
 def test_csv_round_trips_every_float_exactly(values):
-    frame = pd.DataFrame({"v": values})
-    back = pd.read_csv(io.StringIO(format_table(frame, TableFormat.CSV)), float_precision="round_trip")
+    table = Table(("v",), tuple((v,) for v in values))
+    back = pd.read_csv(io.StringIO(format_table(table, TableFormat.CSV)), float_precision="round_trip")
     np.testing.assert_array_equal(back["v"].to_numpy(dtype=float), np.asarray(values, dtype=float))
 
 
@@ -140,12 +136,12 @@ def test_series_get_the_paper_colours_and_others_distinct_ones():
     st.integers(0, 6),
 )
 def test_every_format_keeps_one_line_per_row_and_one_cell_per_column(rows, decimals):
-    frame = pd.DataFrame(rows, columns=["name", "value", "flag"]).astype({"value": float, "flag": bool})
-    markdown = format_table(frame, TableFormat.MARKDOWN, decimals).removesuffix("\n").split("\n")
+    table = Table(("name", "value", "flag"), tuple(rows))
+    markdown = format_table(table, TableFormat.MARKDOWN, decimals).removesuffix("\n").split("\n")
     assert len(markdown) == len(rows) + 2
     for line in markdown:  # 4 unescaped pipes around 3 cells
         assert line.replace("\\\\", "").replace("\\|", "").count("|") == 4
-    latex = format_table(frame, TableFormat.LATEX, decimals).removesuffix("\n").split("\n")
+    latex = format_table(table, TableFormat.LATEX, decimals).removesuffix("\n").split("\n")
     assert len(latex) == len(rows) + 6 and latex[1] == "\\toprule" and latex[-2] == "\\bottomrule"
     for line in latex[2:3] + latex[4:-2]:  # 2 unescaped ampersands between 3 cells
         assert line.replace("\\&", "").count("&") == 2 and line.endswith(" \\\\")
@@ -153,3 +149,21 @@ def test_every_format_keeps_one_line_per_row_and_one_cell_per_column(rows, decim
     value_cells += [line.removesuffix(" |").rsplit(" | ", 2)[1] for line in markdown[2:]]
     for cell in value_cells:  # every float rounded to the asked decimals (or n/a)
         assert cell == "n/a" or (len(cell.split(".")[-1]) == decimals if decimals else "." not in cell)
+
+
+@pytest.mark.parametrize(
+    ("cells", "alignment"),
+    [([True, np.bool_(False)], "c"), ([1.5, np.nan, 3], "r"), ([np.float32(2.0)], "r"), (["a", 1.0], "l"),
+     ([True, 1.0], "l"), ([], "l")],
+)
+def test_column_alignment_follows_the_cells(cells, alignment):
+    """Yes/no columns centred, numbers (NaN included) right, text and mixed columns left, as pandas' dtypes did."""
+    rule = {"c": "| :---: |", "r": "| ---: |", "l": "| :--- |"}[alignment]
+    assert format_table(Table(("c",), tuple((cell,) for cell in cells)), TableFormat.MARKDOWN).split("\n")[1] == rule
+
+
+def test_table_records_and_columns():
+    table = Table.from_records(("a", "b"), [{"b": 2, "a": 1}, {"a": 3, "b": 4}])
+    assert table.rows == ((1, 2), (3, 4))
+    assert table.records() == [{"a": 1, "b": 2}, {"a": 3, "b": 4}]
+    assert table.column("b") == [2, 4]

@@ -1,4 +1,4 @@
-"""ReportInputs checks its frames once, naming what is missing."""
+"""ReportInputs checks its tables of columns once, naming what is missing."""
 
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ from plpipe.errors import InputError
 )
 def test_a_missing_column_is_named(make_inputs, frame, column, where):
     inputs = make_inputs(samples=40)
-    broken = getattr(inputs, frame).drop(columns=[column])
+    broken = {name: values for name, values in getattr(inputs, frame).items() if name != column}
     with pytest.raises(InputError, match=column) as caught:
         dataclasses.replace(inputs, **{frame: broken})
     assert caught.value.where == where
@@ -31,7 +31,7 @@ def test_a_missing_column_is_named(make_inputs, frame, column, where):
 def test_frames_of_different_length_are_refused(make_inputs):
     inputs = make_inputs(samples=40)
     with pytest.raises(InputError, match="differ in length"):
-        dataclasses.replace(inputs, bias=inputs.bias.iloc[:-1])
+        dataclasses.replace(inputs, bias={name: values[:-1] for name, values in inputs.bias.items()})
 
 
 @pytest.mark.parametrize("key", ["experiment", "samples", "window_s", "true_range_m", "systems", "passed"])
@@ -60,10 +60,16 @@ def test_a_check_with_only_the_mle_is_refused(make_inputs):
         dataclasses.replace(inputs, check={**inputs.check, "systems": {"mle": inputs.check["systems"]["mle"]}})
 
 
-def test_a_frame_must_be_a_dataframe(make_inputs):
+def test_a_table_must_map_names_to_columns_of_one_length(make_inputs):
     inputs = make_inputs(samples=40)
-    with pytest.raises(InputError, match="expected a DataFrame"):
-        dataclasses.replace(inputs, fused={"t": np.zeros(40)})
+    with pytest.raises(InputError, match="expected a mapping of column names to arrays, got list"):
+        dataclasses.replace(inputs, fused=list(inputs.fused.values()))
+    ragged = {**inputs.fused, "mle_sxy": inputs.fused["mle_sxy"][:-1]}
+    with pytest.raises(InputError, match=r"1-D of one length, got shapes \[\(39,\), \(40,\)\]") as caught:
+        dataclasses.replace(inputs, fused=ragged)
+    assert caught.value.where == "fused"
+    with pytest.raises(InputError, match="1-D of one length"):
+        dataclasses.replace(inputs, fused={**inputs.fused, "mle_x": np.zeros((40, 2))})
 
 
 def test_series_come_in_config_order_with_the_mle_last(make_inputs):
@@ -71,13 +77,13 @@ def test_series_come_in_config_order_with_the_mle_last(make_inputs):
     assert inputs.systems == ("manipulator", "pl1", "pl2")
     assert inputs.estimates == ("manipulator", "pl1", "pl2", "mle")
     before, after = inputs.xy_before(), inputs.xy_after()
-    np.testing.assert_array_equal(before["mle"][1], inputs.fused["mle_y"].to_numpy())
-    np.testing.assert_array_equal(after["pl1"][0], inputs.bias["pl1_x_corr"].to_numpy())
-    assert inputs.covariances()["pl2"][2][0] == inputs.positions["pl2_syy"].iloc[0]
+    np.testing.assert_array_equal(before["mle"][1], inputs.fused["mle_y"])
+    np.testing.assert_array_equal(after["pl1"][0], inputs.bias["pl1_x_corr"])
+    assert inputs.covariances()["pl2"][2][0] == inputs.positions["pl2_syy"][0]
 
 
 def test_bias_columns_are_found_by_joint_number(make_inputs):
     inputs = make_inputs(samples=40)
-    shuffled = inputs.bias[["t", "pl1_bias3", "pl1_bias1", "pl1_bias2", *[c for c in inputs.bias if "corr" in c]]]
-    columns = dataclasses.replace(inputs, bias=shuffled.assign(pl10_bias1=0.0)).bias_columns()
+    shuffled = {c: inputs.bias[c] for c in ["t", "pl1_bias3", "pl1_bias1", "pl1_bias2", *[c for c in inputs.bias if "corr" in c]]}
+    columns = dataclasses.replace(inputs, bias={**shuffled, "pl10_bias1": np.zeros(40)}).bias_columns()
     assert columns == {"pl1": ["pl1_bias1", "pl1_bias2", "pl1_bias3"]}

@@ -1,15 +1,20 @@
-"""Table III (means) and Table II (resolution) as DataFrames from check dicts."""
+"""Table III (means) and Table II (resolution) from check dicts (read back through pandas, an independent view)."""
 
 from __future__ import annotations
 
 import copy
 
 import numpy as np
+import pandas as pd
 import pytest
 from report_fixtures import check_dict
 
 from plpipe.errors import InputError
-from plpipe.report.tables import MEANS_COLUMNS, RESOLUTION_COLUMNS, means_table, resolution_table
+from plpipe.report.tables import MEANS_COLUMNS, RESOLUTION_COLUMNS, Table, means_table, resolution_table
+
+
+def frame(table: Table) -> pd.DataFrame:
+    return pd.DataFrame(list(table.rows), columns=list(table.columns))
 
 MM_TOL = 1e-9  # [mm] unit conversion only
 RATIO_TOL = 1e-12  # [1]
@@ -25,14 +30,14 @@ def checks() -> list[dict]:
 
 
 def test_means_table_has_the_contract_columns_and_one_row_per_experiment_and_system(checks):
-    table = means_table(checks)
+    table = frame(means_table(checks))
     assert tuple(table.columns) == MEANS_COLUMNS
     assert list(table["experiment"]) == ["exp-a"] * 4 + ["exp-b"] * 4
     assert list(table["system"]) == ["manipulator", "pl1", "pl2", "mle"] * 2
 
 
 def test_means_are_the_papers_table_iii_in_mm(checks):
-    table = means_table(checks).set_index(["experiment", "system"])
+    table = frame(means_table(checks)).set_index(["experiment", "system"])
     expected_before = {"manipulator": 50.00, "pl1": 48.40, "pl2": 48.61, "mle": 49.03}
     for system, before in expected_before.items():
         row = table.loc[("exp-a", system)]
@@ -47,7 +52,7 @@ def test_means_are_the_papers_table_iii_in_mm(checks):
 
 
 def test_resolution_table_gives_table_ii_and_ratios_to_the_reference(checks):
-    table = resolution_table(checks)
+    table = frame(resolution_table(checks))
     assert tuple(table.columns) == RESOLUTION_COLUMNS
     rows = table[table["experiment"] == "exp-a"].set_index("system")
     assert list(rows.index) == ["manipulator", "pl1", "pl2", "mle"]
@@ -65,7 +70,7 @@ def test_resolution_table_gives_table_ii_and_ratios_to_the_reference(checks):
 @pytest.mark.parametrize("resolution", [None, {"error": "pose out of reach of pl1", "pose": {"x_m": 0.4}}])
 def test_an_experiment_without_resolution_gets_empty_rows(checks, resolution):
     checks[1]["resolution"] = resolution
-    table = resolution_table(checks)
+    table = frame(resolution_table(checks))
     missing = table[table["experiment"] == "exp-b"]
     assert list(missing["system"]) == ["manipulator", "pl1", "pl2", "mle"]
     assert np.isnan(missing[list(RESOLUTION_COLUMNS[2:])].to_numpy(dtype=float)).all()

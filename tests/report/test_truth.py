@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from plpipe.errors import InputError
@@ -65,8 +66,9 @@ def test_table_rows_in_micrometres():
     offset = {"manipulator": (0.0, 1.3e-3), "mle": (2e-6, -1e-6)}
     before = {n: (true_x + dx, true_y + dy) for n, (dx, dy) in offset.items()}
     after = {n: (true_x, true_y + 1e-6) for n in offset}
-    table = truth_error_table("e1", before, after, (true_x, true_y)).set_index("system")
-    assert tuple(truth_error_table("e1", before, after, (true_x, true_y)).columns) == TRUTH_COLUMNS
+    errors = truth_error_table("e1", before, after, (true_x, true_y))
+    assert errors.columns == TRUTH_COLUMNS
+    table = pd.DataFrame(list(errors.rows), columns=list(errors.columns)).set_index("system")
     assert table.loc["manipulator", "mean_ey_before_um"] == pytest.approx(1300.0, abs=UM_TOL)
     assert table.loc["manipulator", "rms_before_um"] == pytest.approx(1300.0, abs=UM_TOL)
     assert table.loc["mle", "rms_before_um"] == pytest.approx(np.hypot(2.0, 1.0), abs=UM_TOL)

@@ -8,7 +8,6 @@ from functools import partial
 from typing import Any
 
 import numpy as np
-import pandas as pd
 from matplotlib.figure import Figure
 
 from plpipe.report import figures
@@ -16,7 +15,7 @@ from plpipe.report.context import value_text
 from plpipe.report.inputs import XY, ReportInputs
 from plpipe.report.numbers import format_fixed
 from plpipe.report.style import display_name, series_colours
-from plpipe.report.tables import RESOLUTION_SCIENTIFIC, means_table, resolution_available, resolution_table
+from plpipe.report.tables import RESOLUTION_SCIENTIFIC, Table, means_table, resolution_available, resolution_table
 from plpipe.report.truth import truth_error_table, truth_on_samples
 
 FIGURE_NAMES = (
@@ -41,7 +40,7 @@ class TableSpec:
     """One report table: file stem, the data and its scientific-notation columns."""
 
     name: str
-    frame: pd.DataFrame
+    table: Table
     scientific: tuple[str, ...] = ()
 
 
@@ -49,7 +48,7 @@ def truth_positions(inputs: ReportInputs) -> XY | None:
     """Simulated true position at the sample times [m], or None without truth."""
     if inputs.truth is None:
         return None
-    truth_t, truth_x, truth_y = (inputs.truth[c].to_numpy(dtype=float) for c in ("t", "x", "y"))
+    truth_t, truth_x, truth_y = (np.asarray(inputs.truth[c], dtype=float) for c in ("t", "x", "y"))
     return truth_on_samples(inputs.t, truth_t, truth_x, truth_y)
 
 
@@ -94,7 +93,7 @@ def _bias_figure(inputs: ReportInputs) -> FigureSpec | None:
         return None
     t = inputs.t
     biases = {
-        system: {f"Δθ{j}": inputs.bias[c].to_numpy(float) for j, c in enumerate(names, start=1)}
+        system: {f"Δθ{j}": np.asarray(inputs.bias[c], dtype=float) for j, c in enumerate(names, start=1)}
         for system, names in columns.items()
     }
     final = "; ".join(

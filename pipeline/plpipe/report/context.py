@@ -83,15 +83,15 @@ def _rms_text(entry: Mapping[str, Any], key: str) -> str:
 def means_rows(check: Mapping[str, Any]) -> list[dict[str, Any]]:
     """Table III rows: means in mm with two decimals, inside flags, share inside and RMS outside."""
     rows = []
-    for row in means_table([check]).itertuples(index=False):
-        entry = check["systems"][row.system]
+    for row in means_table([check]).records():
+        entry = check["systems"][row["system"]]
         rows.append(
             {
-                "system": display_name(row.system),
-                "before": format_fixed(row.mean_y_before_mm, MEANS_DECIMALS),
-                "after": format_fixed(row.mean_y_after_mm, MEANS_DECIMALS),
-                "inside_before": row.inside_before,
-                "inside_after": row.inside_after,
+                "system": display_name(row["system"]),
+                "before": format_fixed(row["mean_y_before_mm"], MEANS_DECIMALS),
+                "after": format_fixed(row["mean_y_after_mm"], MEANS_DECIMALS),
+                "inside_before": row["inside_before"],
+                "inside_after": row["inside_after"],
                 "share_before": _share_text(entry, "share_inside_before"),
                 "share_after": _share_text(entry, "share_inside_after"),
                 "rms_before": _rms_text(entry, "rms_outside_before_m"),
@@ -115,13 +115,13 @@ def resolution_rows(check: Mapping[str, Any]) -> list[dict[str, Any]]:
     """Table II rows: resolutions as mantissa/exponent pairs in mm (None if unknown), ratios to the reference."""
     return [
         {
-            "system": display_name(row.system),
-            "x": _scientific_or_none(row.res_x_mm),
-            "y": _scientific_or_none(row.res_y_mm),
-            "ratio_x": format_fixed(row.ratio_x, RATIO_DECIMALS),
-            "ratio_y": format_fixed(row.ratio_y, RATIO_DECIMALS),
+            "system": display_name(row["system"]),
+            "x": _scientific_or_none(row["res_x_mm"]),
+            "y": _scientific_or_none(row["res_y_mm"]),
+            "ratio_x": format_fixed(row["ratio_x"], RATIO_DECIMALS),
+            "ratio_y": format_fixed(row["ratio_y"], RATIO_DECIMALS),
         }
-        for row in resolution_table([check]).itertuples(index=False)
+        for row in resolution_table([check]).records()
     ]
 
 

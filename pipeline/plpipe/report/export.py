@@ -12,11 +12,9 @@ from enum import Enum
 from pathlib import Path
 from typing import Any
 
-import pandas as pd
-
 from plpipe.errors import InputError
 from plpipe.report.formatting import TableFormat, format_table
-from plpipe.report.tables import RESOLUTION_SCIENTIFIC, means_table, resolution_table
+from plpipe.report.tables import RESOLUTION_SCIENTIFIC, Table, means_table, resolution_table
 
 CHECK_FILE = "check.json"
 
@@ -28,7 +26,7 @@ class TableKind(Enum):
     RESOLUTION = "resolution"  # Table II
 
 
-BUILDERS: dict[TableKind, Callable[[Sequence[Mapping[str, Any]]], pd.DataFrame]] = {
+BUILDERS: dict[TableKind, Callable[[Sequence[Mapping[str, Any]]], Table]] = {
     TableKind.MEANS: means_table,
     TableKind.RESOLUTION: resolution_table,
 }

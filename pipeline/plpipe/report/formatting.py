@@ -1,4 +1,4 @@
-"""Tables as CSV, LaTeX (booktabs) or Markdown text, written here without pandas' writers.
+"""Tables as CSV, LaTeX (booktabs) or Markdown text.
 
 CSV keeps full precision (shortest round-trip float text); LaTeX and
 Markdown round floats to a number of decimals, fixed-point by default or in
@@ -15,9 +15,9 @@ from collections.abc import Collection
 from enum import Enum
 
 import numpy as np
-import pandas as pd
 
 from plpipe.report.numbers import MISSING, format_fixed, is_missing, scientific_parts
+from plpipe.report.tables import Table
 
 LATEX_SPECIAL = {
     "\\": r"\textbackslash{}",
@@ -89,57 +89,60 @@ def _typeset_cell(value: object, fmt: TableFormat, decimals: int, scientific: bo
     return latex_escape(text) if fmt is TableFormat.LATEX else markdown_escape(text)
 
 
-def _alignment(column: pd.Series) -> str:
-    """'l' for text, 'r' for numbers, 'c' for yes/no columns."""
-    if pd.api.types.is_bool_dtype(column):
+def _is_number(value: object) -> bool:
+    return isinstance(value, numbers.Real) and not _is_bool(value)
+
+
+def _alignment(cells: list[object]) -> str:
+    """'c' for a yes/no column, 'r' for numbers (NaN included), 'l' for text or an empty column."""
+    if cells and all(map(_is_bool, cells)):
         return "c"
-    if pd.api.types.is_numeric_dtype(column):
+    if cells and all(map(_is_number, cells)):
         return "r"
     return "l"
 
 
-def _csv(df: pd.DataFrame) -> str:
+def _alignments(table: Table) -> list[str]:
+    return [_alignment(table.column(name)) for name in table.columns]
+
+
+def _csv(table: Table) -> str:
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(df.columns)
-    writer.writerows([_csv_cell(v) for v in row] for row in df.itertuples(index=False, name=None))
+    writer.writerow(table.columns)
+    writer.writerows([_csv_cell(v) for v in row] for row in table.rows)
     return buffer.getvalue()
 
 
-def _cells(df: pd.DataFrame, fmt: TableFormat, decimals: int, scientific: Collection[str]) -> list[list[str]]:
-    flags = [name in scientific for name in df.columns]
-    return [
-        [_typeset_cell(v, fmt, decimals, flag) for v, flag in zip(row, flags)]
-        for row in df.itertuples(index=False, name=None)
-    ]
+def _cells(table: Table, fmt: TableFormat, decimals: int, scientific: Collection[str]) -> list[list[str]]:
+    flags = [name in scientific for name in table.columns]
+    return [[_typeset_cell(v, fmt, decimals, flag) for v, flag in zip(row, flags)] for row in table.rows]
 
 
-def _latex(df: pd.DataFrame, cells: list[list[str]]) -> str:
-    spec = "".join(_alignment(df[name]) for name in df.columns)
+def _latex(table: Table, cells: list[list[str]]) -> str:
+    spec = "".join(_alignments(table))
     lines = [rf"\begin{{tabular}}{{{spec}}}", r"\toprule"]
-    lines.append(" & ".join(latex_escape(str(name)) for name in df.columns) + r" \\")
+    lines.append(" & ".join(latex_escape(str(name)) for name in table.columns) + r" \\")
     lines.append(r"\midrule")
     lines.extend(" & ".join(row) + r" \\" for row in cells)
     lines += [r"\bottomrule", r"\end{tabular}"]
     return "\n".join(lines) + "\n"
 
 
-def _markdown(df: pd.DataFrame, cells: list[list[str]]) -> str:
+def _markdown(table: Table, cells: list[list[str]]) -> str:
     rule = {"l": ":---", "r": "---:", "c": ":---:"}
-    lines = ["| " + " | ".join(markdown_escape(str(name)) for name in df.columns) + " |"]
-    lines.append("| " + " | ".join(rule[_alignment(df[name])] for name in df.columns) + " |")
+    lines = ["| " + " | ".join(markdown_escape(str(name)) for name in table.columns) + " |"]
+    lines.append("| " + " | ".join(rule[a] for a in _alignments(table)) + " |")
     lines.extend("| " + " | ".join(row) + " |" for row in cells)
     return "\n".join(lines) + "\n"
 
 
-def format_table(
-    df: pd.DataFrame, fmt: TableFormat, decimals: int = 2, scientific: Collection[str] = ()
-) -> str:
+def format_table(table: Table, fmt: TableFormat, decimals: int = 2, scientific: Collection[str] = ()) -> str:
     """Text of a table in one format.
 
     Parameters
     ----------
-    df : DataFrame
+    table : Table
         The table; its column names become the header.
     fmt : TableFormat
         CSV (full precision), LaTeX (booktabs tabular) or Markdown (pipe table).
@@ -157,6 +160,6 @@ def format_table(
         field and ``n/a`` otherwise.
     """
     if fmt is TableFormat.CSV:
-        return _csv(df)
-    cells = _cells(df, fmt, decimals, scientific)
-    return _latex(df, cells) if fmt is TableFormat.LATEX else _markdown(df, cells)
+        return _csv(table)
+    cells = _cells(table, fmt, decimals, scientific)
+    return _latex(table, cells) if fmt is TableFormat.LATEX else _markdown(table, cells)

@@ -19,7 +19,6 @@ from pathlib import Path
 from typing import Any
 
 import jinja2
-import pandas as pd
 from markupsafe import Markup
 
 import plpipe
@@ -39,6 +38,7 @@ from plpipe.report.formatting import TableFormat, format_table
 from plpipe.report.inputs import ReportInputs
 from plpipe.report.numbers import format_fixed
 from plpipe.report.style import display_name
+from plpipe.report.tables import Table
 
 REPORT_FILE = "report.html"
 TEMPLATE = "report.html"
@@ -85,7 +85,7 @@ def write_tables(tables: Sequence[TableSpec], tables_dir: Path) -> list[Path]:
     for table in tables:
         for fmt, suffix in TABLE_SUFFIX.items():
             path = tables_dir / f"{table.name}{suffix}"
-            atomic_write_text(path, format_table(table.frame, fmt, TABLE_DECIMALS, table.scientific))
+            atomic_write_text(path, format_table(table.table, fmt, TABLE_DECIMALS, table.scientific))
             written.append(path)
     return written
 
@@ -97,11 +97,11 @@ def remove_stale(directory: Path, names: Sequence[str], kept: set[str], suffixes
             (directory / f"{name}{suffix}").unlink(missing_ok=True)
 
 
-def _truth_rows(frame: pd.DataFrame) -> list[dict[str, str]]:
-    numbers = [c for c in frame.columns if c not in ("experiment", "system")]
+def _truth_rows(table: Table) -> list[dict[str, str]]:
+    numbers = [c for c in table.columns if c not in ("experiment", "system")]
     return [
         {"system": display_name(row["system"]), **{c: format_fixed(row[c], TRUTH_DECIMALS) for c in numbers}}
-        for _, row in frame.iterrows()
+        for row in table.records()
     ]
 
 
@@ -110,7 +110,7 @@ def page_template() -> jinja2.Template:
     return environment().get_template(TEMPLATE)
 
 
-def page_html(inputs: ReportInputs, figures: Sequence[Mapping[str, Any]], truth: pd.DataFrame | None) -> str:
+def page_html(inputs: ReportInputs, figures: Sequence[Mapping[str, Any]], truth: Table | None) -> str:
     """The report page as text.
 
     Parameters
@@ -120,7 +120,7 @@ def page_html(inputs: ReportInputs, figures: Sequence[Mapping[str, Any]], truth:
     figures : sequence of dict
         ``{"id", "title", "caption", "svg"}`` of every figure in page order
         (``svg`` a Markup ``<svg>`` element).
-    truth : DataFrame or None
+    truth : Table or None
         The truth-error table (:func:`plpipe.report.truth.truth_error_table`).
     """
     return page_template().render(
@@ -177,7 +177,7 @@ def render_report(inputs: ReportInputs, out_dir: Path, parallel: bool = True) ->
     shown += worker.finish(child, later, time.monotonic() - started)
     remove_stale(out_dir / "figures", FIGURE_NAMES, {f["id"] for f in shown}, FIGURE_SUFFIXES)
     remove_stale(out_dir / "tables", TABLE_NAMES, {t.name for t in tables}, tuple(TABLE_SUFFIX.values()))
-    truth = next((t.frame for t in tables if t.name == "truth_errors"), None)
+    truth = next((t.table for t in tables if t.name == "truth_errors"), None)
     report = out_dir / REPORT_FILE
     atomic_write_text(report, page_html(inputs, shown, truth))
     return report

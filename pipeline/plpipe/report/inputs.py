@@ -8,7 +8,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from plpipe.errors import InputError
 from plpipe.report.style import MLE
@@ -16,17 +15,23 @@ from plpipe.report.tables import field as required_field
 from plpipe.report.tables import systems_mle_last
 
 XY = tuple[np.ndarray, np.ndarray]  # x and y columns [m]
+Columns = Mapping[str, np.ndarray]  # a table as named 1-D columns of one length
 COVARIANCE = ("sxx", "sxy", "syy")  # entries of the 2x2 resolution covariance (Eq. 5) [m^2]
 CHECK_KEYS = ("experiment", "samples", "window_s", "true_range_m", "systems", "passed")
 ESTIMATE_KEYS = ("mean_y_before_m", "mean_y_after_m", "inside_before", "inside_after")
 
 
-def _require_columns(frame: pd.DataFrame | None, columns: list[str], name: str) -> None:
-    if not isinstance(frame, pd.DataFrame):
-        raise InputError(f"expected a DataFrame, got {type(frame).__name__}", where=name)
-    missing = [c for c in columns if c not in frame.columns]
+def _rows(frame: Columns | None, columns: list[str], name: str) -> int:
+    """Check that ``frame`` holds ``columns``, 1-D and of one length; return that length."""
+    if not isinstance(frame, Mapping):
+        raise InputError(f"expected a mapping of column names to arrays, got {type(frame).__name__}", where=name)
+    missing = [c for c in columns if c not in frame]
     if missing:
         raise InputError(f"missing column(s) {', '.join(missing)}", where=name)
+    shapes = {np.shape(frame[c]) for c in columns}
+    if len(shapes) != 1 or len(next(iter(shapes))) != 1:
+        raise InputError(f"columns must be 1-D of one length, got shapes {sorted(shapes)}", where=name)
+    return next(iter(shapes))[0]
 
 
 @dataclass(frozen=True)
@@ -38,13 +43,13 @@ class ReportInputs:
     check : dict
         ``check.json``: window, true range, per-system means and the
         ``resolution`` dict at the mean pose.
-    ingest : DataFrame
+    ingest : mapping of str to ndarray, shape (n,)
         ``yr_lo``, ``yr_hi`` [m] (laser range, Eq. 31).
-    positions : DataFrame
+    positions : mapping of str to ndarray, shape (n,)
         ``t`` [s] (the time axis of every frame), ``<system>_x|_y|_sxx|_sxy|_syy`` [m, m^2].
-    fused : DataFrame
+    fused : mapping of str to ndarray, shape (n,)
         ``mle_x|_y|_sxx|_sxy|_syy`` (Eq. 11-12).
-    bias : DataFrame
+    bias : mapping of str to ndarray, shape (n,)
         ``<system>_bias<j>`` [rad], ``<system>_x_corr|_y_corr``, ``mle_x_corr|_y_corr`` [m] (Eq. 35).
     provenance : dict
         ``plpipe_version, config_hash, inputs [{path, sha256, bytes}], lambda, mode, engine, created_utc``.
@@ -52,22 +57,22 @@ class ReportInputs:
         Whatever the RLS stage reports (warnings, information eigenvalues, wind-up...).
     metadata : dict
         ``[experiment]`` of experiment.toml (id, description, date): untrusted text.
-    truth : DataFrame or None
+    truth : mapping of str to ndarray, shape (m,), or None
         ``t``, ``x``, ``y`` [s, m] of the true end-effector (simulated data only).
 
-    All frames must have the same number of rows, sample for sample; other
+    All four tables must have the same number of rows, sample for sample; other
     columns (their own ``t``...) are allowed and ignored.
     """
 
     check: Mapping[str, Any]
-    ingest: pd.DataFrame
-    positions: pd.DataFrame
-    fused: pd.DataFrame
-    bias: pd.DataFrame
+    ingest: Columns
+    positions: Columns
+    fused: Columns
+    bias: Columns
     provenance: Mapping[str, Any]
     rls_diagnostics: Mapping[str, Any] = field(default_factory=dict)
     metadata: Mapping[str, Any] = field(default_factory=dict)
-    truth: pd.DataFrame | None = None
+    truth: Columns | None = None
 
     def __post_init__(self) -> None:
         for key in CHECK_KEYS:
@@ -79,15 +84,16 @@ class ReportInputs:
             entry = required_field(self.check["systems"], name, "check.systems")
             for key in ESTIMATE_KEYS:
                 required_field(entry, key, f"check.systems.{name}")
-        _require_columns(self.ingest, ["yr_lo", "yr_hi"], "ingest")
         position_columns = [f"{s}_{q}" for s in systems for q in ("x", "y", *COVARIANCE)]
-        _require_columns(self.positions, ["t", *position_columns], "positions")
-        _require_columns(self.fused, [f"{MLE}_{q}" for q in ("x", "y", *COVARIANCE)], "fused")
         corrected = [f"{s}_{q}_corr" for s in (*systems, MLE) for q in ("x", "y")]
-        _require_columns(self.bias, corrected, "bias")
+        lengths = {
+            "ingest": _rows(self.ingest, ["yr_lo", "yr_hi"], "ingest"),
+            "positions": _rows(self.positions, ["t", *position_columns], "positions"),
+            "fused": _rows(self.fused, [f"{MLE}_{q}" for q in ("x", "y", *COVARIANCE)], "fused"),
+            "bias": _rows(self.bias, corrected, "bias"),
+        }
         if self.truth is not None:
-            _require_columns(self.truth, ["t", "x", "y"], "truth")
-        lengths = {name: len(getattr(self, name)) for name in ("ingest", "positions", "fused", "bias")}
+            _rows(self.truth, ["t", "x", "y"], "truth")
         if len(set(lengths.values())) != 1:
             raise InputError(f"frames differ in length: {lengths}", where="report inputs")
 
@@ -109,16 +115,16 @@ class ReportInputs:
     @property
     def t(self) -> np.ndarray:
         """Sample times [s], shape (n,)."""
-        return self.positions["t"].to_numpy(dtype=float)
+        return np.asarray(self.positions["t"], dtype=float)
 
     def laser(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Times and bounds of the laser range of existence of the true y (Eq. 31) [s, m, m]."""
-        return self.t, self.ingest["yr_lo"].to_numpy(), self.ingest["yr_hi"].to_numpy()
+        return self.t, np.asarray(self.ingest["yr_lo"]), np.asarray(self.ingest["yr_hi"])
 
     def _column(self, name: str, quantity: str) -> np.ndarray:
         """``<name>_<quantity>`` from the fused frame for the MLE, else from positions."""
         frame = self.fused if name == MLE else self.positions
-        return frame[f"{name}_{quantity}"].to_numpy()  # no copy: long logs arrive in single precision
+        return np.asarray(frame[f"{name}_{quantity}"])  # no copy: long logs arrive in single precision
 
     def xy_before(self) -> dict[str, XY]:
         """Position of every estimate before bias removal [m]."""
@@ -127,7 +133,7 @@ class ReportInputs:
     def xy_after(self) -> dict[str, XY]:
         """Position of every estimate after bias removal (Eq. 35) [m]."""
         def corrected(name: str, quantity: str) -> np.ndarray:
-            return self.bias[f"{name}_{quantity}_corr"].to_numpy()
+            return np.asarray(self.bias[f"{name}_{quantity}_corr"])
 
         return {name: (corrected(name, "x"), corrected(name, "y")) for name in self.estimates}
 
@@ -140,7 +146,7 @@ class ReportInputs:
         found = {}
         for system in self.systems:
             pattern = re.compile(rf"{re.escape(system)}_bias(\d+)")
-            joints = {int(m.group(1)): c for c in self.bias.columns if (m := pattern.fullmatch(str(c)))}
+            joints = {int(m.group(1)): c for c in self.bias if (m := pattern.fullmatch(str(c)))}
             if joints:
                 found[system] = [joints[j] for j in sorted(joints)]
         return found

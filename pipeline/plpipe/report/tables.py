@@ -1,4 +1,4 @@
-"""Paper tables as DataFrames, one row per experiment and system (the MLE last).
+"""Paper tables, one row per experiment and system (the MLE last).
 
 ``means_table`` is Table III (mean y before and after bias removal against
 the laser's true range, Section IV-D); ``resolution_table`` is Table II
@@ -10,10 +10,10 @@ read check dicts (``processed/<experiment>/check.json``) and give lengths in
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from plpipe.errors import InputError
 from plpipe.report.numbers import MM_PER_M
@@ -33,6 +33,36 @@ RESOLUTION_COLUMNS = ("experiment", "system", "res_x_mm", "res_y_mm", "ratio_x",
 RESOLUTION_SCIENTIFIC = ("res_x_mm", "res_y_mm")  # Table II prints 6.01 x 10^-3
 
 
+@dataclass(frozen=True)
+class Table:
+    """A small table of cells (text, bool, int or float; NaN where missing), row by row.
+
+    Attributes
+    ----------
+    columns : tuple of str
+        Column names, the header.
+    rows : tuple of tuple
+        One tuple of cells per row, in column order.
+    """
+
+    columns: tuple[str, ...]
+    rows: tuple[tuple[Any, ...], ...]
+
+    @classmethod
+    def from_records(cls, columns: Sequence[str], records: Sequence[Mapping[str, Any]]) -> Table:
+        """The table of dicts keyed by column name."""
+        return cls(tuple(columns), tuple(tuple(record[name] for name in columns) for record in records))
+
+    def records(self) -> list[dict[str, Any]]:
+        """Every row as a dict keyed by column name."""
+        return [dict(zip(self.columns, row)) for row in self.rows]
+
+    def column(self, name: str) -> list[Any]:
+        """The cells of one column, top to bottom."""
+        index = self.columns.index(name)
+        return [row[index] for row in self.rows]
+
+
 def field(mapping: Any, key: str, where: str) -> Any:
     """``mapping[key]``, or an InputError naming the dotted path ``where.key``."""
     if not isinstance(mapping, Mapping) or key not in mapping:
@@ -45,7 +75,7 @@ def systems_mle_last(systems: Mapping[str, Any]) -> list[str]:
     return [name for name in systems if name != MLE] + [name for name in systems if name == MLE]
 
 
-def means_table(checks: Sequence[Mapping[str, Any]]) -> pd.DataFrame:
+def means_table(checks: Sequence[Mapping[str, Any]]) -> Table:
     """Table III across experiments.
 
     Parameters
@@ -55,7 +85,7 @@ def means_table(checks: Sequence[Mapping[str, Any]]) -> pd.DataFrame:
 
     Returns
     -------
-    DataFrame
+    Table
         Columns ``experiment, system, mean_y_before_mm, mean_y_after_mm,
         true_lo_mm, true_hi_mm, inside_before, inside_after``: mean y over
         the check window [mm], the true range ``[mean(yr_lo), mean(yr_hi)]``
@@ -81,7 +111,7 @@ def means_table(checks: Sequence[Mapping[str, Any]]) -> pd.DataFrame:
                     "inside_after": bool(field(entry, "inside_after", where)),
                 }
             )
-    return pd.DataFrame(rows, columns=list(MEANS_COLUMNS))
+    return Table.from_records(MEANS_COLUMNS, rows)
 
 
 def _resolution_mm(entry: Mapping[str, Any], where: str) -> tuple[float, float]:
@@ -121,7 +151,7 @@ def _resolution_rows(experiment: str, resolution: Mapping[str, Any]) -> list[dic
     ]
 
 
-def resolution_table(checks: Sequence[Mapping[str, Any]]) -> pd.DataFrame:
+def resolution_table(checks: Sequence[Mapping[str, Any]]) -> Table:
     """Table II across experiments, at each experiment's mean pose.
 
     Parameters
@@ -132,7 +162,7 @@ def resolution_table(checks: Sequence[Mapping[str, Any]]) -> pd.DataFrame:
 
     Returns
     -------
-    DataFrame
+    Table
         Columns ``experiment, system, res_x_mm, res_y_mm, ratio_x, ratio_y``:
         the projections of the resolution ellipse on x and y [mm] (Fig. 6)
         of every system and of the MLE, and their ratios to the reference
@@ -150,4 +180,4 @@ def resolution_table(checks: Sequence[Mapping[str, Any]]) -> pd.DataFrame:
             names = systems_mle_last(field(check, "systems", experiment))
             rows += [dict(experiment=experiment, system=name, **dict.fromkeys(RESOLUTION_COLUMNS[2:], np.nan))
                      for name in names]
-    return pd.DataFrame(rows, columns=list(RESOLUTION_COLUMNS))
+    return Table.from_records(RESOLUTION_COLUMNS, rows)

@@ -9,9 +9,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import numpy as np
-import pandas as pd
 
 from plpipe.errors import InputError
+from plpipe.report.tables import Table
 
 UM_PER_M = 1e6  # [um/m]
 TRUTH_COLUMNS = (
@@ -79,7 +79,7 @@ def error_statistics(ex: np.ndarray, ey: np.ndarray) -> tuple[float, float, floa
 
 def truth_error_table(
     experiment: str, before: Mapping[str, XY], after: Mapping[str, XY], truth_xy: XY
-) -> pd.DataFrame:
+) -> Table:
     """Errors against the truth before and after bias removal, one row per estimate.
 
     Parameters
@@ -94,7 +94,7 @@ def truth_error_table(
 
     Returns
     -------
-    DataFrame
+    Table
         Columns ``experiment, system, mean_ex_before_um, mean_ey_before_um,
         rms_before_um, mean_ex_after_um, mean_ey_after_um, rms_after_um`` [um].
     """
@@ -104,5 +104,5 @@ def truth_error_table(
         stats_before = error_statistics(before[name][0] - true_x, before[name][1] - true_y)
         stats_after = error_statistics(after[name][0] - true_x, after[name][1] - true_y)
         values = [v * UM_PER_M for v in stats_before + stats_after]
-        rows.append([experiment, name, *values])
-    return pd.DataFrame(rows, columns=list(TRUTH_COLUMNS))
+        rows.append((experiment, name, *values))
+    return Table(TRUTH_COLUMNS, tuple(rows))

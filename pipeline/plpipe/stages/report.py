@@ -9,16 +9,18 @@ from __future__ import annotations
 
 import hashlib
 import importlib
+from collections.abc import Collection
 from concurrent.futures import ThreadPoolExecutor
 from importlib import resources
 from pathlib import Path
 from types import ModuleType
 from typing import Any
 
+import numpy as np
 import pyarrow.parquet as pq
 
-from plpipe.io.parquet import read_metadata, read_table
-from plpipe.report.inputs import ReportInputs
+from plpipe.io.parquet import iter_chunks, read_metadata
+from plpipe.report.inputs import Columns, ReportInputs
 from plpipe.stages import bias, check, fuse, ingest, positions
 from plpipe.stages.context import StageContext
 
@@ -27,6 +29,7 @@ OUTPUT = "report.html"
 TRUTH = "truth.parquet"
 COVARIANCE = ("sxx", "sxy", "syy")
 FULL_PRECISION_SAMPLES = 2_000_000  # above this, the report reads single precision (plenty to draw: 3e-8 relative)
+READ_CHUNK_ROWS = 1 << 20  # rows per chunk while reading whole columns
 DRAWING_MODULES = (  # imported while the tables are read (~0.4 s); the backends savefig would import at first use
     "plpipe.report.html",
     "matplotlib.backends.backend_svg",
@@ -64,7 +67,21 @@ def templates_hash() -> str:
     return digest.hexdigest()
 
 
-def _frames(ctx: StageContext, samples: int) -> dict[str, Any]:
+def read_columns(path: Path, columns: list[str], single_precision: Collection[str] = ()) -> dict[str, np.ndarray]:
+    """Whole columns of a processed table as numpy arrays, the ones named in ``single_precision`` as float32.
+
+    Read chunk by chunk; each column is joined once its chunks are all in, so
+    the table is held about once (no pandas: the report does without it).
+    """
+    chunks: dict[str, list[np.ndarray]] = {name: [] for name in columns}
+    for chunk in iter_chunks(path, columns, READ_CHUNK_ROWS):
+        for name in columns:
+            chunks[name].append(chunk[name].astype(np.float32) if name in single_precision else chunk[name])
+    dtypes = {name: np.float32 if name in single_precision else np.float64 for name in columns}
+    return {name: np.concatenate(chunks.pop(name) or [np.empty(0, dtypes[name])]) for name in columns}
+
+
+def _frames(ctx: StageContext, samples: int) -> dict[str, Columns]:
     """Only the columns the report draws; on long logs everything but time in single precision."""
     names = [s.name for s in ctx.config.systems]
     folder = ctx.processed
@@ -78,16 +95,16 @@ def _frames(ctx: StageContext, samples: int) -> dict[str, Any]:
     frames = {}
     for key, (output, columns) in zip(("ingest", "positions", "fused", "bias"), wanted.items()):
         single = [c for c in columns if c != "t"] if samples > FULL_PRECISION_SAMPLES else []
-        frames[key] = read_table(folder / output, columns, single_precision=single)
+        frames[key] = read_columns(folder / output, columns, single)
     return frames
 
 
-def _truth(ctx: StageContext):
+def _truth(ctx: StageContext) -> Columns | None:
     path = truth_file(ctx)
     if not path.is_file():
         return None
     wanted = [c for c in ("t", "x", "y") if c in pq.read_schema(path).names]
-    return read_table(path, wanted)
+    return read_columns(path, wanted)
 
 
 def _import_drawing() -> ModuleType:

@@ -1,0 +1,51 @@
+"""The report stage's reader: whole columns as numpy arrays, chunk by chunk, single precision on request."""
+
+from __future__ import annotations
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from plpipe.errors import InputError
+from plpipe.stages import report
+
+
+@pytest.fixture
+def table_file(tmp_path):
+    rng = np.random.default_rng(0)
+    columns = {"t": np.arange(2500) * 1e-3, "a": rng.normal(size=2500), "b": rng.normal(size=2500)}
+    path = tmp_path / "table.parquet"
+    pq.write_table(pa.table(columns), path, row_group_size=700)
+    return path, columns
+
+
+@pytest.mark.parametrize("chunk_rows", [1 << 20, 1000, 1])
+def test_columns_come_back_whole_and_exact(table_file, monkeypatch, chunk_rows):
+    path, columns = table_file
+    monkeypatch.setattr(report, "READ_CHUNK_ROWS", chunk_rows)
+    read = report.read_columns(path, ["b", "t"])
+    assert list(read) == ["b", "t"]
+    for name, values in read.items():
+        assert values.dtype == np.float64 and values.flags.writeable
+        np.testing.assert_array_equal(values, columns[name])
+
+
+def test_single_precision_columns_are_float32_of_the_same_values(table_file):
+    path, columns = table_file
+    read = report.read_columns(path, ["t", "a"], single_precision=["a"])
+    assert read["t"].dtype == np.float64 and read["a"].dtype == np.float32
+    np.testing.assert_array_equal(read["a"], columns["a"].astype(np.float32))
+
+
+def test_an_empty_table_gives_empty_columns(tmp_path):
+    path = tmp_path / "empty.parquet"
+    pq.write_table(pa.table({"t": pa.array([], pa.float64()), "a": pa.array([], pa.float64())}), path)
+    read = report.read_columns(path, ["t", "a"], single_precision=["a"])
+    assert read["t"].shape == (0,) and read["a"].dtype == np.float32
+
+
+def test_a_missing_column_is_an_input_error(table_file):
+    path, _ = table_file
+    with pytest.raises(InputError, match="column missing"):
+        report.read_columns(path, ["t", "zz"])
