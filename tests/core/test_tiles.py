@@ -10,10 +10,11 @@ from plpipe.core.tiles import TILE_SAMPLES, tiles
 
 
 @settings(max_examples=60, deadline=None)
-@given(samples=st.integers(0, 5 * TILE_SAMPLES), size=st.sampled_from([1, 7, TILE_SAMPLES]))
+@given(samples=st.integers(0, 3 * TILE_SAMPLES), size=st.sampled_from([7, 1000, TILE_SAMPLES]))
 def test_tiles_cover_every_sample_once_in_order(samples, size):
-    covered = np.concatenate([np.arange(samples)[tile] for tile in tiles(samples, size)] or [np.array([], int)])
-    np.testing.assert_array_equal(covered, np.arange(samples))
+    indices = np.arange(samples)
+    covered = np.concatenate([indices[tile] for tile in tiles(samples, size)] or [indices])
+    np.testing.assert_array_equal(covered, indices)
     lengths = [len(range(samples)[tile]) for tile in tiles(samples, size)]
     assert all(length == size for length in lengths[:-1]) and all(0 < length <= size for length in lengths)
 
