@@ -6,19 +6,22 @@ laser interval of Eq. 31 (``yr_lo``, ``yr_hi``).
 
 from __future__ import annotations
 
-from dataclasses import asdict
+from collections.abc import Iterator
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from plpipe.core.signals import counts_to_angles, laser_interval, resample, span_of, unwrap_counts
+from plpipe.core.tiles import tiles
 from plpipe.errors import InputError
 from plpipe.io.config import SystemConfig
 from plpipe.io.logs import check_increasing, check_integral, read_columns
-from plpipe.io.parquet import write_table
+from plpipe.io.parquet import write_chunks
 from plpipe.io.provenance import input_record, provenance
 from plpipe.stages.context import StageContext
+from plpipe.stages.tables import CHUNK_ROWS
 
 NAME = "ingest"
 OUTPUT = "ingest.parquet"
@@ -71,16 +74,41 @@ def _angles(system: SystemConfig, counts: list[np.ndarray]) -> list[np.ndarray]:
     return [counts_to_angles(c, home, direction, r) for c, home, direction in zip(counts, system.home_rad, system.direction)]
 
 
-def _laser(ctx: StageContext, timeline: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Laser interval (Eq. 31) on the timeline; NaN outside the laser's span."""
+@dataclass(frozen=True)
+class _Sources:
+    """Everything read and checked from the raw logs, before the first row is written.
+
+    Attributes
+    ----------
+    timeline : ndarray, shape (n,)
+        Reference times inside every other log's span [s].
+    counts : list of list of ndarray
+        Per system, per joint: unwrapped counts of the whole log [count].
+    clocks : list of ndarray or None
+        Per system: the times of its own log [s], or None on the reference log
+        (its counts are then cut to the timeline by ``span``).
+    span : slice
+        The timeline's samples in the reference log.
+    laser_t : ndarray, shape (m,)
+        Laser log times [s].
+    laser_y : list of ndarray, shape (m,)
+        y seen by each laser sensor [m].
+    """
+
+    timeline: np.ndarray
+    counts: list[list[np.ndarray]]
+    clocks: list[np.ndarray | None]
+    span: slice
+    laser_t: np.ndarray
+    laser_y: list[np.ndarray]
+
+
+def _laser_readings(ctx: StageContext) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Laser times and every sensor's y (``y_at_zero + sign * reading * metres_per_unit``), checked."""
     laser = ctx.config.laser
     data = read_columns(laser.file, [laser.time_column, *[s.column for s in laser.sensors]])
-    t = data[laser.time_column]
-    check_increasing(laser.file, laser.time_column, t)
-    readings = np.stack(
-        [resample(timeline, t, s.y_at_zero_m + s.sign * data[s.column] * laser.metres_per_unit) for s in laser.sensors]
-    )
-    return laser_interval(readings)
+    check_increasing(laser.file, laser.time_column, data[laser.time_column])
+    return data[laser.time_column], [s.y_at_zero_m + s.sign * data[s.column] * laser.metres_per_unit for s in laser.sensors]
 
 
 def _common_span(ctx: StageContext, logs: dict[tuple[Path, str], dict[str, np.ndarray]], timeline: np.ndarray) -> slice:
@@ -97,30 +125,49 @@ def _common_span(ctx: StageContext, logs: dict[tuple[Path, str], dict[str, np.nd
     return slice(start, stop)
 
 
-def compute(ctx: StageContext) -> dict[str, np.ndarray]:
-    """All columns of ingest.parquet, in order."""
+def _sources(ctx: StageContext) -> _Sources:
+    """Read and check every raw log (raising any input error before writing starts)."""
     reference = ctx.config.reference
     logs = _read_logs(ctx.config.systems)
     reference_log = logs[reference.file, reference.time_column]
-    all_counts = [_system_counts(system, logs[system.file, system.time_column]) for system in ctx.config.systems]
+    own_logs = [logs[system.file, system.time_column] for system in ctx.config.systems]
+    counts = [_system_counts(system, log) for system, log in zip(ctx.config.systems, own_logs)]
     span = _common_span(ctx, logs, reference_log[reference.time_column])
-    columns = {"t": reference_log[reference.time_column][span]}
-    for system, counts in zip(ctx.config.systems, all_counts):
-        log = logs[system.file, system.time_column]
-        if log is reference_log:
-            counts = [c[span] for c in counts]
+    clocks = [None if log is reference_log else log[system.time_column] for system, log in zip(ctx.config.systems, own_logs)]
+    return _Sources(reference_log[reference.time_column][span], counts, clocks, span, *_laser_readings(ctx))
+
+
+def _rows(ctx: StageContext, sources: _Sources, block: slice) -> dict[str, np.ndarray]:
+    """Every column of ingest.parquet for one block of the timeline."""
+    t = sources.timeline[block]
+    columns = {"t": t}
+    on_reference = range(sources.span.start, sources.span.stop)[block]  # the block's rows in the reference log
+    for system, counts, clock in zip(ctx.config.systems, sources.counts, sources.clocks):
+        if clock is None:
+            counts = [c[on_reference.start : on_reference.stop] for c in counts]
         else:  # onto the timeline, inside the log's span by construction
-            counts = [resample(columns["t"], log[system.time_column], c) for c in counts]
+            counts = [resample(t, clock, c) for c in counts]
         columns.update(zip(system.theta_columns(), _angles(system, counts)))
-    columns["yr_lo"], columns["yr_hi"] = _laser(ctx, columns["t"])
+    # the laser interval, Eq. 31; NaN outside the laser's span
+    columns["yr_lo"], columns["yr_hi"] = laser_interval(np.stack([resample(t, sources.laser_t, y) for y in sources.laser_y]))
     return columns
+
+
+def _blocks(ctx: StageContext, sources: _Sources) -> Iterator[dict[str, np.ndarray]]:
+    """The rows of ingest.parquet, CHUNK_ROWS at a time, every column in order.
+
+    Resampling and conversion run block by block, so each block is computed
+    while the one before is being written.
+    """
+    for block in tiles(sources.timeline.size, CHUNK_ROWS):
+        yield _rows(ctx, sources, block)
 
 
 def run(ctx: StageContext) -> Path:
     """Ingest the raw logs and write ingest.parquet; return its path."""
-    columns = compute(ctx)
+    sources = _sources(ctx)
     records = [input_record(f, ctx.config.folder) for f in [ctx.config.path, *inputs(ctx)]]
-    meta = {"provenance": provenance(ctx.config.config_hash, records), "samples": int(columns["t"].size)}
+    meta = {"provenance": provenance(ctx.config.config_hash, records), "samples": int(sources.timeline.size)}
     target = ctx.processed / OUTPUT
-    write_table(target, columns, NAME, meta)
+    write_chunks(target, _blocks(ctx, sources), NAME, meta)
     return target
