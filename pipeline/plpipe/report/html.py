@@ -6,7 +6,9 @@ Layout under ``out_dir``::
     figures/<name>.svg, <name>.pdf    every figure (fig9_y_before, fig10_y_after, ...)
     tables/<name>.csv, .tex, .md      Table III, Table II, truth errors (simulated data)
 
-Every file is written atomically; report.html is written last.
+Every file is written atomically; report.html is written last. The later
+half of the figures is drawn by a forked worker process meanwhile
+(:mod:`plpipe.report.worker`), with the same files either way.
 """
 
 from __future__ import annotations
@@ -14,7 +16,6 @@ from __future__ import annotations
 import functools
 import time
 from collections.abc import Mapping, Sequence
-from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -163,7 +164,7 @@ def render_report(inputs: ReportInputs, out_dir: Path, parallel: bool = True) ->
     truth_xy = truth_positions(inputs)
     builders = figure_builders(inputs, truth_xy)
     half = len(builders) // 2  # the later figures cost about as much as the earlier ones plus the tables
-    later = partial(draw_figures, builders[half:], out_dir / "figures")
+    later = functools.partial(draw_figures, builders[half:], out_dir / "figures")
     child = worker.start(later) if parallel else None
     started = time.monotonic()
     try:

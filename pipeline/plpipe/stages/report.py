@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import pyarrow.parquet as pq
 
+from plpipe.errors import InputError
 from plpipe.io.parquet import iter_chunks, read_metadata
 from plpipe.report.inputs import Columns, ReportInputs
 from plpipe.stages import bias, check, fuse, ingest, positions
@@ -67,18 +68,29 @@ def templates_hash() -> str:
     return digest.hexdigest()
 
 
-def read_columns(path: Path, columns: list[str], single_precision: Collection[str] = ()) -> dict[str, np.ndarray]:
-    """Whole columns of a processed table as numpy arrays, the ones named in ``single_precision`` as float32.
+def read_columns(path: Path, columns: list[str], rows: int, single_precision: Collection[str] = ()) -> dict[str, np.ndarray]:
+    """Whole columns of a table as numpy arrays, the ones named in ``single_precision`` as float32.
 
-    Read chunk by chunk; each column is joined once its chunks are all in, so
-    the table is held about once (no pandas: the report does without it).
+    Filled chunk by chunk, so Arrow holds one chunk at a time (and no pandas:
+    the report does without it).
+
+    Raises
+    ------
+    InputError
+        The table does not have ``rows`` rows (it does not line up with the others).
     """
-    chunks: dict[str, list[np.ndarray]] = {name: [] for name in columns}
+    out = {name: np.empty(rows, np.float32 if name in single_precision else np.float64) for name in columns}
+    filled = 0
     for chunk in iter_chunks(path, columns, READ_CHUNK_ROWS):
+        size = len(chunk[columns[0]])
+        if filled + size > rows:
+            raise InputError(f"more than the {rows} rows of the other tables (run the earlier stages again)", path)
         for name in columns:
-            chunks[name].append(chunk[name].astype(np.float32) if name in single_precision else chunk[name])
-    dtypes = {name: np.float32 if name in single_precision else np.float64 for name in columns}
-    return {name: np.concatenate(chunks.pop(name) or [np.empty(0, dtypes[name])]) for name in columns}
+            out[name][filled : filled + size] = chunk[name]
+        filled += size
+    if filled != rows:
+        raise InputError(f"{filled} rows, not the {rows} of the other tables (run the earlier stages again)", path)
+    return out
 
 
 def _frames(ctx: StageContext, samples: int) -> dict[str, Columns]:
@@ -95,7 +107,7 @@ def _frames(ctx: StageContext, samples: int) -> dict[str, Columns]:
     frames = {}
     for key, (output, columns) in zip(("ingest", "positions", "fused", "bias"), wanted.items()):
         single = [c for c in columns if c != "t"] if samples > FULL_PRECISION_SAMPLES else []
-        frames[key] = read_columns(folder / output, columns, single)
+        frames[key] = read_columns(folder / output, columns, samples, single)
     return frames
 
 
@@ -103,8 +115,9 @@ def _truth(ctx: StageContext) -> Columns | None:
     path = truth_file(ctx)
     if not path.is_file():
         return None
-    wanted = [c for c in ("t", "x", "y") if c in pq.read_schema(path).names]
-    return read_columns(path, wanted)
+    handle = pq.ParquetFile(path)
+    wanted = [c for c in ("t", "x", "y") if c in handle.schema_arrow.names]
+    return read_columns(path, wanted, handle.metadata.num_rows)
 
 
 def _import_drawing() -> ModuleType:
