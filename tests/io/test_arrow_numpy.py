@@ -60,13 +60,27 @@ def test_float_array_round_trip(values):
     np.testing.assert_array_equal(column_values(array), values)
 
 
-def test_float_array_shares_memory_and_column_values_copies():
+def test_memory_is_shared_both_ways_when_the_type_matches():
     values = np.arange(4.0)
     array = float_array(values)
     assert array.buffers()[1].address == values.ctypes.data  # no copy on the way in
-    copied = column_values(array)
-    copied[0] = 99.0
-    assert values[0] == 0.0 and array[0].as_py() == 0.0  # a new array on the way out
+    view = column_values(array)
+    assert np.shares_memory(view, values) and not view.flags.writeable  # nor on the way out
+    sliced = column_values(array.slice(1))
+    np.testing.assert_array_equal(sliced, [1.0, 2.0, 3.0])
+    assert np.shares_memory(sliced, values)
+
+
+@pytest.mark.parametrize(
+    "column, dtype",
+    [(pa.chunked_array([[1.0], [2.0]]), np.float64), (pa.array([1, 2]), np.float64), (pa.array([1.0, 2.0]), np.float32)],
+    ids=["two chunks", "integers to float", "float to float32"],
+)
+def test_a_new_writable_array_otherwise(column, dtype):
+    values = column_values(column, dtype)
+    assert values.dtype == dtype and values.flags.writeable
+    values[0] = 99.0
+    assert column[0].as_py() == 1.0
 
 
 def test_float_array_refuses_a_table():

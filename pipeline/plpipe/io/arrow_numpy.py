@@ -44,7 +44,9 @@ def column_values(column: pa.Array | pa.ChunkedArray, dtype: np.dtype | type = n
     Returns
     -------
     ndarray, shape (n,)
-        A new array (one cast-and-copy pass over the chunks).
+        A read-only view of Arrow's buffer when the column is one chunk of
+        ``dtype`` already (no copy); otherwise a new array, from one
+        cast-and-copy pass over the chunks.
 
     Raises
     ------
@@ -62,6 +64,9 @@ def column_values(column: pa.Array | pa.ChunkedArray, dtype: np.dtype | type = n
         for chunk in chunks
         if len(chunk)
     ]
+    if len(parts) == 1 and source == np.dtype(dtype):
+        parts[0].flags.writeable = False  # Arrow's memory: never written through the view
+        return parts[0]
     return np.concatenate(parts, dtype=dtype, casting="unsafe") if parts else np.empty(0, dtype=dtype)  # unsafe: as astype
 
 

@@ -152,7 +152,8 @@ def read_columns(path: str | Path, columns: list[str]) -> dict[str, np.ndarray]:
     Returns
     -------
     dict of str to ndarray, shape (n,)
-        Each column as float64.
+        Each column as float64 (read-only where it is a view of the
+        reader's buffers).
 
     Raises
     ------
