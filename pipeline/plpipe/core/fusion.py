@@ -12,7 +12,8 @@ Every 2x2 inverse is written in closed form over columns of samples, taken a
 cache-sized tile at a time (:mod:`plpipe.core.tiles`; the same numbers as
 on the whole columns at once). The input
 checks run on sums and minima; only when one fails are the stacked masks
-built that name the system and the sample.
+built that name the system and the sample; a non-finite value anywhere is
+reported before a singular Sigma_i anywhere.
 
 Singular rule: a covariance counts as singular, and fusion refuses it, when
 it is not positive definite or when ``det Sigma_i <= SINGULAR_RTOL * (trace
@@ -218,8 +219,9 @@ def _clearly_regular(sxx: np.ndarray, syy: np.ndarray, det: np.ndarray) -> bool:
     """
     if det.size == 0:
         return True
-    margin = SINGULAR_RTOL * (sxx + syy)
-    margin *= sxx + syy  # SINGULAR_RTOL trace^2, multiplied in the order of singular_samples
+    trace = sxx + syy
+    margin = SINGULAR_RTOL * trace
+    margin *= trace  # SINGULAR_RTOL trace^2, multiplied in the order of singular_samples
     np.subtract(det, margin, out=margin)  # det - SINGULAR_RTOL trace^2
     return bool(np.min(sxx) > 0.0 and np.min(margin) > 0.0)
 
@@ -300,14 +302,15 @@ def fuse_mle(
     weights = np.asarray(weights, dtype=float)
     names = _system_names(names, len(rows["x"]))
     _check_layout(rows, weights)
-    if not _all_finite(rows):
-        _refuse_non_finite(_stacks(rows, inputs), names)
     samples = _shape(rows["x"])[1]
     fused = {label: np.empty(samples) for label in inputs}
     for tile in tiles(samples):  # each step whole-column numpy on a cache-sized tile
         tile_rows = {label: [row[tile] for row in label_rows] for label, label_rows in rows.items()}
+        if not _all_finite(tile_rows):
+            _refuse_non_finite(_stacks(rows, inputs), names)  # the earliest non-finite value of the whole input
         det = [_determinant(*entries) for entries in zip(tile_rows["sxx"], tile_rows["sxy"], tile_rows["syy"])]
         if not all(_clearly_regular(a, c, d) for a, c, d in zip(tile_rows["sxx"], tile_rows["syy"], det)):
+            _refuse_non_finite(_stacks(rows, inputs), names)  # a non-finite value anywhere is reported first
             _refuse_singular(_stacks(rows, COVARIANCE_LABELS), names)  # raises: the tile holds a singular sample
         _fuse_tile(tile_rows, det, weights, {label: column[tile] for label, column in fused.items()})
     return FusedEstimate(**fused)
