@@ -15,7 +15,7 @@ from plpipe.io.config import SystemConfig
 from plpipe.io.parquet import read_metadata
 from plpipe.stages.context import StageContext
 
-CHUNK_ROWS = 500_000  # rows per block: bounds memory on 10-million-sample logs
+CHUNK_ROWS = 131_072  # rows per block: bounds memory on long logs, and the write of a block overlaps the computation of the next
 COVARIANCE_KEYS = ("sxx", "sxy", "syy")
 
 
