@@ -18,6 +18,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from plpipe.errors import InputError
+from plpipe.io.arrow_numpy import column_values, float_array
 from plpipe.io.atomic import atomic_path
 from plpipe.io.contract import table_units
 
@@ -34,7 +35,7 @@ def _schema(names: list[str], units: Mapping[str, str]) -> pa.Schema:
 
 
 def _batch(schema: pa.Schema, columns: Mapping[str, np.ndarray]) -> pa.RecordBatch:
-    arrays = [pa.array(np.asarray(columns[name], dtype=np.float64)) for name in schema.names]
+    arrays = [float_array(columns[name]) for name in schema.names]  # not pa.array: it imports pandas
     return pa.RecordBatch.from_arrays(arrays, schema=schema)
 
 
@@ -123,7 +124,7 @@ def iter_chunks(path: str | Path, columns: list[str], rows: int) -> Iterator[dic
         handle = pq.ParquetFile(path)
         _check_columns(path, handle.schema_arrow.names, columns)
         for batch in _exact_batches(handle, columns, rows):
-            yield {name: batch.column(name).to_numpy(zero_copy_only=False) for name in columns}
+            yield {name: column_values(batch.column(name)) for name in columns}  # read-only views where possible
     except (pa.ArrowException, OSError) as exc:
         raise InputError(f"cannot read processed table (run the earlier stage again): {exc}", path) from None
 
