@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from plpipe.core.fusion import fuse_mle
-from plpipe.core.kinematics import encoder_resolution, pose_and_jacobian, resolution_covariance
+from plpipe.core.kinematics import encoder_resolution, pose_and_covariance
 
 CHAINS = (  # Table I: links [m], base [m], joint angles at the weaving centre [rad], resolution [rad]
     ((0.335, 0.4395, 0.25), (0.0, 0.0), (1.5531, -1.6327, -1.4914), encoder_resolution(1000, 4, 100)),
@@ -25,19 +25,20 @@ TARGET_S = 1.0  # issue 3: "well under a second" for 1M samples
 
 
 def positions_and_fusion(thetas: list[np.ndarray]) -> None:
-    """The work of the positions and fuse stages on whole columns."""
+    """The work of the positions and fuse stages on whole columns (as the stages call them)."""
     columns = []
     for (links, base, _, resolution), theta in zip(CHAINS, thetas):
-        x, y, _, jacobian = pose_and_jacobian(theta, links, base)
-        columns.append((x, y, *resolution_covariance(jacobian, resolution)))
-    x, y, sxx, sxy, syy = (np.stack(c) for c in zip(*columns))
+        x, y, _, sxx, sxy, syy = pose_and_covariance(theta, links, resolution, base)
+        columns.append((x, y, sxx, sxy, syy))
+    x, y, sxx, sxy, syy = (list(c) for c in zip(*columns))
     fuse_mle(x, y, sxx, sxy, syy, WEIGHTS)
 
 
 def run(samples: int = 1_000_000, repeats: int = 3) -> dict:
     """Best wall time of ``repeats`` runs [s] at ``samples`` samples."""
     rng = np.random.default_rng(0)
-    thetas = [np.asarray(centre) + 0.02 * rng.standard_normal((samples, 3)) for _, _, centre, _ in CHAINS]
+    # joint-major (n, 3) like the stages' theta_matrix
+    thetas = [np.asfortranarray(np.asarray(centre) + 0.02 * rng.standard_normal((samples, 3))) for _, _, centre, _ in CHAINS]
     best = min(_timed(positions_and_fusion, thetas) for _ in range(repeats))
     return {"samples": samples, "seconds": best, "target_s": TARGET_S, "met": best < TARGET_S}
 
