@@ -8,6 +8,7 @@ stage diagnostics).
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Callable, Collection, Iterable, Iterator, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
@@ -64,14 +65,15 @@ def write_chunks(
 
     Notes
     -----
-    Each chunk is encoded and compressed in a background thread while the
-    next one is computed (Arrow releases the GIL), at most one write in
-    flight; a failed write is raised here, and a failing producer leaves no
-    file behind.
+    Each chunk is encoded, compressed and flushed to disk in a background
+    thread while the next one is computed (Arrow releases the GIL), at most
+    one write in flight; a failed write is raised here, and a failing
+    producer leaves no file behind.
     """
     with atomic_path(path) as tmp, ThreadPoolExecutor(max_workers=1, thread_name_prefix="parquet-writer") as background:
         writer = None
         pending: Future | None = None
+        flush = os.open(tmp, os.O_RDONLY)  # any descriptor of the file: fdatasync on it flushes the file's pages
         try:
             for chunk in chunks:
                 if writer is None:
@@ -80,7 +82,7 @@ def write_chunks(
                 batch = _batch(schema, chunk)
                 if pending is not None:
                     pending.result()  # the previous chunk is written (or its error raised)
-                pending = background.submit(writer.write_batch, batch)
+                pending = background.submit(_write_and_flush, writer, batch, flush)
             if writer is None:
                 raise ValueError("write_chunks needs at least one chunk")
             pending.result()
@@ -91,6 +93,17 @@ def write_chunks(
                 pending.exception()  # a producer error: let the write in flight finish before closing
             if writer is not None:
                 writer.close()
+            os.close(flush)
+
+
+def _write_and_flush(writer: pq.ParquetWriter, batch: pa.RecordBatch, flush: int) -> None:
+    """Write one row group, then push the file's pages to disk while the next chunk is computed.
+
+    The rename in :func:`plpipe.io.atomic.atomic_path` is preceded by an
+    fsync; flushing as the file grows leaves that fsync little to wait for.
+    """
+    writer.write_batch(batch)
+    os.fdatasync(flush)
 
 
 def write_table(path: str | Path, columns: Mapping[str, np.ndarray], table: str, metadata: Mapping[str, Any]) -> None:
