@@ -20,6 +20,7 @@ from plpipe.errors import InputError, PlpipeError
 from plpipe.io.atomic import atomic_write_text
 from plpipe.io.parquet import iter_chunks
 from plpipe.stages import bias, fuse, ingest, positions
+from plpipe.stages.background import prefetched
 from plpipe.stages.context import StageContext
 from plpipe.stages.tables import CHUNK_ROWS, upstream_provenance
 
@@ -101,7 +102,7 @@ def compute(ctx: StageContext) -> dict[str, Any]:
     names = [s.name for s in ctx.config.systems] + [MLE]
     sums = _Accumulator(names, ctx.config.reference.name)
     window = ctx.config.check
-    for block in _blocks(ctx):
+    for block in prefetched(_blocks(ctx)):  # the next chunks are read while these are summed
         sums.add(block, check_window(block["t"], block["yr_lo"], block["yr_hi"], window.t_start, window.t_end))
     if sums.samples == 0:
         raise InputError(

@@ -14,6 +14,7 @@ from plpipe.core.fusion import fuse_mle
 from plpipe.errors import PlpipeError
 from plpipe.io.parquet import iter_chunks, write_chunks
 from plpipe.stages import positions
+from plpipe.stages.background import prefetched
 from plpipe.stages.context import StageContext
 from plpipe.stages.tables import CHUNK_ROWS, numbered, refuse_singular, upstream_provenance
 
@@ -61,7 +62,7 @@ def run(ctx: StageContext) -> Path:
     wanted = ["t"] + [f"{s.name}_{f}" for s in ctx.config.systems for f in FIELDS]
 
     def blocks():
-        for offset, block in numbered(iter_chunks(source, wanted, CHUNK_ROWS)):
+        for offset, block in prefetched(numbered(iter_chunks(source, wanted, CHUNK_ROWS))):  # next block read meanwhile
             yield {"t": block["t"], **fuse_block(ctx, block, offset)}
 
     weights = {s.name: s.weight for s in ctx.config.systems}
