@@ -19,6 +19,7 @@ from benchmarks.suite import (
     QUICK_BATCH_EXPERIMENTS,
     QUICK_RLS_SAMPLES,
     QUICK_SIZES,
+    REPEATS,
     RLS_SAMPLES,
     SuiteOptions,
     run_suite,
@@ -38,6 +39,7 @@ def options_from(argv: list[str] | None = None) -> SuiteOptions:
     parser.add_argument("--skip-stages", action="store_true", help="only plpipe run end to end, not every stage alone")
     parser.add_argument("--skip-rls-core", action="store_true", help="do not run benchmarks/bench_rls.py")
     parser.add_argument("--rls-samples", type=parse_size, default=None, help=f"samples of the baseline's filterpy loop on long logs (default {RLS_SAMPLES})")
+    parser.add_argument("--repeats", type=int, default=None, help=f"measurements per size up to 1M, the fastest kept (default {REPEATS}, 1 with --quick)")
     parser.add_argument("--quick", action="store_true", help=f"sizes 10k,100k unless --sizes, batch of {QUICK_BATCH_EXPERIMENTS}, filterpy loop on {QUICK_RLS_SAMPLES} samples")
     args = parser.parse_args(argv)
     unknown = set(args.formats) - set(FORMATS)
@@ -46,7 +48,13 @@ def options_from(argv: list[str] | None = None) -> SuiteOptions:
     sizes = args.sizes or (QUICK_SIZES if args.quick else DEFAULT_SIZES)
     batch = 0 if args.skip_batch else (QUICK_BATCH_EXPERIMENTS if args.quick else BATCH_EXPERIMENTS)
     rls = args.rls_samples or (QUICK_RLS_SAMPLES if args.quick else RLS_SAMPLES)
-    return SuiteOptions(sizes=sizes, formats=args.formats, rls_samples=rls, batch_experiments=batch, stages=not args.skip_stages, rls_core=not args.skip_rls_core)
+    repeats = args.repeats if args.repeats is not None else (1 if args.quick else REPEATS)
+    if repeats < 1:
+        parser.error("--repeats must be at least 1")
+    return SuiteOptions(
+        sizes=sizes, formats=args.formats, rls_samples=rls, batch_experiments=batch, stages=not args.skip_stages,
+        rls_core=not args.skip_rls_core, repeats=repeats,
+    )
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -116,6 +116,9 @@ def footnote(results: dict[str, Any]) -> str:
     lines = [f"{EXTRAPOLATED} extrapolated baseline times: " + "; ".join(sorted(notes))] if notes else []
     lines.append("baseline for 'plpipe run' = sum of its phases (read, positions, fuse, rls, correct, means), without interpreter start-up; "
                  "plpipe run = the whole `plpipe run --force` process, report included")
+    repeated = sorted({run["repeats"] for run in results["runs"] if run.get("repeats", 1) > 1})
+    if repeated:
+        lines.append(f"up to 1M samples every time (plpipe run, each stage, the baseline) is the fastest of {'/'.join(map(str, repeated))} runs")
     return "\n".join(lines)
 
 

@@ -16,6 +16,7 @@ Order of work:
 from __future__ import annotations
 
 import json
+import math
 import shutil
 import sys
 from collections.abc import Callable
@@ -47,6 +48,7 @@ VERIFY_SAMPLES = 10_000  # whole-log filterpy RLS: about a second
 RLS_SAMPLES = 50_000  # samples of the baseline's filterpy loop on longer logs
 QUICK_RLS_SAMPLES = 10_000
 BASELINE_LIMIT = 1_000_000  # above it the baseline is not run at all, only extrapolated
+REPEATS = 3  # measurements at sizes up to BASELINE_LIMIT: plpipe and the baseline alike, the fastest kept
 BATCH_EXPERIMENTS = 100
 QUICK_BATCH_EXPERIMENTS = 10
 BATCH_DURATION_S = 60.0  # [s] at 1 kHz
@@ -72,6 +74,9 @@ class SuiteOptions:
         Also run every stage alone.
     rls_core : bool
         Also run benchmarks/bench_rls.py.
+    repeats : int
+        Times each measurement is taken at sizes up to BASELINE_LIMIT (plpipe
+        run, every stage, the baseline); the fastest is kept, all are recorded.
     """
 
     sizes: tuple[int, ...] = DEFAULT_SIZES
@@ -80,6 +85,7 @@ class SuiteOptions:
     batch_experiments: int = BATCH_EXPERIMENTS
     stages: bool = True
     rls_core: bool = True
+    repeats: int = REPEATS
 
 
 def _say(message: str) -> None:
@@ -175,23 +181,38 @@ def measure_size(samples: int, fmt: str, options: SuiteOptions, runs: list[dict[
         shutil.rmtree(work, ignore_errors=True)
 
 
+def _fastest(measure: Callable[[], dict[str, Any]], repeats: int, seconds: Callable[[dict[str, Any]], float]) -> dict[str, Any]:
+    """The fastest of ``repeats`` measurements, with every time under ``all_seconds``."""
+    taken = [measure() for _ in range(repeats)]
+    return {**min(taken, key=seconds), "all_seconds": [seconds(t) for t in taken]}
+
+
+def _fastest_stages(folder: Path, work: Path, repeats: int) -> dict[str, dict[str, Any]]:
+    """Every stage alone ``repeats`` times in turn; per stage the fastest, with every time."""
+    taken = [stage_runs(folder, work) for _ in range(repeats)]
+    return {stage: {**min((t[stage] for t in taken), key=lambda m: m["seconds"]), "all_seconds": [t[stage]["seconds"] for t in taken]} for stage in STAGES}
+
+
 def _measure_size(samples: int, label: str, fmt: str, work: Path, options: SuiteOptions, runs: list[dict[str, Any]]) -> dict[str, Any]:
     folder = data.experiment(samples, fmt)
-    _say(f"{label} {fmt}: plpipe run")
-    e2e = plpipe_run(folder, work)
-    run = {"samples": samples, "label": label, "format": fmt, "experiment": str(folder), "plpipe_run": _outcome(e2e)}
-    if e2e.returncode != 0:
-        run["error"] = e2e.stderr[-2000:]
-        _say(f"{label} {fmt}: plpipe run FAILED ({e2e.returncode})")
+    repeats = options.repeats if samples <= BASELINE_LIMIT else 1
+    _say(f"{label} {fmt}: plpipe run" + (f" (fastest of {repeats})" if repeats > 1 else ""))
+    run = {"samples": samples, "label": label, "format": fmt, "experiment": str(folder), "repeats": repeats}
+    run["plpipe_run"] = _fastest(lambda: _outcome(plpipe_run(folder, work)), repeats, lambda m: m["seconds"] if m["returncode"] == 0 else math.inf)
+    if run["plpipe_run"]["returncode"] != 0:
+        failed = plpipe_run(folder, work)  # once more for its error output
+        run["error"] = failed.stderr[-2000:]
+        _say(f"{label} {fmt}: plpipe run FAILED ({failed.returncode})")
         return run
     if options.stages:
         _say(f"{label} {fmt}: stages")
-        run["stages"] = stage_runs(folder, work)
+        run["stages"] = _fastest_stages(folder, work, repeats)
     if samples > BASELINE_LIMIT:
         run["baseline"] = scaled_baseline(samples, runs)
         return run
     _say(f"{label} {fmt}: baseline")
-    run["baseline"] = baseline_run(folder, work, None if samples <= options.rls_samples else options.rls_samples)
+    rls_samples = None if samples <= options.rls_samples else options.rls_samples
+    run["baseline"] = _fastest(lambda: baseline_run(folder, work, rls_samples), repeats, lambda b: b["total_seconds"])
     return run
 
 

@@ -250,3 +250,25 @@ def test_kinematics_core_benchmark_reports_its_target():
     (target,) = kinematics_target(result)
     assert target.met == (result["seconds"] < 1.0) and target.goal == "< 1 s"
     assert kinematics_target(None) == []
+
+
+def test_fastest_keeps_the_quickest_and_records_all():
+    from benchmarks.suite import _fastest
+
+    times = iter([3.0, 1.5, 2.0])
+    best = _fastest(lambda: {"seconds": next(times), "peak_rss_mb": 1.0}, 3, lambda m: m["seconds"])
+    assert best == {"seconds": 1.5, "peak_rss_mb": 1.0, "all_seconds": [3.0, 1.5, 2.0]}
+
+
+@pytest.mark.parametrize(("argv", "repeats"), [([], 3), (["--quick"], 1), (["--repeats", "5"], 5), (["--quick", "--repeats", "2"], 2)])
+def test_repeats_option(argv, repeats):
+    from benchmarks.__main__ import options_from
+
+    assert options_from(argv).repeats == repeats
+
+
+def test_repeats_must_be_positive():
+    from benchmarks.__main__ import options_from
+
+    with pytest.raises(SystemExit):
+        options_from(["--repeats", "0"])
