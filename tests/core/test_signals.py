@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from plpipe.core.signals import counts_to_angles, span_of, unwrap_counts
+from plpipe.core.signals import counts_to_angles, resample, span_of, unwrap_counts
 
 ANGLE_RESOLUTION = 2 * np.pi / 1.2e6  # [rad/count]
 
@@ -67,3 +67,20 @@ def test_span_is_the_samples_within_the_other_clock(timeline, other, reuse):
 )
 def test_span_edges(other, expected):
     assert span_of(np.arange(5.0), np.array(other)) == expected
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    start=st.floats(-2.0, 12.0),
+    length=st.floats(0.0, 6.0),
+    points=st.integers(0, 50),
+    seed=st.integers(0, 2**16),
+)
+def test_resample_of_any_window_equals_interp_over_the_whole_log(start, length, points, seed):
+
+    rng = np.random.default_rng(seed)
+    t = np.cumsum(rng.uniform(0.01, 0.5, size=40))  # a source log over about (0, 10] s
+    values = rng.integers(-1000, 1000, size=40)
+    timeline = np.sort(start + length * rng.uniform(size=points))  # any block: inside, across an end, outside
+    expected = np.interp(timeline, t, values.astype(float), left=np.nan, right=np.nan)
+    np.testing.assert_array_equal(resample(timeline, t, values), expected)  # the same bracketing pairs: identical

@@ -87,10 +87,14 @@ def span_of(timeline: np.ndarray, t: np.ndarray) -> slice:
 def resample(timeline: np.ndarray, t: np.ndarray, values: np.ndarray, outside: float = np.nan) -> np.ndarray:
     """Linear interpolation of ``values`` sampled at ``t`` onto ``timeline``.
 
+    Only the source samples that bracket the timeline are used (found by
+    bisection), so resampling a long log block by block costs each block
+    its own length, not the log's.
+
     Parameters
     ----------
     timeline : ndarray, shape (m,)
-        Target times [s].
+        Increasing target times [s].
     t : ndarray, shape (n,)
         Strictly increasing source times [s].
     values : ndarray, shape (n,)
@@ -102,7 +106,12 @@ def resample(timeline: np.ndarray, t: np.ndarray, values: np.ndarray, outside: f
     -------
     ndarray, shape (m,)
     """
-    return np.interp(timeline, t, np.asarray(values, dtype=np.float64), left=outside, right=outside)
+    if timeline.size == 0:
+        return np.empty(0)
+    first = max(int(np.searchsorted(t, timeline[0], side="right")) - 1, 0)  # last source time <= timeline[0]
+    stop = min(int(np.searchsorted(t, timeline[-1], side="left")) + 1, t.size)  # past the first >= timeline[-1]
+    window = slice(first, stop)
+    return np.interp(timeline, t[window], np.asarray(values[window], dtype=np.float64), left=outside, right=outside)
 
 
 def laser_interval(readings_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
