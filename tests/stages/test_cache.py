@@ -146,13 +146,16 @@ def test_kill_9_while_writing_then_rerun(experiment, tmp_path, target):
     assert ran(experiment, tmp_path, forgetting_factor=lam) == []
 
 
-def test_each_table_is_hashed_once_per_version(experiment, tmp_path, monkeypatch):
+def test_each_file_is_hashed_once_per_version(experiment, tmp_path, monkeypatch):
+    from plpipe.io import provenance
+
     hashed = []
-    real = cache.file_sha256
-    monkeypatch.setattr(cache, "file_sha256", lambda path: hashed.append(str(path)) or real(path))
+    monkeypatch.setattr(provenance, "_HASHED", {})  # a fresh process
+    monkeypatch.setattr(provenance, "open", lambda path, mode: hashed.append(str(path)) or open(path, mode), raising=False)
     ran(experiment, tmp_path, until=None)
-    assert len(hashed) == len(set(hashed)), "ingest.parquet is read by four stages but hashed once"
+    assert len(hashed) == len(set(hashed)), "ingest.parquet is read by four stages, a raw log by the cache and the provenance"
     assert any(h.endswith("ingest.parquet") for h in hashed)
+    assert any(h.endswith("experiment.toml") for h in hashed)
 
 
 def test_records_are_json_with_hashes(experiment, tmp_path):

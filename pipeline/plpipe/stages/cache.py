@@ -60,13 +60,7 @@ def stamp(path: Path, known: dict[str, Any] | None = None) -> FileStamp | None:
     size, mtime_ns = stat
     if known is not None and known.get("size") == size and known.get("mtime_ns") == mtime_ns:
         return FileStamp(str(path), size, mtime_ns, known["sha256"])
-    key = (str(path), size, mtime_ns)
-    if key not in _HASHED:  # several stages read the same table: hash each version of it once
-        _HASHED[key] = file_sha256(path)
-    return FileStamp(str(path), size, mtime_ns, _HASHED[key])
-
-
-_HASHED: dict[tuple[str, int, int], str] = {}  # (path, size, mtime_ns) -> SHA-256, for this process
+    return FileStamp(str(path), size, mtime_ns, file_sha256(path))  # several stages read one table: hashed once
 
 
 def params_hash(params: Any) -> str:
