@@ -87,27 +87,6 @@ def _inverse_given_det(
     return ayy / det, -axy / det, axx / det
 
 
-def information_matrix(
-    sxx: np.ndarray, sxy: np.ndarray, syy: np.ndarray, weight: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Weighted information ``n Sigma^-1`` of covariances (Eq. 12 terms).
-
-    Parameters
-    ----------
-    sxx, sxy, syy : ndarray, shape (N, n)
-        Covariance entries [m^2].
-    weight : ndarray, shape (N,)
-        Weights n_i [1].
-
-    Returns
-    -------
-    ixx, ixy, iyy : ndarray, shape (N, n)
-        Entries of ``n_i Sigma_i^-1`` [1/m^2].
-    """
-    w = np.asarray(weight, dtype=float)[:, np.newaxis]
-    return _weighted_information(sxx, sxy, syy, _determinant(sxx, sxy, syy), w)
-
-
 def _weighted_information(
     sxx: np.ndarray, sxy: np.ndarray, syy: np.ndarray, det: np.ndarray, weight: np.ndarray | float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
