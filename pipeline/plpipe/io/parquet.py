@@ -148,33 +148,62 @@ def _check_columns(path: str | Path, present: list[str], wanted: list[str]) -> N
         raise InputError("column missing from processed table (run the earlier stage again)", path, missing[0])
 
 
-READ_BATCH_ROWS = 1 << 20  # rows per batch when filling whole columns
+READ_CHUNK_ROWS = 1 << 20  # rows per chunk when filling whole columns
+
+
+def read_table_columns(
+    path: str | Path, columns: list[str], rows: int | None = None, single_precision: Collection[str] = ()
+) -> dict[str, np.ndarray]:
+    """Whole columns of a processed table as numpy arrays; those in ``single_precision`` as float32.
+
+    The columns are filled chunk by chunk into preallocated arrays, so Arrow
+    never holds a second copy of the whole table (float32 halves the memory
+    of a long log where full precision is not needed: drawing).
+
+    Parameters
+    ----------
+    path : str or Path
+        The table.
+    columns : list of str
+        Columns to read.
+    rows : int, optional
+        Rows the table must have (it lines up with the other tables of the
+        experiment); default: whatever it has.
+
+    Raises
+    ------
+    InputError
+        A column is missing, the file is unreadable, or ``rows`` does not match.
+    """
+    if rows is None:
+        try:
+            rows = pq.read_metadata(path).num_rows
+        except (pa.ArrowException, OSError) as exc:
+            raise InputError(f"cannot read processed table (run the earlier stage again): {exc}", path) from None
+    out = {name: np.empty(rows, np.float32 if name in single_precision else np.float64) for name in columns}
+    filled = 0
+    for chunk in iter_chunks(path, columns, READ_CHUNK_ROWS):
+        size = len(chunk[columns[0]])
+        if filled + size > rows:
+            raise InputError(f"more than the {rows} rows of the other tables (run the earlier stages again)", path)
+        for name in columns:
+            out[name][filled : filled + size] = chunk[name]
+        filled += size
+    if filled != rows:
+        raise InputError(f"{filled} rows, not the {rows} of the other tables (run the earlier stages again)", path)
+    return out
 
 
 def read_table(path: str | Path, columns: list[str] | None = None, single_precision: Collection[str] = ()) -> pd.DataFrame:
-    """Read a processed table (only ``columns`` when given).
+    """A processed table (only ``columns`` when given) as a pandas DataFrame, for analysis (see :func:`read_table_columns`)."""
+    import pandas as pd  # the pipeline itself never needs pandas: kept out of its start-up
 
-    The columns are filled batch by batch into numpy arrays, so Arrow never
-    holds a second copy of the whole table. Columns named in
-    ``single_precision`` are returned as float32, halving the memory of a
-    long log where full precision is not needed (drawing).
-    """
-    import pandas as pd  # only the report reads whole tables: pandas stays out of the other stages' start-up
-
-    try:
-        handle = pq.ParquetFile(path)
-        names = handle.schema_arrow.names if columns is None else columns
-        _check_columns(path, handle.schema_arrow.names, names)
-        rows = handle.metadata.num_rows
-        out = {name: np.empty(rows, dtype=np.float32 if name in single_precision else np.float64) for name in names}
-        start = 0
-        for batch in handle.iter_batches(batch_size=READ_BATCH_ROWS, columns=names):
-            for name in names:
-                out[name][start : start + batch.num_rows] = batch.column(name).to_numpy(zero_copy_only=False)
-            start += batch.num_rows
-        return pd.DataFrame(out, copy=False)
-    except (pa.ArrowException, OSError) as exc:
-        raise InputError(f"cannot read processed table (run the earlier stage again): {exc}", path) from None
+    if columns is None:
+        try:
+            columns = pq.read_schema(path).names
+        except (pa.ArrowException, OSError) as exc:
+            raise InputError(f"cannot read processed table (run the earlier stage again): {exc}", path) from None
+    return pd.DataFrame(read_table_columns(path, columns, single_precision=single_precision), copy=False)
 
 
 def read_metadata(path: str | Path) -> dict[str, Any]:

@@ -9,18 +9,15 @@ from __future__ import annotations
 
 import hashlib
 import importlib
-from collections.abc import Collection
 from concurrent.futures import ThreadPoolExecutor
 from importlib import resources
 from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-import numpy as np
 import pyarrow.parquet as pq
 
-from plpipe.errors import InputError
-from plpipe.io.parquet import iter_chunks, read_metadata
+from plpipe.io.parquet import read_metadata, read_table_columns
 from plpipe.report.inputs import Columns, ReportInputs
 from plpipe.stages import bias, check, fuse, ingest, positions
 from plpipe.stages.context import StageContext
@@ -30,7 +27,6 @@ OUTPUT = "report.html"
 TRUTH = "truth.parquet"
 COVARIANCE = ("sxx", "sxy", "syy")
 FULL_PRECISION_SAMPLES = 2_000_000  # above this, the report reads single precision (plenty to draw: 3e-8 relative)
-READ_CHUNK_ROWS = 1 << 20  # rows per chunk while reading whole columns
 DRAWING_MODULES = (  # imported while the tables are read (~0.4 s); the backends savefig would import at first use
     "plpipe.report.html",
     "matplotlib.backends.backend_svg",
@@ -68,31 +64,6 @@ def templates_hash() -> str:
     return digest.hexdigest()
 
 
-def read_columns(path: Path, columns: list[str], rows: int, single_precision: Collection[str] = ()) -> dict[str, np.ndarray]:
-    """Whole columns of a table as numpy arrays, the ones named in ``single_precision`` as float32.
-
-    Filled chunk by chunk, so Arrow holds one chunk at a time (and no pandas:
-    the report does without it).
-
-    Raises
-    ------
-    InputError
-        The table does not have ``rows`` rows (it does not line up with the others).
-    """
-    out = {name: np.empty(rows, np.float32 if name in single_precision else np.float64) for name in columns}
-    filled = 0
-    for chunk in iter_chunks(path, columns, READ_CHUNK_ROWS):
-        size = len(chunk[columns[0]])
-        if filled + size > rows:
-            raise InputError(f"more than the {rows} rows of the other tables (run the earlier stages again)", path)
-        for name in columns:
-            out[name][filled : filled + size] = chunk[name]
-        filled += size
-    if filled != rows:
-        raise InputError(f"{filled} rows, not the {rows} of the other tables (run the earlier stages again)", path)
-    return out
-
-
 def _frames(ctx: StageContext, samples: int) -> dict[str, Columns]:
     """Only the columns the report draws; on long logs everything but time in single precision."""
     names = [s.name for s in ctx.config.systems]
@@ -107,7 +78,7 @@ def _frames(ctx: StageContext, samples: int) -> dict[str, Columns]:
     frames = {}
     for key, (output, columns) in zip(("ingest", "positions", "fused", "bias"), wanted.items()):
         single = [c for c in columns if c != "t"] if samples > FULL_PRECISION_SAMPLES else []
-        frames[key] = read_columns(folder / output, columns, samples, single)
+        frames[key] = read_table_columns(folder / output, columns, samples, single)
     return frames
 
 
@@ -117,7 +88,7 @@ def _truth(ctx: StageContext) -> Columns | None:
         return None
     handle = pq.ParquetFile(path)
     wanted = [c for c in ("t", "x", "y") if c in handle.schema_arrow.names]
-    return read_columns(path, wanted, handle.metadata.num_rows)
+    return read_table_columns(path, wanted, handle.metadata.num_rows)
 
 
 def _import_drawing() -> ModuleType:

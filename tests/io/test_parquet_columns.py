@@ -1,4 +1,4 @@
-"""The report stage's reader: whole columns as numpy arrays filled chunk by chunk, single precision on request."""
+"""read_table_columns (the report's reader) and read_table: whole columns as numpy arrays filled chunk by chunk, single precision on request."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from plpipe.errors import InputError
-from plpipe.stages import report
+from plpipe.io import parquet
 
 
 @pytest.fixture
@@ -23,8 +23,8 @@ def table_file(tmp_path):
 @pytest.mark.parametrize("chunk_rows", [1 << 20, 1000, 1])
 def test_columns_come_back_whole_and_exact(table_file, monkeypatch, chunk_rows):
     path, columns = table_file
-    monkeypatch.setattr(report, "READ_CHUNK_ROWS", chunk_rows)
-    read = report.read_columns(path, ["b", "t"], 2500)
+    monkeypatch.setattr(parquet, "READ_CHUNK_ROWS", chunk_rows)
+    read = parquet.read_table_columns(path, ["b", "t"], 2500)
     assert list(read) == ["b", "t"]
     for name, values in read.items():
         assert values.dtype == np.float64 and values.flags.writeable
@@ -33,7 +33,7 @@ def test_columns_come_back_whole_and_exact(table_file, monkeypatch, chunk_rows):
 
 def test_single_precision_columns_are_float32_of_the_same_values(table_file):
     path, columns = table_file
-    read = report.read_columns(path, ["t", "a"], 2500, single_precision=["a"])
+    read = parquet.read_table_columns(path, ["t", "a"], 2500, single_precision=["a"])
     assert read["t"].dtype == np.float64 and read["a"].dtype == np.float32
     np.testing.assert_array_equal(read["a"], columns["a"].astype(np.float32))
 
@@ -41,19 +41,28 @@ def test_single_precision_columns_are_float32_of_the_same_values(table_file):
 def test_an_empty_table_gives_empty_columns(tmp_path):
     path = tmp_path / "empty.parquet"
     pq.write_table(pa.table({"t": pa.array([], pa.float64()), "a": pa.array([], pa.float64())}), path)
-    read = report.read_columns(path, ["t", "a"], 0, single_precision=["a"])
+    read = parquet.read_table_columns(path, ["t", "a"], 0, single_precision=["a"])
     assert read["t"].shape == (0,) and read["a"].dtype == np.float32
 
 
 def test_a_missing_column_is_an_input_error(table_file):
     path, _ = table_file
     with pytest.raises(InputError, match="column missing"):
-        report.read_columns(path, ["t", "zz"], 2500)
+        parquet.read_table_columns(path, ["t", "zz"], 2500)
 
 
 @pytest.mark.parametrize(("rows", "message"), [(2499, "more than the 2499 rows"), (2501, "2500 rows, not the 2501")])
 def test_a_table_that_does_not_line_up_is_an_input_error(table_file, rows, message):
     path, _ = table_file
     with pytest.raises(InputError, match=message) as caught:
-        report.read_columns(path, ["t"], rows)
+        parquet.read_table_columns(path, ["t"], rows)
     assert caught.value.file == str(path)
+
+
+def test_rows_default_to_the_table_and_read_table_wraps_them(table_file):
+    path, columns = table_file
+    read = parquet.read_table_columns(path, ["a"])
+    np.testing.assert_array_equal(read["a"], columns["a"])
+    frame = parquet.read_table(path)
+    assert list(frame.columns) == ["t", "a", "b"]
+    np.testing.assert_array_equal(frame["b"].to_numpy(), columns["b"])
