@@ -66,6 +66,7 @@ from typing import Any
 import numpy as np
 
 from plpipe.core import _rls_kernel
+from plpipe.core.tiles import tiles
 from plpipe.errors import ConfigError, NumericalError
 
 COVARIANCE_CAP = 1e6  # [1] P never exceeds this multiple of P_0 (floor on the prior's weight)
@@ -588,8 +589,7 @@ def rls_update(
     engine = _as_enum(RlsEngine, engine, "engine")
     H, z = _check_chunk(H_chunk, z_chunk, state.unknowns)
     history = np.empty((state.unknowns, H.shape[0])).T  # (m, p) view of memory laid out samples last
-    for start in range(0, H.shape[0], UPDATE_BLOCK_SAMPLES):
-        block = slice(start, start + UPDATE_BLOCK_SAMPLES)
+    for block in tiles(H.shape[0], UPDATE_BLOCK_SAMPLES):
         state, history[block] = _advance(state, H[block], z[block], lam, engine)
     return state, history
 
@@ -922,8 +922,8 @@ def rls_bias(
         raise NumericalError("no samples: RLS needs at least one")
     state = rls_initial_state(prior_variance, trace_stride_for(samples))
     history = []
-    for start in range(0, samples, chunk_size):
-        state, theta = rls_update(state, H[start : start + chunk_size], z[start : start + chunk_size], forgetting_factor, engine)
+    for chunk in tiles(samples, chunk_size):
+        state, theta = rls_update(state, H[chunk], z[chunk], forgetting_factor, engine)
         history.append(theta)
     return RlsResult(
         theta_history=np.concatenate(history),

@@ -19,6 +19,7 @@ import numpy as np
 
 from plpipe.core.kinematics import pose_and_jacobian
 from plpipe.core.rls import (
+    UPDATE_BLOCK_SAMPLES,
     RlsEngine,
     RlsMode,
     bias_regressors,
@@ -30,6 +31,7 @@ from plpipe.core.rls import (
     trace_stride_for,
     unknown_labels,
 )
+from plpipe.core.tiles import tiles
 from plpipe.io.parquet import iter_chunks, read_metadata, write_chunks
 from plpipe.stages import ingest
 from plpipe.stages.background import prefetched
@@ -40,7 +42,7 @@ from plpipe.stages.tables import numbered, pose_columns, theta_matrix, upstream_
 NAME = "bias"
 OUTPUT = "bias.parquet"
 TABLE = "bias"
-REGRESSOR_ROWS = 65_536  # [1] samples whose regressors H (n, q, p) are built at once
+REGRESSOR_ROWS = UPDATE_BLOCK_SAMPLES  # [1] samples whose regressors H (n, q, p) are built at once: one engine call
 BLOCK_ROWS = 131_072  # [1] rows per block: the RLS of the next block overlaps the correction of this one
 
 
@@ -92,8 +94,7 @@ def _corrected(ctx: StageContext, block: dict[str, np.ndarray], theta_bias: np.n
     theta_bias = np.broadcast_to(theta_bias, (block["t"].size, theta_bias.shape[-1]))  # offline: one row for all
     poses = {}
     for system, dtheta in zip(systems, split_unknowns(theta_bias, [s.n_joints for s in systems])):
-        # theta + dtheta (Eq. 35), joint-major like theta_matrix: each joint's column contiguous
-        corrected = np.stack([block[name] + dtheta[:, j] for j, name in enumerate(system.theta_columns())]).T
+        corrected = theta_matrix(system, block, offsets=dtheta)  # theta + dtheta  (Eq. 35)
         poses.update(pose_columns(system, corrected, suffix="_corr"))
     fused = fuse_block(ctx, {"t": block["t"], **poses}, offset, suffix="_corr")
     kept = {f"{s.name}_{q}_corr": poses[f"{s.name}_{q}_corr"] for s in systems for q in ("x", "y")}
@@ -110,8 +111,7 @@ def _estimates(ctx: StageContext, source: Path, state: Any) -> Iterator[tuple[in
     for offset, block in numbered(iter_chunks(source, _wanted(ctx), BLOCK_ROWS)):
         jacobians, points = _measured_poses(ctx, block)
         history = []
-        for start in range(0, block["t"].size, REGRESSOR_ROWS):
-            part = slice(start, start + REGRESSOR_ROWS)
+        for part in tiles(block["t"].size, REGRESSOR_ROWS):
             H, z = bias_regressors([j[part] for j in jacobians], [x[part] for x in points])
             state, theta = rls_update(state, H, z, rls.forgetting_factor, RlsEngine(rls.engine))
             history.append(theta)

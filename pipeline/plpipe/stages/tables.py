@@ -19,13 +19,15 @@ CHUNK_ROWS = 131_072  # rows per block: bounds memory on long logs, and the writ
 COVARIANCE_KEYS = ("sxx", "sxy", "syy")
 
 
-def theta_matrix(system: SystemConfig, block: dict[str, np.ndarray]) -> np.ndarray:
-    """Joint angles (m, k) of one system from an ingest block.
+def theta_matrix(system: SystemConfig, block: dict[str, np.ndarray], offsets: np.ndarray | None = None) -> np.ndarray:
+    """Joint angles (m, k) of one system from an ingest block, plus ``offsets`` (m, k) when given.
 
     Column-major (a transposed (k, m) stack): each joint's column stays
     contiguous, as the kinematics reads it.
     """
-    return np.stack([block[c] for c in system.theta_columns()]).T
+    if offsets is None:
+        return np.stack([block[c] for c in system.theta_columns()]).T
+    return np.stack([block[c] + offsets[:, j] for j, c in enumerate(system.theta_columns())]).T
 
 
 def pose_columns(system: SystemConfig, theta: np.ndarray, suffix: str = "") -> dict[str, np.ndarray]:
