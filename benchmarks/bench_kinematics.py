@@ -11,7 +11,6 @@ import argparse
 import time
 
 import numpy as np
-
 from plpipe.core.fusion import fuse_mle
 from plpipe.core.kinematics import encoder_resolution, pose_and_covariance
 

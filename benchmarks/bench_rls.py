@@ -21,7 +21,6 @@ import tracemalloc
 from pathlib import Path
 
 import numpy as np
-
 from plpipe.core.kinematics import Chain, encoder_resolution, forward_kinematics, position_jacobian
 from plpipe.core.resolution import chain_joint_angles
 from plpipe.core.rls import RlsEngine, bias_regressors, rls_initial_state, rls_update

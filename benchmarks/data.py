@@ -21,10 +21,9 @@ from pathlib import Path
 
 import pandas as pd
 import pyarrow.parquet as pq
-
-from plpipe.core.simulate import SimulationSetup
 from plpipe.io.atomic import atomic_path, atomic_write_text
-from plpipe.stages.simulate import CONFIG_FILE, LASER_FILE, PASSIVE_FILE, REFERENCE_FILE, TRUTH_FILE, simulate_experiment
+from plpipe.simulate.model import SimulationSetup
+from plpipe.simulate.writer import CONFIG_FILE, LASER_FILE, PASSIVE_FILE, REFERENCE_FILE, TRUTH_FILE, simulate_experiment
 
 DATA_ROOT = Path(__file__).resolve().parent / "data"
 RATE_HZ = 1000.0  # [Hz] reference sampling rate of every benchmark experiment

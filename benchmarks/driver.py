@@ -25,8 +25,8 @@ from benchmarks.peak import peak_rss_mb
 def run_stage(name: str, experiment: Path, processed_root: Path, reports_root: Path) -> dict:
     """Run one plpipe stage on its up-to-date inputs, as ``plpipe run --force`` would."""
     from plpipe.io.config import load_config
-    from plpipe.stages.context import RunOptions, StageContext
-    from plpipe.stages.pipeline import STAGES
+    from plpipe.io.experiment import RunOptions, StageContext
+    from plpipe.runner.pipeline import STAGES
 
     stages = {stage.NAME: stage for stage in STAGES}
     ctx = StageContext(load_config(experiment), RunOptions(processed_root=processed_root, reports_root=reports_root, force=True))

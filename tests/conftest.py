@@ -1,10 +1,8 @@
+"""Session-wide test settings; shared builders live in the package tests.helpers."""
+
 import os
-import sys
-from pathlib import Path
 
 from hypothesis import settings
-
-sys.path.insert(0, str(Path(__file__).parent))  # the shared builders module
 
 # CI replays the same examples every run (a failure there is reproducible); locally hypothesis explores.
 settings.register_profile("ci", derandomize=True, deadline=None)

@@ -15,18 +15,18 @@ import pandas as pd
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from plpipe.core.kinematics import forward_kinematics, pose_and_jacobian, position_jacobian
+from plpipe.io.config import load_config
+from plpipe.io.experiment import RunOptions
+from plpipe.io.logs import read_columns
+from plpipe.runner.pipeline import run_experiment
+from plpipe.simulate.writer import simulate_experiment
 
 from benchmarks import data
 from benchmarks.baseline import read_setup, run_baseline, unwrap_counter
 from benchmarks.compare import TOLERANCES, compare_with_plpipe
 from benchmarks.measure import peak_command, python_command, run_measured
 from benchmarks.targets import BATCH_EXPERIMENTS, evaluate_targets, loglog_slope
-from plpipe.core.kinematics import forward_kinematics, pose_and_jacobian, position_jacobian
-from plpipe.io.config import load_config
-from plpipe.io.logs import read_columns
-from plpipe.stages.context import RunOptions
-from plpipe.stages.pipeline import run_experiment
-from plpipe.stages.simulate import simulate_experiment
 
 DURATION_S = 2.0  # [s] at 1 kHz: 2000 samples
 FORMATS = ("csv", "parquet")

@@ -6,9 +6,9 @@ import sys
 
 import pytest
 from click.testing import CliRunner
-
-from builders import base_config, write_experiment
 from plpipe.cli import main
+
+from tests.helpers.builders import base_config, write_experiment
 
 
 def snapshot(folder):

@@ -4,9 +4,9 @@ import json
 
 import pytest
 from click.testing import CliRunner
-
-from builders import table_i_config, write_experiment
 from plpipe.cli import main
+
+from tests.helpers.builders import table_i_config, write_experiment
 
 CENTRE = "0.444,0.050,-1.571"
 

@@ -8,7 +8,6 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
-
 from plpipe.cli import main
 
 DEMO = Path(__file__).resolve().parents[1] / "raw" / "demo-weaving"

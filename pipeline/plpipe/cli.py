@@ -14,7 +14,6 @@ from pathlib import Path
 from typing import Any
 
 import click
-
 from plpipe import __version__
 from plpipe.errors import PlpipeError
 
@@ -77,7 +76,7 @@ def simulate(out_dir: Path, seed: int, duration_s: float | None, rate_hz: float 
     Example:
       plpipe simulate raw/sim-01 --seed 1 --duration 30 --rate 500
     """
-    from plpipe.stages.simulate import simulate_experiment
+    from plpipe.simulate.writer import simulate_experiment
 
     kwargs = {k: v for k, v in {"duration_s": duration_s, "rate_hz": rate_hz}.items() if v is not None}
     folder = simulate_experiment(out_dir, seed=seed, **kwargs)
@@ -102,7 +101,7 @@ def experiment_options(command: Callable[..., Any]) -> Callable[..., Any]:
 
 
 def _options(**kwargs: Any):
-    from plpipe.stages.context import RunOptions
+    from plpipe.io.experiment import RunOptions
 
     return RunOptions(**kwargs)
 
@@ -115,7 +114,7 @@ def _stage_line(experiment: str, report: Any, dry_run: bool) -> str:
 
 def run_one(experiment_dir: Path, options: Any, until: str | None = None) -> Any:
     """Run the stages of one experiment, with stage lines on stderr when it is a terminal (always in a dry run)."""
-    from plpipe.stages.pipeline import run_experiment
+    from plpipe.runner.pipeline import run_experiment
 
     name = experiment_dir.name
     chatty = options.dry_run or sys.stderr.isatty()
@@ -352,7 +351,7 @@ def batch(raw_root: Path, jobs: int | None, quiet: int, verbose: int, **kwargs: 
     import time
 
     from plpipe.report.index import write_index
-    from plpipe.stages.batch import batch_summary, default_jobs, find_experiments, run_batch, write_summary
+    from plpipe.runner.batch import batch_summary, default_jobs, find_experiments, run_batch, write_summary
 
     options = _options(**kwargs)
     folders = find_experiments(raw_root)
@@ -398,7 +397,7 @@ def design(config_path: Path | None, out_dir: Path | None, as_json: bool) -> Non
       plpipe design --json
       plpipe design --config my-design.toml --out design-report
     """
-    from plpipe.stages.design import format_design_summary, run_design
+    from plpipe.design.command import format_design_summary, run_design
 
     result = run_design(config_path, out_dir)
     if as_json:

@@ -7,7 +7,6 @@ import pytest
 from filterpy.kalman import KalmanFilter
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
 from plpipe.core.fusion import FusedEstimate, fuse_mle, inverse_symmetric_2x2, singular_samples
 from plpipe.core.kinematics import position_jacobian, resolution_covariance
 from plpipe.errors import ConfigError, InputError, NumericalError

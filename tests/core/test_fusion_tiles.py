@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
 from plpipe.core.fusion import SINGULAR_RTOL, fuse_mle, singular_samples
 from plpipe.core.tiles import TILE_SAMPLES
 from plpipe.errors import ConfigError, InputError, NumericalError

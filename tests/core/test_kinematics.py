@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
 from plpipe.core.ik import inverse_kinematics, wrap_angle
 from plpipe.core.kinematics import (
     encoder_resolution,

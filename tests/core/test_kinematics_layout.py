@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
 from plpipe.core.kinematics import (
     absolute_link_angles,
     forward_kinematics,

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
 from plpipe.core.ik import wrap_angle
 from plpipe.core.kinematics import Chain, forward_kinematics, position_jacobian
 from plpipe.core.resolution import (

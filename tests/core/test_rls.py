@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
 from plpipe.core import rls
 from plpipe.core.kinematics import Chain, encoder_resolution, forward_kinematics, position_jacobian, resolution_covariance
 from plpipe.core.resolution import chain_joint_angles

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 from plpipe.core._rls_kernel import BLOCK_SAMPLES, NO_FAILURE
 from plpipe.core._rls_kernel import information_recursion as _compiled
 

@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
 from plpipe.core.signals import counts_to_angles, resample, span_of, unwrap_counts
 
 ANGLE_RESOLUTION = 2 * np.pi / 1.2e6  # [rad/count]

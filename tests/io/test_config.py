@@ -4,10 +4,10 @@ import copy
 import math
 
 import pytest
-
-from builders import base_config, to_toml, write_experiment
 from plpipe.errors import ConfigError
 from plpipe.io.config import load_config
+
+from tests.helpers.builders import base_config, to_toml, write_experiment
 
 
 def test_defaults_and_resolution(tmp_path):

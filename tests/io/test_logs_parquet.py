@@ -9,7 +9,6 @@ import pyarrow.parquet as pq
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
 from plpipe.errors import InputError
 from plpipe.io.logs import read_columns
 

@@ -3,7 +3,6 @@
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-
 from plpipe.io.parquet import iter_chunks, read_metadata, write_chunks
 
 ROWS = 1000

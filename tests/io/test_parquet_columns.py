@@ -6,7 +6,6 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
-
 from plpipe.errors import InputError
 from plpipe.io import parquet
 

@@ -6,10 +6,10 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from report_fixtures import build_inputs
-
 from plpipe.report.html import render_report
 from plpipe.report.inputs import ReportInputs
+
+from tests.helpers.report_fixtures import build_inputs
 
 
 @pytest.fixture

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from report_fixtures import rls_diagnostics
-
 from plpipe.report.assemble import FIGURE_NAMES, figure_builders, numeric_vector, report_tables, truth_positions
+
+from tests.helpers.report_fixtures import rls_diagnostics
 
 
 @pytest.mark.parametrize(

@@ -13,11 +13,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from html_tree import parse
 from matplotlib.image import imread
-
 from plpipe.report.assemble import FIGURE_NAMES
 from plpipe.report.html import render_report
+
+from tests.helpers.html_tree import parse
 
 pytestmark = pytest.mark.browser
 
@@ -50,7 +50,7 @@ def run_chromium(browser: Path, profile: Path, *arguments: str) -> subprocess.Co
 @pytest.fixture(scope="module")
 def page(tmp_path_factory) -> tuple[Path, Path]:
     """(browser, report.html) of the fixture experiment."""
-    from report_fixtures import build_inputs
+    from tests.helpers.report_fixtures import build_inputs
 
     browser = chromium()
     report = render_report(build_inputs(), tmp_path_factory.mktemp("browser-report"))

@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
 from plpipe.errors import InputError
 from plpipe.report.decimate import band_envelope, bucket_starts, envelope_indices, minmax_envelope, time_buckets
 

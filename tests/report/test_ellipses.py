@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
-
 from plpipe.errors import NumericalError
 from plpipe.report.ellipses import display_scale, ellipse_outline, largest_semi_axis
 

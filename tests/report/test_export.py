@@ -6,11 +6,11 @@ import json
 from pathlib import Path
 
 import pytest
-from report_fixtures import check_dict
-
 from plpipe.errors import InputError
 from plpipe.report.export import TableKind, export_table, load_checks
 from plpipe.report.formatting import TableFormat
+
+from tests.helpers.report_fixtures import check_dict
 
 
 def tiny_check(experiment: str) -> dict:

@@ -7,7 +7,6 @@ import pytest
 from matplotlib.collections import PolyCollection
 from matplotlib.colors import to_rgba
 from matplotlib.lines import Line2D
-
 from plpipe.report import figures
 from plpipe.report.figure_files import inline_svg, save_figure
 

@@ -9,7 +9,6 @@ import pandas as pd
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
 from plpipe.report.formatting import TableFormat, format_table, latex_escape, markdown_escape
 from plpipe.report.numbers import format_fixed, format_scientific, scientific_parts
 from plpipe.report.style import display_name, series_colours

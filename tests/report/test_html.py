@@ -10,13 +10,13 @@ from collections import Counter
 
 import pandas as pd
 import pytest
-from html_tree import parse
-from report_fixtures import UNTRUSTED
-
 from plpipe.errors import InputError
 from plpipe.report import html as html_module
 from plpipe.report.assemble import FIGURE_NAMES
 from plpipe.report.html import page_html, render_report
+
+from tests.helpers.html_tree import parse
+from tests.helpers.report_fixtures import UNTRUSTED
 
 URL_ATTRIBUTES = {"src", "href", "xlink:href", "srcset", "action", "formaction", "poster", "data", "background",
                   "cite", "longdesc", "manifest", "ping", "rdf:resource"}

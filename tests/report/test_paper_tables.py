@@ -7,10 +7,10 @@ import copy
 import numpy as np
 import pandas as pd
 import pytest
-from report_fixtures import check_dict
-
 from plpipe.errors import InputError
 from plpipe.report.tables import MEANS_COLUMNS, RESOLUTION_COLUMNS, Table, means_table, resolution_table
+
+from tests.helpers.report_fixtures import check_dict
 
 
 def frame(table: Table) -> pd.DataFrame:

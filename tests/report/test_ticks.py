@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 from matplotlib.ticker import LogFormatterSciNotation
-
 from plpipe.report.ticks import PlainLogFormatter, plain_label, plain_log_labels
 
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
-
 from plpipe.errors import InputError
 from plpipe.report.truth import TRUTH_COLUMNS, error_statistics, truth_error_table, truth_on_samples
 

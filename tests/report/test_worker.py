@@ -8,7 +8,6 @@ import time
 
 import numpy as np
 import pytest
-
 from plpipe.errors import InputError
 from plpipe.report import worker
 

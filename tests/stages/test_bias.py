@@ -6,12 +6,11 @@ import json
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-
-from plpipe.core.simulate import MANIPULATOR, GravityDeflection
+from plpipe.io.experiment import RunOptions
 from plpipe.io.parquet import read_table
-from plpipe.stages.context import RunOptions
-from plpipe.stages.pipeline import run_experiment
-from plpipe.stages.simulate import simulate_experiment
+from plpipe.runner.pipeline import run_experiment
+from plpipe.simulate.model import MANIPULATOR, GravityDeflection
+from plpipe.simulate.writer import simulate_experiment
 
 MANIPULATOR_BIAS_RAD = (4e-4, -3e-4, 2e-4)  # a homing error of the manipulator's encoders [rad]
 

@@ -7,11 +7,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-
 from plpipe.core.check import IntervalSums, check_window, interval_statistics
-from plpipe.stages import check, tables
-from plpipe.stages.context import RunOptions
-from plpipe.stages.pipeline import run_experiment
+from plpipe.io import columns as tables
+from plpipe.io.experiment import RunOptions
+from plpipe.runner.pipeline import run_experiment
+from plpipe.stages import check
 
 DEMO = Path(__file__).resolve().parents[2] / "raw" / "demo-weaving"
 MEAN_TOL = 1e-12  # [m]

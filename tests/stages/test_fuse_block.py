@@ -5,13 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
-
-from builders import base_config, write_experiment
 from plpipe.core.fusion import fuse_mle
 from plpipe.errors import InputError, NumericalError
+from plpipe.io.columns import FUSED_FIELDS as FIELDS
+from plpipe.io.columns import fuse_block
 from plpipe.io.config import load_config
-from plpipe.stages.context import RunOptions, StageContext
-from plpipe.stages.fuse import FIELDS, fuse_block
+from plpipe.io.experiment import RunOptions, StageContext
+
+from tests.helpers.builders import base_config, write_experiment
 
 SCALE = 1e-10  # [m^2]
 OFFSET = 1_000  # first sample of the block in the whole log

@@ -7,14 +7,14 @@ import pandas as pd
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from builders import base_config, write_experiment
 from plpipe.core.signals import unwrap_counts
 from plpipe.errors import InputError
 from plpipe.io.config import load_config
+from plpipe.io.experiment import RunOptions, StageContext
 from plpipe.io.parquet import column_units, read_metadata, read_table
 from plpipe.stages import ingest
-from plpipe.stages.context import RunOptions, StageContext
+
+from tests.helpers.builders import base_config, write_experiment
 
 R = 2 * math.pi / (1000 * 4 * 10)  # resolution of the builder's encoders [rad]
 ANGLE_TOL = 1e-12  # [rad]

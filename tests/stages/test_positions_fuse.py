@@ -5,13 +5,13 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
-
-from builders import base_config, write_experiment
 from plpipe.errors import NumericalError
 from plpipe.io.config import load_config
+from plpipe.io.experiment import RunOptions, StageContext
 from plpipe.io.parquet import column_units, read_table
 from plpipe.stages import fuse, ingest, positions
-from plpipe.stages.context import RunOptions, StageContext
+
+from tests.helpers.builders import base_config, write_experiment
 
 R = 2 * math.pi / (1000 * 4 * 10)  # [rad]
 POS_TOL = 1e-12  # [m]
@@ -79,7 +79,7 @@ def test_singular_posture_names_system_and_sample(tmp_path):
 
 
 def test_chunked_streaming_equals_whole(tmp_path, monkeypatch):
-    from plpipe.stages import tables
+    from plpipe.io import columns as tables
 
     folder = write_experiment(tmp_path / "exp", samples=101)
     whole = context(folder, tmp_path / "a")

@@ -28,7 +28,6 @@ from dataclasses import dataclass
 from functools import reduce
 
 import numpy as np
-
 from plpipe.core.tiles import tiles
 from plpipe.errors import ConfigError, InputError, NumericalError
 

@@ -15,7 +15,6 @@ All returned joint angles are wrapped to (-pi, pi].
 from __future__ import annotations
 
 import numpy as np
-
 from plpipe.errors import ConfigError, InputError, OutOfReachError
 
 SUPPORTED_LINK_COUNTS = (2, 3)  # chain lengths k with a closed-form solution

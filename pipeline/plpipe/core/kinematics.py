@@ -19,7 +19,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
 from plpipe.core.tiles import TILE_SAMPLES, tiles
 
 TWO_PI = 2.0 * np.pi  # [rad] per revolution

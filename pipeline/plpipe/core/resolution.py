@@ -13,7 +13,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-
 from plpipe.core.fusion import fuse_mle
 from plpipe.core.ik import inverse_kinematics
 from plpipe.core.kinematics import Chain, position_jacobian, resolution_covariance

@@ -64,7 +64,6 @@ from enum import Enum
 from typing import Any
 
 import numpy as np
-
 from plpipe.core import _rls_kernel
 from plpipe.core.tiles import tiles
 from plpipe.errors import ConfigError, NumericalError
@@ -450,7 +449,8 @@ def _filterpy_run(
 
     Returns S and b after the block, Theta (m, p) [rad] and diag(P_n) at the probes (len(probes), p) [rad^2].
     """
-    from filterpy.kalman import KalmanFilter, update as kalman_update  # imported when the reference engine is used
+    from filterpy.kalman import KalmanFilter
+    from filterpy.kalman import update as kalman_update  # imported when the reference engine is used
 
     p = state.unknowns
     kf = KalmanFilter(dim_x=p, dim_z=H.shape[1])

@@ -12,7 +12,6 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-
 FILE_MODE = 0o666  # before the umask, as open() would create it
 
 

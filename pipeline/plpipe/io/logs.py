@@ -13,7 +13,6 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.csv as pa_csv
 import pyarrow.parquet as pq
-
 from plpipe.errors import InputError
 from plpipe.io.arrow_numpy import column_values
 

@@ -17,7 +17,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
-
 from plpipe.errors import InputError
 from plpipe.io.arrow_numpy import column_values, float_array
 from plpipe.io.atomic import atomic_path

@@ -9,14 +9,13 @@ from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
-
 from plpipe.report import figures
-from plpipe.report.context import value_text
 from plpipe.report.inputs import XY, ReportInputs
 from plpipe.report.numbers import format_fixed
 from plpipe.report.style import display_name, series_colours
 from plpipe.report.tables import RESOLUTION_SCIENTIFIC, Table, means_table, resolution_available, resolution_table
 from plpipe.report.truth import truth_error_table, truth_on_samples
+from plpipe.report.views import value_text
 
 FIGURE_NAMES = (
     "fig9_y_before", "fig10_y_after", "bias_convergence", "rls_diagnostics", "xy_path_ellipses", "truth_errors"

@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
 from plpipe.errors import NumericalError
 
 OUTLINE_POINTS = 73  # points per ellipse outline, first == last (closed)

@@ -9,7 +9,6 @@ from pathlib import Path
 
 import matplotlib
 from matplotlib.figure import Figure
-
 from plpipe.io.atomic import atomic_path, atomic_write_bytes
 
 SVG_METADATA = re.compile(r"<metadata>.*?</metadata>\s*", re.DOTALL)  # RDF block naming external vocabularies

@@ -15,7 +15,6 @@ from collections.abc import Collection
 from enum import Enum
 
 import numpy as np
-
 from plpipe.report.numbers import MISSING, format_fixed, is_missing, scientific_parts
 from plpipe.report.tables import Table
 

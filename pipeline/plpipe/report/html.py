@@ -20,11 +20,10 @@ from pathlib import Path
 from typing import Any
 
 import jinja2
-from markupsafe import Markup
-
 import plpipe
+from markupsafe import Markup
 from plpipe.io.atomic import atomic_write_text
-from plpipe.report import context, worker
+from plpipe.report import views, worker
 from plpipe.report.assemble import (
     FIGURE_NAMES,
     TABLE_NAMES,
@@ -125,18 +124,18 @@ def page_html(inputs: ReportInputs, figures: Sequence[Mapping[str, Any]], truth:
         The truth-error table (:func:`plpipe.report.truth.truth_error_table`).
     """
     return page_template().render(
-        experiment=context.metadata_view(inputs.metadata, inputs.experiment),
+        experiment=views.metadata_view(inputs.metadata, inputs.experiment),
         check=inputs.check,
-        verdict=context.verdict(inputs.check),
-        means=context.means_rows(inputs.check),
-        true_range=context.true_range_text(inputs.check),
+        verdict=views.verdict(inputs.check),
+        means=views.means_rows(inputs.check),
+        true_range=views.true_range_text(inputs.check),
         window=[format_fixed(float(v), 2) for v in inputs.check["window_s"]],
-        resolution=context.resolution_rows(inputs.check),
-        pose=context.resolution_note(inputs.check),
+        resolution=views.resolution_rows(inputs.check),
+        pose=views.resolution_note(inputs.check),
         figures=figures,
-        diagnostics=context.diagnostics_view(inputs.rls_diagnostics),
+        diagnostics=views.diagnostics_view(inputs.rls_diagnostics),
         truth=None if truth is None else _truth_rows(truth),
-        provenance=context.provenance_view(inputs.provenance),
+        provenance=views.provenance_view(inputs.provenance),
         version=plpipe.__version__,
     )
 

@@ -8,7 +8,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-
 from plpipe.errors import InputError
 from plpipe.report.style import MLE
 from plpipe.report.tables import field as required_field

@@ -14,7 +14,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-
 from plpipe.errors import InputError
 from plpipe.report.numbers import MM_PER_M
 from plpipe.report.style import MLE

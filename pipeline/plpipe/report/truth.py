@@ -9,7 +9,6 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import numpy as np
-
 from plpipe.errors import InputError
 from plpipe.report.tables import Table
 

@@ -16,7 +16,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 from plpipe.core.kinematics import pose_and_jacobian
 from plpipe.core.rls import (
     UPDATE_BLOCK_SAMPLES,
@@ -29,15 +28,13 @@ from plpipe.core.rls import (
     rls_update,
     split_unknowns,
     trace_stride_for,
-    unknown_labels,
 )
 from plpipe.core.tiles import tiles
+from plpipe.io.columns import bias_columns, fuse_block, numbered, pose_columns, theta_matrix, upstream_provenance
+from plpipe.io.experiment import StageContext
+from plpipe.io.overlap import prefetched
 from plpipe.io.parquet import iter_chunks, read_metadata, write_chunks
 from plpipe.stages import ingest
-from plpipe.stages.background import prefetched
-from plpipe.stages.context import StageContext
-from plpipe.stages.fuse import fuse_block
-from plpipe.stages.tables import numbered, pose_columns, theta_matrix, upstream_provenance
 
 NAME = "bias"
 OUTPUT = "bias.parquet"
@@ -67,12 +64,6 @@ def prior_variance(ctx: StageContext) -> np.ndarray:
     return prior_variances([ctx.rls.p0 if s.rls_p0 is None else s.rls_p0 for s in systems], [s.n_joints for s in systems])
 
 
-def bias_labels(ctx: StageContext) -> tuple[str, ...]:
-    """``<system>_bias<j>`` for every unknown of Theta, in order."""
-    systems = ctx.config.systems
-    return unknown_labels([s.name for s in systems], [s.n_joints for s in systems])
-
-
 def _wanted(ctx: StageContext) -> list[str]:
     return ["t"] + [c for s in ctx.config.systems for c in s.theta_columns()]
 
@@ -98,7 +89,7 @@ def _corrected(ctx: StageContext, block: dict[str, np.ndarray], theta_bias: np.n
         poses.update(pose_columns(system, corrected, suffix="_corr"))
     fused = fuse_block(ctx, {"t": block["t"], **poses}, offset, suffix="_corr")
     kept = {f"{s.name}_{q}_corr": poses[f"{s.name}_{q}_corr"] for s in systems for q in ("x", "y")}
-    return {"t": block["t"], **dict(zip(bias_labels(ctx), theta_bias.T)), **kept, **fused}
+    return {"t": block["t"], **dict(zip(bias_columns(ctx.config), theta_bias.T)), **kept, **fused}
 
 
 def _estimates(ctx: StageContext, source: Path, state: Any) -> Iterator[tuple[int, dict[str, np.ndarray], Any, np.ndarray]]:
@@ -138,7 +129,7 @@ def run(ctx: StageContext) -> Path:
             yield _corrected(ctx, block, state.theta, offset)  # every sample with Theta_N
 
     def metadata() -> dict[str, Any]:  # called after the last block: the state is final
-        diagnostics = rls_diagnostics(state, rls.forgetting_factor, rls.engine, labels=bias_labels(ctx))
+        diagnostics = rls_diagnostics(state, rls.forgetting_factor, rls.engine, labels=bias_columns(ctx.config))
         return {
             "provenance": upstream_provenance(source),
             "rls": {"lambda": rls.forgetting_factor, "mode": rls.mode, "engine": rls.engine, "p0": prior_variance(ctx).tolist()},

@@ -13,16 +13,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 from plpipe.core.check import IntervalStatistics, IntervalSums, check_window
 from plpipe.core.resolution import resolution_at_pose
 from plpipe.errors import InputError, PlpipeError
 from plpipe.io.atomic import atomic_write_text
+from plpipe.io.columns import CHUNK_ROWS, upstream_provenance
+from plpipe.io.experiment import StageContext
+from plpipe.io.overlap import prefetched
 from plpipe.io.parquet import iter_chunks
 from plpipe.stages import bias, fuse, ingest, positions
-from plpipe.stages.background import prefetched
-from plpipe.stages.context import StageContext
-from plpipe.stages.tables import CHUNK_ROWS, upstream_provenance
 
 NAME = "check"
 OUTPUT = "check.json"

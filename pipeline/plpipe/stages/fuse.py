@@ -8,37 +8,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
-from plpipe.core.fusion import fuse_mle
-from plpipe.errors import PlpipeError
+from plpipe.io.columns import CHUNK_ROWS, FUSED_FIELDS, fuse_block, numbered, upstream_provenance
+from plpipe.io.experiment import StageContext
+from plpipe.io.overlap import prefetched
 from plpipe.io.parquet import iter_chunks, write_chunks
 from plpipe.stages import positions
-from plpipe.stages.background import prefetched
-from plpipe.stages.context import StageContext
-from plpipe.stages.tables import CHUNK_ROWS, numbered, refuse_singular, upstream_provenance
 
 NAME = "fuse"
 OUTPUT = "fused.parquet"
 TABLE = "fused"
-FIELDS = ("x", "y", "sxx", "sxy", "syy")
-
-
-def fuse_block(ctx: StageContext, block: dict[str, np.ndarray], offset: int, suffix: str = "") -> dict[str, np.ndarray]:
-    """MLE of one block of per-system columns (``<system>_x<suffix>``, ...) as ``mle_*<suffix>``.
-
-    A singular Sigma_i is reported as :func:`refuse_singular` words it (system,
-    sample over the whole log, time); fuse_mle's own checks find it first, so
-    the block's covariances are scanned for it only when fusion fails.
-    """
-    systems = ctx.config.systems
-    stacks = {f: [block[f"{s.name}_{f}{suffix}"] for s in systems] for f in FIELDS}
-    try:
-        fused = fuse_mle(**stacks, weights=[s.weight for s in systems], names=[s.name for s in systems])
-    except PlpipeError:
-        refuse_singular(ctx, block, offset, suffix)  # the stage's message when a Sigma_i is singular
-        raise
-    return {f"mle_{f}{suffix}": getattr(fused, f) for f in FIELDS}
 
 
 def inputs(ctx: StageContext) -> list[Path]:
@@ -59,7 +37,7 @@ def params(ctx: StageContext) -> dict:
 def run(ctx: StageContext) -> Path:
     """Compute fused.parquet from positions.parquet; return its path."""
     source = ctx.processed / positions.OUTPUT
-    wanted = ["t"] + [f"{s.name}_{f}" for s in ctx.config.systems for f in FIELDS]
+    wanted = ["t"] + [f"{s.name}_{f}" for s in ctx.config.systems for f in FUSED_FIELDS]
 
     def blocks():
         for offset, block in prefetched(numbered(iter_chunks(source, wanted, CHUNK_ROWS))):  # next block read meanwhile

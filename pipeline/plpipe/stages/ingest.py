@@ -12,16 +12,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 from plpipe.core.signals import counts_to_angles, laser_interval, resample, span_of, unwrap_counts
 from plpipe.core.tiles import tiles
 from plpipe.errors import InputError
+from plpipe.io.columns import CHUNK_ROWS
 from plpipe.io.config import SystemConfig
+from plpipe.io.experiment import StageContext
 from plpipe.io.logs import check_increasing, check_integral, read_columns
 from plpipe.io.parquet import write_chunks
 from plpipe.io.provenance import input_record, provenance
-from plpipe.stages.context import StageContext
-from plpipe.stages.tables import CHUNK_ROWS
 
 NAME = "ingest"
 OUTPUT = "ingest.parquet"

@@ -9,10 +9,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from plpipe.io.columns import CHUNK_ROWS, pose_columns, theta_matrix, upstream_provenance
+from plpipe.io.experiment import StageContext
 from plpipe.io.parquet import iter_chunks, write_chunks
 from plpipe.stages import ingest
-from plpipe.stages.context import StageContext
-from plpipe.stages.tables import CHUNK_ROWS, pose_columns, theta_matrix, upstream_provenance
 
 NAME = "positions"
 OUTPUT = "positions.parquet"

@@ -16,11 +16,11 @@ from types import ModuleType
 from typing import Any
 
 import pyarrow.parquet as pq
-
+from plpipe.io.columns import bias_columns
+from plpipe.io.experiment import StageContext
 from plpipe.io.parquet import read_metadata, read_table_columns
 from plpipe.report.inputs import Columns, ReportInputs
 from plpipe.stages import bias, check, fuse, ingest, positions
-from plpipe.stages.context import StageContext
 
 NAME = "report"
 OUTPUT = "report.html"
@@ -68,7 +68,7 @@ def _frames(ctx: StageContext, samples: int) -> dict[str, Columns]:
     """Only the columns the report draws; on long logs everything but time in single precision."""
     names = [s.name for s in ctx.config.systems]
     folder = ctx.processed
-    biases = [c.replace("_theta", "_bias") for s in ctx.config.systems for c in s.theta_columns()]
+    biases = bias_columns(ctx.config)
     wanted = {  # the report's time axis comes from positions: the other tables' rows line up with it
         ingest.OUTPUT: ["yr_lo", "yr_hi"],
         positions.OUTPUT: ["t"] + [f"{n}_{q}" for n in names for q in ("x", "y", *COVARIANCE)],

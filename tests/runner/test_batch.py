@@ -1,0 +1,152 @@
+"""plpipe batch: a broken folder among good ones, the summary and index, concurrent batches, locks."""
+
+import fcntl
+import json
+import select
+import shutil
+import subprocess
+import sys
+import time
+
+import pytest
+from click.testing import CliRunner
+from plpipe.cli import main
+from plpipe.simulate.writer import simulate_experiment
+
+
+@pytest.fixture(scope="module")
+def simulated(tmp_path_factory):
+    return simulate_experiment(tmp_path_factory.mktemp("sim") / "exp", seed=5, duration_s=3.0, rate_hz=100.0)
+
+
+def lab(root, simulated, good=("a-good", "b-good"), broken=()):
+    """A raw root with good experiments and broken ones (name -> how it is broken)."""
+    for name in good:
+        shutil.copytree(simulated, root / "raw" / name)
+    for name, breakage in broken:
+        folder = root / "raw" / "nested" / name
+        shutil.copytree(simulated, folder)
+        breakage(folder)
+    return root / "raw"
+
+
+def bad_key(folder):
+    path = folder / "experiment.toml"
+    path.write_text(path.read_text().replace("[rls]", "[rls]\nlamda = 0.5", 1))
+
+
+def bad_log(folder):
+    lines = (folder / "laser.csv").read_text().splitlines()
+    lines[5] = lines[5].split(",")[0] + ",oops," + lines[5].split(",", 2)[2]
+    (folder / "laser.csv").write_text("\n".join(lines) + "\n")
+
+
+def batch_args(root, *extra):
+    raw = root / "raw"
+    return ["batch", str(raw), "--processed", str(root / "processed"), "--reports", str(root / "reports"), *extra]
+
+
+def test_broken_folder_among_good_ones(tmp_path, simulated):
+    lab(tmp_path, simulated, broken=[("c-bad-key", bad_key), ("d-bad-log", bad_log)])
+    result = CliRunner().invoke(main, batch_args(tmp_path, "--jobs", "2"))
+    assert result.exit_code == 1, result.output
+    summary = json.loads((tmp_path / "processed" / "batch-summary.json").read_text())
+    assert summary["experiments"] == 4 and summary["succeeded"] == 2 and summary["failed"] == 2
+    by_name = {r["experiment"]: r for r in summary["results"]}
+    assert "experiment.toml:rls.lamda: unknown key 'lamda'" in by_name["c-bad-key"]["error"]
+    assert "laser.csv:line 6, column L1: not a number" in by_name["d-bad-log"]["error"]
+    for name in ("a-good", "b-good"):
+        assert by_name[name]["status"] == "ok" and by_name[name]["check"]["passed"] in (True, False)
+        assert (tmp_path / "reports" / name / "report.html").is_file()
+    index = (tmp_path / "reports" / "index.html").read_text()
+    assert 'href="a-good/report.html"' in index and "unknown key" in index
+    assert "FAILED" in result.output  # the failures are reported, one line each
+
+
+def test_second_batch_recomputes_nothing(tmp_path, simulated):
+    lab(tmp_path, simulated)
+    first = CliRunner().invoke(main, batch_args(tmp_path, "--jobs", "1"))
+    assert first.exit_code == 0, first.output
+    second = CliRunner().invoke(main, batch_args(tmp_path, "--jobs", "1", "-v"))
+    assert second.exit_code == 0
+    summary = json.loads((tmp_path / "processed" / "batch-summary.json").read_text())
+    assert all(r["ran"] == [] for r in summary["results"])
+    dry = CliRunner().invoke(main, batch_args(tmp_path, "--dry-run", "--lambda", "0.999"))
+    assert dry.exit_code == 0
+    assert "a-good: would run bias (its settings" in dry.output
+
+
+def _plpipe(*args, **kwargs):
+    return subprocess.Popen([sys.executable, "-m", "plpipe", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kwargs)
+
+
+def _stderr_until(proc, text, timeout_s):
+    """What the process wrote to stderr up to the line containing ``text`` (or until it exits or time runs out)."""
+    seen, deadline = "", time.monotonic() + timeout_s
+    while text not in seen and time.monotonic() < deadline:
+        ready, _, _ = select.select([proc.stderr], [], [], 0.1)
+        line = proc.stderr.readline() if ready else ""
+        if ready and not line:  # end of file: the process is gone
+            break
+        seen += line
+    return seen
+
+
+def test_two_concurrent_batches_do_not_corrupt(tmp_path, simulated):
+    lab(tmp_path, simulated, good=("a", "b", "c"))
+    procs = [_plpipe(*batch_args(tmp_path, "--jobs", "2")) for _ in range(2)]
+    outputs = [p.communicate(timeout=240) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], outputs
+    after = CliRunner().invoke(main, batch_args(tmp_path, "--jobs", "1"))
+    assert after.exit_code == 0
+    summary = json.loads((tmp_path / "processed" / "batch-summary.json").read_text())
+    assert all(r["ran"] == [] for r in summary["results"]), "both batches left consistent, trusted outputs"
+    for name in "abc":
+        json.loads((tmp_path / "processed" / name / "check.json").read_text())
+
+
+def test_a_held_lock_makes_the_other_process_wait_and_say_so(tmp_path, simulated):
+    folder = tmp_path / "raw" / "exp"
+    shutil.copytree(simulated, folder)
+    lock_dir = tmp_path / "processed" / "exp"
+    lock_dir.mkdir(parents=True)
+    with open(lock_dir / ".lock", "w") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        proc = _plpipe("check", str(folder), "--processed", str(tmp_path / "processed"), "--reports", str(tmp_path / "reports"))
+        said = _stderr_until(proc, "waiting for another plpipe process", timeout_s=120)  # however slow its start-up
+        time.sleep(0.5)
+        assert proc.poll() is None, "it waits while the lock is held"
+        fcntl.flock(handle, fcntl.LOCK_UN)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, said + err
+    assert "waiting for another plpipe process" in said
+
+
+def test_lock_dies_with_its_holder(tmp_path, simulated):
+    folder = tmp_path / "raw" / "exp"
+    shutil.copytree(simulated, folder)
+    lock_dir = tmp_path / "processed" / "exp"
+    lock_dir.mkdir(parents=True)
+    holder = subprocess.Popen([sys.executable, "-c", f"import fcntl,time; f=open({str(lock_dir / '.lock')!r},'w'); fcntl.flock(f, fcntl.LOCK_EX); print('held', flush=True); time.sleep(60)"], stdout=subprocess.PIPE, text=True)
+    assert holder.stdout.readline().strip() == "held"
+    holder.kill()  # kill -9: the kernel drops the flock
+    holder.wait()
+    result = CliRunner().invoke(main, ["check", str(folder), "--processed", str(tmp_path / "processed"), "--reports", str(tmp_path / "reports")])
+    assert result.exit_code == 0, result.output
+
+
+def test_folders_with_the_same_name_are_refused(tmp_path, simulated):
+    for group in ("site-a", "site-b"):
+        shutil.copytree(simulated, tmp_path / "raw" / group / "exp")
+    shutil.copytree(simulated, tmp_path / "raw" / "other")
+    result = CliRunner().invoke(main, batch_args(tmp_path, "--jobs", "1"))
+    assert result.exit_code == 1
+    summary = json.loads((tmp_path / "processed" / "batch-summary.json").read_text())
+    assert [r["status"] for r in summary["results"]] == ["ok", "failed", "failed"]
+    assert "same name" in summary["results"][1]["error"]
+
+
+def test_no_experiments_is_a_usage_error(tmp_path):
+    (tmp_path / "raw").mkdir()
+    result = CliRunner().invoke(main, batch_args(tmp_path))
+    assert result.exit_code == 2 and "no experiment.toml" in result.output
