@@ -12,6 +12,28 @@ from dataclasses import dataclass
 import numpy as np
 
 
+def time_window(t: np.ndarray, t_start: float | None = None, t_end: float | None = None) -> np.ndarray:
+    """Samples inside [t_start, t_end] (bounds included; an absent bound does not limit).
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        Time [s].
+    t_start, t_end : float, optional
+        Window bounds [s].
+
+    Returns
+    -------
+    ndarray of bool, shape (n,)
+    """
+    mask = np.ones(t.shape, dtype=bool)
+    if t_start is not None:
+        mask &= t >= t_start
+    if t_end is not None:
+        mask &= t <= t_end
+    return mask
+
+
 def check_window(
     t: np.ndarray, yr_lo: np.ndarray, yr_hi: np.ndarray, t_start: float | None = None, t_end: float | None = None
 ) -> np.ndarray:
@@ -30,12 +52,7 @@ def check_window(
     -------
     ndarray of bool, shape (n,)
     """
-    mask = np.isfinite(yr_lo) & np.isfinite(yr_hi)
-    if t_start is not None:
-        mask &= t >= t_start
-    if t_end is not None:
-        mask &= t <= t_end
-    return mask
+    return np.isfinite(yr_lo) & np.isfinite(yr_hi) & time_window(t, t_start, t_end)
 
 
 @dataclass(frozen=True)

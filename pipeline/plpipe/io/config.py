@@ -22,6 +22,8 @@ CONFIG_NAME = "experiment.toml"
 DEFAULT_LAMBDA = 0.999999  # forgetting factor of the paper, 1 - 1e-6 (Eq. 36)
 DEFAULT_P0 = 0.15  # prior variance of each joint bias [rad^2] (Eq. 36)
 MM_PER_M = 1000.0
+DEFAULT_MAX_DISAGREEMENT_M = 1e-3  # [m] RMS distance between two corrected chains above which they disagree (docs/data-contract.md)
+DEFAULT_MIN_COVERAGE = 0.9  # [1] share of the experiment below which the check is incomplete
 
 
 @dataclass(frozen=True)
@@ -111,10 +113,24 @@ class RlsConfig:
 
 @dataclass(frozen=True)
 class CheckConfig:
-    """Optional time window of the truth-interval check [s]."""
+    """Settings of the check: its optional time window and the verdict's tolerances.
+
+    Attributes
+    ----------
+    t_start, t_end : float, optional
+        Window of the truth-interval check [s], bounds included.
+    max_disagreement_m : float
+        Largest RMS distance between two chains after bias removal that is
+        still consistent [m].
+    min_coverage : float
+        Smallest share of the longest log's span kept by the timeline, and of
+        the window with a laser interval, that makes a complete check [1].
+    """
 
     t_start: float | None = None
     t_end: float | None = None
+    max_disagreement_m: float = DEFAULT_MAX_DISAGREEMENT_M
+    min_coverage: float = DEFAULT_MIN_COVERAGE
 
 
 @dataclass(frozen=True)
@@ -208,7 +224,12 @@ def _laser(entry: dict[str, Any], folder: Path, file: Path) -> LaserConfig:
 
 def _check(entry: dict[str, Any], file: Path) -> CheckConfig:
     """Build the CheckConfig; the window must not be empty."""
-    check = CheckConfig(entry.get("t_start"), entry.get("t_end"))
+    check = CheckConfig(
+        entry.get("t_start"),
+        entry.get("t_end"),
+        float(entry.get("max_disagreement_m", DEFAULT_MAX_DISAGREEMENT_M)),
+        float(entry.get("min_coverage", DEFAULT_MIN_COVERAGE)),
+    )
     if check.t_start is not None and check.t_end is not None and check.t_end <= check.t_start:
         raise ConfigError(f"t_end ({check.t_end}) must be after t_start ({check.t_start})", file, "check.t_end")
     return check

@@ -21,6 +21,7 @@ from plpipe.core.rls import (
     UPDATE_BLOCK_SAMPLES,
     RlsEngine,
     RlsMode,
+    RlsState,
     bias_regressors,
     prior_variances,
     rls_diagnostics,
@@ -109,34 +110,44 @@ def _estimates(ctx: StageContext, source: Path, state: Any) -> Iterator[tuple[in
         yield offset, block, state, np.concatenate(history)
 
 
-def run(ctx: StageContext) -> Path:
-    """Estimate the biases, correct every sample and write bias.parquet; return its path."""
-    rls = ctx.rls
+def corrected_blocks(ctx: StageContext) -> Iterator[tuple[RlsState, dict[str, np.ndarray]]]:
+    """The columns of bias.parquet block by block, with the RLS state once they are known.
+
+    Online mode yields the state after each block (the last one is final);
+    offline mode runs the recursion over the whole log first and yields the
+    final state with every block. The check stage's leave-one-out estimate
+    calls this with fewer systems in ``ctx``.
+    """
     source = ctx.processed / ingest.OUTPUT
     samples = int(read_metadata(source).get("samples", 0))
     state = rls_initial_state(prior_variance(ctx), trace_stride_for(max(samples, 1)))
-
-    def online() -> Iterator[dict[str, np.ndarray]]:
-        nonlocal state
+    if RlsMode(ctx.rls.mode) is RlsMode.ONLINE:
         for offset, block, state, theta in prefetched(_estimates(ctx, source, state)):
-            yield _corrected(ctx, block, theta, offset)  # sample n corrected with Theta_n
+            yield state, _corrected(ctx, block, theta, offset)  # sample n corrected with Theta_n
+        return
+    for _, _, state, _ in _estimates(ctx, source, state):
+        pass
+    for offset, block in prefetched(numbered(iter_chunks(source, _wanted(ctx), BLOCK_ROWS))):
+        yield state, _corrected(ctx, block, state.theta, offset)  # every sample with Theta_N
 
-    def offline() -> Iterator[dict[str, np.ndarray]]:
-        nonlocal state
-        for _, _, state, _ in _estimates(ctx, source, state):
-            pass
-        for offset, block in prefetched(numbered(iter_chunks(source, _wanted(ctx), BLOCK_ROWS))):
-            yield _corrected(ctx, block, state.theta, offset)  # every sample with Theta_N
+
+def run(ctx: StageContext) -> Path:
+    """Estimate the biases, correct every sample and write bias.parquet; return its path."""
+    rls = ctx.rls
+    final: dict[str, RlsState] = {}
+
+    def blocks() -> Iterator[dict[str, np.ndarray]]:
+        for final["state"], columns in corrected_blocks(ctx):
+            yield columns
 
     def metadata() -> dict[str, Any]:  # called after the last block: the state is final
-        diagnostics = rls_diagnostics(state, rls.forgetting_factor, rls.engine, labels=bias_columns(ctx.config))
+        diagnostics = rls_diagnostics(final["state"], rls.forgetting_factor, rls.engine, labels=bias_columns(ctx.config))
         return {
-            "provenance": upstream_provenance(source),
+            "provenance": upstream_provenance(ctx.processed / ingest.OUTPUT),
             "rls": {"lambda": rls.forgetting_factor, "mode": rls.mode, "engine": rls.engine, "p0": prior_variance(ctx).tolist()},
             "diagnostics": diagnostics.to_dict(),
         }
 
     target = ctx.processed / OUTPUT
-    blocks = online() if RlsMode(rls.mode) is RlsMode.ONLINE else offline()
-    write_chunks(target, blocks, TABLE, metadata)
+    write_chunks(target, blocks(), TABLE, metadata)
     return target

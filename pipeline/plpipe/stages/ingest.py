@@ -1,7 +1,8 @@
 """Stage ``ingest``: raw logs -> ``processed/<experiment>/ingest.parquet``.
 
 Joint angles of every system on the reference system's timeline, and the
-laser interval of Eq. 31 (``yr_lo``, ``yr_hi``).
+laser interval of Eq. 31 (``yr_lo``, ``yr_hi``). The file metadata holds, under
+``coverage``, how much of every log the timeline keeps (:mod:`plpipe.core.coverage`).
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from plpipe.core.coverage import coverage_document, log_coverage
 from plpipe.core.signals import counts_to_angles, laser_interval, resample, span_of, unwrap_counts
 from plpipe.core.tiles import tiles
 from plpipe.errors import InputError
@@ -92,6 +94,8 @@ class _Sources:
         Laser log times [s].
     laser_y : list of ndarray, shape (m,)
         y seen by each laser sensor [m].
+    coverage : dict
+        What the timeline keeps of every log (:func:`plpipe.core.coverage.coverage_document`).
     """
 
     timeline: np.ndarray
@@ -100,6 +104,7 @@ class _Sources:
     span: slice
     laser_t: np.ndarray
     laser_y: list[np.ndarray]
+    coverage: dict[str, Any]
 
 
 def _laser_readings(ctx: StageContext) -> tuple[np.ndarray, list[np.ndarray]]:
@@ -124,6 +129,14 @@ def _common_span(ctx: StageContext, logs: dict[tuple[Path, str], dict[str, np.nd
     return slice(start, stop)
 
 
+def _coverage(ctx: StageContext, clocks: dict[Path, np.ndarray], reference_t: np.ndarray, timeline: np.ndarray) -> dict[str, Any]:
+    """Span, share of the reference, dropped samples and gaps of every log (chain logs, then the laser)."""
+    kept = (float(timeline[0]), float(timeline[-1]))
+    folder = ctx.config.folder.resolve()
+    logs = [log_coverage(file.relative_to(folder).as_posix(), t, reference_t, kept) for file, t in clocks.items()]
+    return coverage_document(kept, logs)
+
+
 def _sources(ctx: StageContext) -> _Sources:
     """Read and check every raw log (raising any input error before writing starts)."""
     reference = ctx.config.reference
@@ -133,7 +146,12 @@ def _sources(ctx: StageContext) -> _Sources:
     counts = [_system_counts(system, log) for system, log in zip(ctx.config.systems, own_logs)]
     span = _common_span(ctx, logs, reference_log[reference.time_column])
     clocks = [None if log is reference_log else log[system.time_column] for system, log in zip(ctx.config.systems, own_logs)]
-    return _Sources(reference_log[reference.time_column][span], counts, clocks, span, *_laser_readings(ctx))
+    timeline = reference_log[reference.time_column][span]
+    laser_t, laser_y = _laser_readings(ctx)
+    log_clocks = {file: log[time_column] for (file, time_column), log in logs.items()}
+    log_clocks.setdefault(ctx.config.laser.file, laser_t)
+    coverage = _coverage(ctx, log_clocks, reference_log[reference.time_column], timeline)
+    return _Sources(timeline, counts, clocks, span, laser_t, laser_y, coverage)
 
 
 def _rows(ctx: StageContext, sources: _Sources, block: slice) -> dict[str, np.ndarray]:
@@ -166,7 +184,7 @@ def run(ctx: StageContext) -> Path:
     """Ingest the raw logs and write ingest.parquet; return its path."""
     sources = _sources(ctx)
     records = [input_record(f, ctx.config.folder) for f in [ctx.config.path, *inputs(ctx)]]
-    meta = {"provenance": provenance(ctx.config.config_hash, records), "samples": int(sources.timeline.size)}
+    meta = {"provenance": provenance(ctx.config.config_hash, records), "samples": int(sources.timeline.size), "coverage": sources.coverage}
     target = ctx.processed / OUTPUT
     write_chunks(target, _blocks(ctx, sources), NAME, meta)
     return target
