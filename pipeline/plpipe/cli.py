@@ -20,6 +20,7 @@ from plpipe.errors import PlpipeError
 EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
+QUIET_ALL = -2  # batch verbosity that prints nothing but the exit status
 
 
 def _fail(message: str) -> None:
@@ -127,18 +128,26 @@ def run_one(experiment_dir: Path, options: Any, until: str | None = None) -> Any
         click.echo(f"{name}: waiting for another plpipe process to finish with it", err=True)
 
     result = run_experiment(experiment_dir, options, until=until, on_stage=on_stage, on_wait=on_wait)
-    if "bias" in result.ran:
-        for warning in rls_warnings(result.context):
-            click.echo(f"warning: {name}: RLS: {warning}", err=True)
+    if not options.dry_run:
+        for warning in stored_warnings(result):
+            click.echo(f"warning: {name}: {warning}", err=True)
     return result
 
 
-def rls_warnings(ctx: Any) -> list[str]:
-    """The warnings of the RLS diagnostics stored by the bias stage."""
-    from plpipe.io.parquet import read_metadata
-    from plpipe.stages import bias
+def stored_warnings(result: Any) -> list[str]:
+    """The warnings stored with the outputs, the same on a cached rerun as on the first run.
 
-    return list(read_metadata(ctx.processed / bias.OUTPUT).get("diagnostics", {}).get("warnings", []))
+    Up to ``check``: check.json's (every RLS and coverage warning); up to
+    ``bias``: the RLS diagnostics'; none before.
+    """
+    from plpipe.stages import bias, check
+
+    ran_to = {stage.name for stage in result.stages}
+    if check.NAME in ran_to:
+        return list(check.load(result.context)["warnings"])
+    if bias.NAME in ran_to:
+        return [check.RLS_PREFIX + warning for warning in check.rls_warnings(result.context)]
+    return []
 
 
 STAGE_HELP = {
@@ -149,6 +158,7 @@ STAGE_HELP = {
     "check": "Means before/after bias removal against the laser interval (check.json, Table III).",
     "report": "Self-contained HTML report with figures and paper tables (reports/<experiment>/).",
 }
+STRICT_HELP = "Exit 1 when a verdict is not passed (failed, inconsistent or incomplete)."
 STAGE_NOTE = "Earlier stages are brought up to date first when their inputs changed; up-to-date stages are skipped."
 
 
@@ -157,18 +167,29 @@ def _stage_command(name: str) -> None:
     @click.argument("experiment_dir", type=click.Path(file_okay=False, path_type=Path))
     @handle_errors
     def command(experiment_dir: Path, **kwargs: Any) -> None:
-        as_json = kwargs.pop("as_json", False)
+        as_json, strict = kwargs.pop("as_json", False), kwargs.pop("strict", False)
         result = run_one(experiment_dir, _options(**kwargs), until=name)
-        if as_json and not kwargs["dry_run"]:
-            from plpipe.stages import check
-
-            emit_json(check.load(result.context))
-        elif not kwargs["dry_run"]:
+        if kwargs["dry_run"]:
+            return
+        if name != "check":
             click.echo(f"{name}: {result.stages[-1].outputs[0]}")
+            return
+        from plpipe.report.summary import format_check_summary
+        from plpipe.stages import check
+
+        document = check.load(result.context)
+        if as_json:
+            emit_json(document)
+        else:
+            click.echo(format_check_summary(document))
+        if strict and not document["passed"]:
+            sys.exit(EXIT_FAILED)
 
     command.__doc__ = f"{STAGE_HELP[name]}\n\n{STAGE_NOTE}\n\n\b\nExample:\n  plpipe {name} raw/demo-weaving"
     if name == "check":
+        command.__doc__ = command.__doc__.replace("Example:", "Prints the verdict and Table III; --strict exits 1 unless the verdict is passed.\n\n\b\nExample:", 1)
         command = click.option("--json", "as_json", is_flag=True, help="Print check.json on stdout.")(command)
+        command = click.option("--strict", is_flag=True, help=STRICT_HELP)(command)
     main.command(name=name)(command)
 
 
@@ -179,14 +200,15 @@ for _name in STAGE_HELP:
 @main.command()
 @experiment_options
 @click.argument("experiment_dirs", nargs=-1, required=True, type=click.Path(file_okay=False, path_type=Path))
-@click.option("--strict", is_flag=True, help="Exit 1 when a check fails (a mean outside the laser range after bias removal).")
+@click.option("--strict", is_flag=True, help=STRICT_HELP)
 @handle_errors
 def run(experiment_dirs: tuple[Path, ...], strict: bool, **kwargs: Any) -> None:
     """Run every stage (ingest, positions, fuse, bias, check, report) and print Table III.
 
     Stages whose inputs did not change since their last run are skipped
-    (--force reruns them). A failed check is reported, but is an error only
-    with --strict. With several experiments, one with bad input is reported
+    (--force reruns them). A verdict other than passed (failed, inconsistent,
+    incomplete) is reported with its reasons, but is an error only with
+    --strict. With several experiments, one with bad input is reported
     (error: ...) and the others still run; the exit status is then 2.
 
     \b
@@ -211,7 +233,7 @@ def run(experiment_dirs: tuple[Path, ...], strict: bool, **kwargs: Any) -> None:
         if options.dry_run:
             continue
         document = check.load(result.context)
-        failed |= not document["passed"]
+        failed |= document["verdict"] != "passed"
         click.echo(format_check_summary(document, result.context.reports / report.OUTPUT))
     if bad:
         sys.exit(EXIT_BAD_INPUT)
@@ -292,8 +314,18 @@ def export(processed_dirs: tuple[Path, ...], kind: str, fmt: str, decimals: int,
         click.echo(f"wrote {output}", err=True)
 
 
+def needs_attention(result: dict[str, Any]) -> bool:
+    """An experiment that could not be processed, or whose verdict is not passed."""
+    return result["status"] != "ok" or result.get("check", {}).get("verdict") != "passed"
+
+
 class Progress:
-    """A one-line progress bar on a terminal; plain log lines otherwise."""
+    """A one-line progress bar on a terminal; plain log lines otherwise.
+
+    Verbosity 0: a line for every experiment that did work or needs
+    attention, with its warnings; 1: every experiment; -1: one line per
+    experiment that needs attention (nothing when all passed); -2: nothing.
+    """
 
     def __init__(self, total: int, verbosity: int):
         self.total, self.done, self.verbosity = total, 0, verbosity
@@ -301,23 +333,37 @@ class Progress:
 
     def __call__(self, result: dict[str, Any]) -> None:
         self.done += 1
-        line = self._line(result)
         if self.bar:
             width = 30
             filled = width * self.done // max(self.total, 1)
             click.echo(f"\r[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} {result['experiment'][:40]:<40}", err=True, nl=False)
-            if result["status"] != "ok" or self.verbosity > 0:
-                click.echo("\r" + line.ljust(80), err=True)
-        elif self.verbosity >= 0 and (result["status"] != "ok" or self.verbosity > 0 or result["ran"]):
-            click.echo(line, err=True)
+        if not self._shown(result):
+            return
+        click.echo(("\r" + self._line(result).ljust(80)) if self.bar else self._line(result), err=True)
+        for warning in result.get("check", {}).get("warnings", []) if self.verbosity >= 0 else ():
+            click.echo(f"{result['experiment']}: warning: {warning}", err=True)
+
+    def _shown(self, result: dict[str, Any]) -> bool:
+        if self.verbosity < 0:
+            return self.verbosity == -1 and needs_attention(result)
+        return needs_attention(result) or self.verbosity > 0 or (bool(result["ran"]) and not self.bar)
 
     def _line(self, result: dict[str, Any]) -> str:
         if result["status"] != "ok":
             return f"{result['experiment']}: FAILED: {result['error']}"
         waited = " (waited for another plpipe process)" if result["waited_for_lock"] else ""
         ran = ", ".join(result["ran"]) or "nothing to do"
-        verdict = "" if "check" not in result else (" check passed" if result["check"]["passed"] else " check FAILED")
-        return f"{result['experiment']}: ran {ran}{waited};{verdict} {result['seconds']:.1f} s"
+        return f"{result['experiment']}: ran {ran}{waited}; {self._verdict(result.get('check'))}; {result['seconds']:.1f} s"
+
+    @staticmethod
+    def _verdict(check: dict[str, Any] | None) -> str:
+        if check is None:
+            return "no check"
+        warnings = len(check["warnings"])
+        counted = f", {warnings} warning{'s' if warnings != 1 else ''}" if warnings else ""
+        if check["verdict"] == "passed":
+            return f"check passed{counted}"
+        return f"check {check['verdict']}{counted}: {' '.join(check['reasons'])}"
 
     def close(self) -> None:
         if self.bar:
@@ -332,16 +378,18 @@ class Progress:
 @click.option("--lambda", "forgetting_factor", type=click.FloatRange(0, 1, min_open=True), default=None, help="RLS forgetting factor for every experiment.")
 @click.option("--force", is_flag=True, help="Rerun every stage of every experiment.")
 @click.option("--dry-run", is_flag=True, help="Only print which stages of which experiments would run, and why.")
-@click.option("-q", "--quiet", count=True, help="Only failures (-qq: nothing but the exit status).")
+@click.option("--strict", is_flag=True, help="Exit 1 also when a verdict is not passed (failed, inconsistent or incomplete).")
+@click.option("-q", "--quiet", count=True, help="Only one line per experiment that failed or did not pass (-qq: nothing but the exit status).")
 @click.option("-v", "--verbose", count=True, help="A line for every experiment, even unchanged ones.")
 @handle_errors
-def batch(raw_root: Path, jobs: int | None, quiet: int, verbose: int, **kwargs: Any) -> None:
+def batch(raw_root: Path, jobs: int | None, strict: bool, quiet: int, verbose: int, **kwargs: Any) -> None:
     """Process every experiment folder under RAW_ROOT in parallel, skipping what is up to date.
 
     One broken experiment never stops the others. Writes reports/index.html
-    and processed/batch-summary.json. Exit status: 0 all succeeded, 1 any
-    experiment failed (bad input or a crash; a failed check is not a
-    failure), 2 usage.
+    and processed/batch-summary.json. Exit status: 0 all processed, 1 any
+    experiment failed (bad input or a crash) or, with --strict, any verdict
+    was not passed, 2 usage. With -q nothing is printed when every
+    experiment was processed and passed.
 
     \b
     Example:
@@ -359,7 +407,7 @@ def batch(raw_root: Path, jobs: int | None, quiet: int, verbose: int, **kwargs: 
     if not folders:
         _fail(f"{raw_root}: no experiment.toml in this folder or below")
     started = time.perf_counter()
-    progress = Progress(len(folders), verbosity if not options.dry_run else -1)
+    progress = Progress(len(folders), verbosity if not options.dry_run else QUIET_ALL)
     results = run_batch(folders, options, jobs or default_jobs(), on_result=progress)
     progress.close()
     if options.dry_run:
@@ -371,9 +419,9 @@ def batch(raw_root: Path, jobs: int | None, quiet: int, verbose: int, **kwargs: 
     summary = batch_summary(results, raw_root, options, time.perf_counter() - started)
     write_summary(summary, options)
     index = write_index(summary, Path(options.reports_root))
-    if verbosity > -2:
-        click.echo(f"{summary['succeeded']} of {summary['experiments']} experiments succeeded, {summary['checks_failed']} check(s) failed; {index}")
-    if summary["failed"]:
+    if verbosity >= 0:
+        click.echo(f"{summary['succeeded']} of {summary['experiments']} experiments succeeded, {summary['checks_failed']} check(s) not passed; {index}")
+    if summary["failed"] or (strict and summary["checks_failed"]):
         sys.exit(EXIT_FAILED)
 
 

@@ -57,7 +57,17 @@ def check_dict(experiment: str, samples: int, window: tuple[float, float], passe
         "window_s": list(window),
         "true_range_m": list(TRUE_RANGE_M),
         "systems": systems,
+        "verdict": "passed" if passed else "failed",
         "passed": passed,
+        "reasons": [] if passed else ["After bias removal the mean y of pl1, 48.300 mm, lies outside the true range 48.350 mm to 48.950 mm."],
+        "warnings": [],
+        "consistency": {
+            "max_disagreement_m": 1e-3,
+            "pairs": [{"a": a, "b": b, "rms_x_m": 1e-5, "rms_y_m": 4e-5, "normalised_rms": 3.5, "consistent": True}
+                      for a, b in (("manipulator", "pl1"), ("manipulator", "pl2"), ("pl1", "pl2"))],
+            "pairs_before": [],
+            "suspects": [],
+        },
         "resolution": resolution,
     }
 

@@ -30,7 +30,21 @@ def test_long_lists_show_head_tail_and_length():
 
 def test_verdict_lists_outside_estimates_before_and_after():
     failed = verdict(check_dict("e", 10, (0.0, 1.0), passed=False))
-    assert failed == {"passed": False, "outside_before": ["Manipulator", "MLE"], "outside_after": ["PL1"], "count": 4}
+    assert (failed["verdict"], failed["label"], failed["passed"]) == ("failed", "FAILED", False)
+    assert failed["outside_before"] == ["Manipulator", "MLE"] and failed["outside_after"] == ["PL1"] and failed["count"] == 4
+    assert failed["reasons"] == check_dict("e", 10, (0.0, 1.0), passed=False)["reasons"]
+
+
+def test_verdict_shows_the_pairwise_table_and_suspects():
+    check = check_dict("e", 10, (0.0, 1.0))
+    check["verdict"], check["passed"] = "inconsistent", False
+    check["consistency"]["pairs"][1].update(rms_x_m=3e-3, rms_y_m=4e-3, normalised_rms=812.3456, consistent=False)
+    check["consistency"]["suspects"] = ["pl2"]
+    view = verdict(check)
+    assert view["label"] == "INCONSISTENT" and view["suspects"] == ["PL2"] and view["tolerance"] == "1.000"
+    assert view["pairs"][1] == {"a": "Manipulator", "b": "PL2", "rms_x": "3.000", "rms_y": "4.000", "rms": "5.000",
+                                "normalised": "812.3", "consistent": False}
+    assert [row["consistent"] for row in view["pairs"]] == [True, False, True]
 
 
 def test_diagnostics_are_sorted_into_warnings_entries_and_records():

@@ -23,7 +23,10 @@ def _row(result: Mapping[str, Any], reports_root: Path) -> dict[str, Any]:
         return row
     lo, hi = (MM_PER_M * v for v in check["true_range_m"])
     row.update(
+        verdict=check["verdict"],
         passed=check["passed"],
+        reasons=check["reasons"],
+        warnings=check["warnings"],
         true_range=f"{format_fixed(lo, 2)} .. {format_fixed(hi, 2)}",
         link=Path(result["report"]).relative_to(reports_root.absolute()).as_posix(),
         systems=[
@@ -50,6 +53,7 @@ def write_index(summary: Mapping[str, Any], reports_root: Path) -> Path:
         total=summary["experiments"],
         passed=sum(1 for r in results if r.get("check") and r["check"]["passed"]),
         checks_failed=summary["checks_failed"],
+        verdicts=summary["verdicts"],
         failed=summary["failed"],
         rows=[_row(r, reports_root) for r in results],
     )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import numbers
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -13,7 +14,8 @@ from plpipe.report.tables import field, means_table, resolution_table
 MEANS_DECIMALS = 2  # Table III prints mm with two decimals
 RESOLUTION_DECIMALS = 2  # Table II mantissas: three significant digits
 RATIO_DECIMALS = 3  # R_x, R_y as Eq. 27-28 print them
-RMS_DECIMALS = 3  # RMS distance outside the laser range [mm]
+RMS_DECIMALS = 3  # RMS distances (outside the laser range, between chains) [mm]
+NORMALISED_DECIMALS = 1  # RMS difference of two chains in units of their resolution
 PERCENT = 100.0  # [%] per share
 PROVENANCE_KEYS = ("plpipe_version", "config_hash", "lambda", "mode", "engine", "created_utc")
 MEASURED_DIGITS = 4  # significant digits of a computed float
@@ -61,15 +63,41 @@ def value_text(value: Any) -> str:
     return str(value)
 
 
+def _pair_row(pair: Mapping[str, Any]) -> dict[str, Any]:
+    """One row of the pairwise consistency table: RMS differences in mm, normalised RMS, consistent or not."""
+    rms_x, rms_y = field(pair, "rms_x_m", "consistency.pairs"), field(pair, "rms_y_m", "consistency.pairs")
+    return {
+        "a": display_name(field(pair, "a", "consistency.pairs")),
+        "b": display_name(field(pair, "b", "consistency.pairs")),
+        "rms_x": format_fixed(rms_x * MM_PER_M, RMS_DECIMALS),
+        "rms_y": format_fixed(rms_y * MM_PER_M, RMS_DECIMALS),
+        "rms": format_fixed(math.hypot(rms_x, rms_y) * MM_PER_M, RMS_DECIMALS),
+        "normalised": format_fixed(field(pair, "normalised_rms", "consistency.pairs"), NORMALISED_DECIMALS),
+        "consistent": bool(field(pair, "consistent", "consistency.pairs")),
+    }
+
+
 def verdict(check: Mapping[str, Any]) -> dict[str, Any]:
-    """Pass/fail of the truth-interval check and which estimates lie outside, before and after."""
+    """The verdict box: the verdict and its reasons, which estimates lie outside before and after, the pairwise table."""
     systems = field(check, "systems", "check")
     outside = {
         when: [display_name(n) for n, entry in systems.items() if not field(entry, f"inside_{when}", f"systems.{n}")]
         for when in ("before", "after")
     }
-    return {"passed": bool(field(check, "passed", "check")), "outside_before": outside["before"],
-            "outside_after": outside["after"], "count": len(systems)}
+    consistency = field(check, "consistency", "check")
+    name = str(field(check, "verdict", "check"))
+    return {
+        "verdict": name,
+        "label": name.upper(),
+        "passed": bool(field(check, "passed", "check")),
+        "reasons": [value_text(reason) for reason in field(check, "reasons", "check")],
+        "outside_before": outside["before"],
+        "outside_after": outside["after"],
+        "count": len(systems),
+        "tolerance": format_fixed(field(consistency, "max_disagreement_m", "consistency") * MM_PER_M, RMS_DECIMALS),
+        "pairs": [_pair_row(pair) for pair in field(consistency, "pairs", "consistency")],
+        "suspects": [display_name(s) for s in field(consistency, "suspects", "consistency")],
+    }
 
 
 def _share_text(entry: Mapping[str, Any], key: str) -> str:

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from plpipe import __version__
+from plpipe.core.verdict import Verdict
 from plpipe.errors import PlpipeError
 from plpipe.io.atomic import atomic_write_text
 from plpipe.io.config import CONFIG_NAME
@@ -36,9 +37,13 @@ def find_experiments(raw_root: Path) -> list[Path]:
 
 
 def _check_summary(document: dict[str, Any]) -> dict[str, Any]:
-    """The Table III part of check.json that the index and monitoring need."""
+    """The verdict, its reasons, the warnings and the Table III part of check.json that the index and monitoring need."""
     return {
+        "verdict": document["verdict"],
         "passed": document["passed"],
+        "reasons": document["reasons"],
+        "warnings": document["warnings"],
+        "suspects": document["consistency"]["suspects"],
         "true_range_m": document["true_range_m"],
         "systems": {
             name: {k: entry[k] for k in ("mean_y_before_m", "mean_y_after_m", "inside_before", "inside_after")}
@@ -139,6 +144,8 @@ def batch_summary(results: list[dict[str, Any]], raw_root: Path, options: RunOpt
         "succeeded": len(results) - len(failed),
         "failed": len(failed),
         "checks_failed": sum(1 for r in results if r.get("check") and not r["check"]["passed"]),
+        "verdicts": {verdict.value: sum(1 for r in results if r.get("check", {}).get("verdict") == verdict.value) for verdict in Verdict},
+        "warnings": sum(len(r["check"]["warnings"]) for r in results if r.get("check")),
         "results": results,
     }
     return document
