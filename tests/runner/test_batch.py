@@ -150,3 +150,37 @@ def test_no_experiments_is_a_usage_error(tmp_path):
     (tmp_path / "raw").mkdir()
     result = CliRunner().invoke(main, batch_args(tmp_path))
     assert result.exit_code == 2 and "no experiment.toml" in result.output
+
+
+def failed_check_with_a_gap(folder):
+    """Both lasers 10 mm higher (every mean below the true range) and 8 samples missing from the PL log."""
+    path = folder / "experiment.toml"
+    path.write_text(path.read_text().replace("y_at_zero_m = 0.048 ", "y_at_zero_m = 0.058 ").replace("y_at_zero_m = 0.0495 ", "y_at_zero_m = 0.0595 "))
+    lines = (folder / "pl.csv").read_text().splitlines()
+    (folder / "pl.csv").write_text("\n".join(lines[:120] + lines[128:]) + "\n")
+
+
+def test_quiet_batch_is_silent_until_a_verdict_is_not_passed(tmp_path, simulated):
+    lab(tmp_path, simulated)
+    quiet = CliRunner().invoke(main, batch_args(tmp_path, "--jobs", "2", "-q", "--strict"))
+    assert quiet.exit_code == 0 and quiet.stdout == "" and quiet.stderr == ""
+    lab(tmp_path, simulated, good=(), broken=[("c-failed", failed_check_with_a_gap)])
+    plain = CliRunner().invoke(main, batch_args(tmp_path, "--jobs", "1"))
+    assert plain.exit_code == 0, plain.output
+    lines = plain.stderr.splitlines()
+    assert lines[0].startswith("c-failed: ran ingest, positions, fuse, bias, check, report; check failed, 1 warning: After bias removal the mean y of")
+    assert lines[1].startswith("c-failed: warning: coverage: pl.csv has 1 gap(s) longer than 5 sample periods")
+    assert len(lines) == 2 and "3 experiments succeeded, 1 check(s) not passed" in plain.stdout
+    for strict, code in ((), 0), (("--strict",), 1):
+        quiet = CliRunner().invoke(main, batch_args(tmp_path, "--jobs", "1", "-q", *strict))
+        assert quiet.exit_code == code and quiet.stdout == ""
+        quiet_lines = quiet.stderr.splitlines()
+        assert len(quiet_lines) == 1 and quiet_lines[0].startswith("c-failed: ran nothing to do; check failed, 1 warning: After bias removal")
+    summary = json.loads((tmp_path / "processed" / "batch-summary.json").read_text())
+    assert summary["checks_failed"] == 1 and summary["verdicts"] == {"inconsistent": 0, "incomplete": 0, "failed": 1, "passed": 2}
+    failed = next(r for r in summary["results"] if r["experiment"] == "c-failed")
+    assert failed["check"]["verdict"] == "failed" and failed["check"]["passed"] is False
+    assert failed["check"]["reasons"] and failed["check"]["warnings"][0].startswith("coverage: pl.csv has 1 gap(s)")
+    index = (tmp_path / "reports" / "index.html").read_text()
+    assert 'data-verdict="failed"' in index and index.count('data-verdict="passed"') == 2
+    assert "warning: coverage: pl.csv has 1 gap(s)" in index and "After bias removal the mean y of" in index

@@ -18,7 +18,8 @@ from plpipe.core.consistency import PairDisagreement
 from plpipe.core.coverage import GAP_PERIODS
 
 MM_PER_M = 1000.0  # [mm/m]
-DROPPED_WARNING_SHARE = 0.01  # [1] share of a log's samples left out of the timeline above which it is warned about
+DROPPED_WARNING_SHARE = 0.01  # [1] share of a log's samples left out of the timeline above which it is warned about ...
+EDGE_SAMPLES = 2  # [1] ... besides one sample before and one after the timeline, which a log on its own clock drops as a rule
 FULL_SHARE = 1.0  # [1]
 
 
@@ -100,7 +101,7 @@ def coverage_warnings(coverage: Mapping[str, Any], minimum: float) -> list[str]:
     """
     warnings = []
     for log in coverage["logs"]:
-        if log["samples_dropped"] > DROPPED_WARNING_SHARE * log["samples"]:
+        if log["samples_dropped"] > DROPPED_WARNING_SHARE * log["samples"] + EDGE_SAMPLES:
             warnings.append(
                 f"coverage: {log['samples_dropped']} of the {log['samples']} samples of {log['file']} lie outside "
                 f"the timeline ({coverage['timeline_s'][0]:.6g} to {coverage['timeline_s'][1]:.6g} s) and are not used."

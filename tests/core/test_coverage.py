@@ -1,0 +1,53 @@
+"""Coverage of the logs: spans, share of the reference, dropped samples, gaps, share used."""
+
+import numpy as np
+import pytest
+from plpipe.core.coverage import GAP_PERIODS, LISTED_GAPS, coverage_document, find_gaps, log_coverage, share_used
+
+PERIOD_S = 0.01
+
+
+def test_gaps_are_steps_longer_than_a_few_median_periods():
+    t = np.concatenate([np.arange(10) * PERIOD_S, 0.2 + np.arange(5) * PERIOD_S, 0.3 + np.arange(3) * PERIOD_S])
+    period, starts = find_gaps(t)
+    assert period == pytest.approx(PERIOD_S, rel=1e-12)
+    assert starts.tolist() == [9, 14]  # 0.09 -> 0.2 (11 periods) and 0.24 -> 0.3 (6 periods)
+    exactly = np.array([0.0, PERIOD_S, 2 * PERIOD_S, 2 * PERIOD_S + GAP_PERIODS * PERIOD_S])
+    assert find_gaps(exactly)[1].size == 0  # a step of exactly GAP_PERIODS periods is not a gap
+    assert find_gaps(np.array([1.0])) == (0.0, pytest.approx(np.zeros(0)))
+
+
+def test_log_coverage_exact_values():
+    reference = np.arange(100) * PERIOD_S  # 0 .. 0.99 s
+    log = np.concatenate([0.25 + np.arange(20) * PERIOD_S, 0.6 + np.arange(21) * PERIOD_S])  # 0.25..0.44, gap, 0.6..0.8
+    entry = log_coverage("pl.csv", log, reference, (0.3, 0.7))
+    assert (entry.file, entry.samples, entry.t_first_s, entry.t_last_s) == ("pl.csv", 41, 0.25, pytest.approx(0.8))
+    assert entry.share_of_reference == pytest.approx(56 / 100)  # reference samples 0.25 .. 0.80
+    assert entry.samples_dropped == 5 + 10  # 0.25..0.29 before, 0.71..0.80 after
+    assert entry.gap_count == 1 and entry.gaps[0].t_s == pytest.approx(0.44) and entry.gaps[0].length_s == pytest.approx(0.16)
+    assert entry.span_s == pytest.approx(0.55)
+    document = entry.to_dict()
+    assert document["gaps"] == [{"t_s": entry.gaps[0].t_s, "length_s": entry.gaps[0].length_s}] and document["span_s"] == entry.span_s
+
+
+def test_only_the_longest_gaps_are_listed_in_time_order():
+    steps = np.full(40, PERIOD_S)
+    lengths = [0.1, 0.5, 0.2, 0.9, 0.3, 0.7, 0.15]
+    steps[np.arange(len(lengths)) * 5 + 2] = lengths
+    t = np.concatenate([[0.0], np.cumsum(steps)])
+    entry = log_coverage("encoders.csv", t, t, (t[0], t[-1]))
+    assert entry.gap_count == len(lengths) and len(entry.gaps) == LISTED_GAPS
+    assert [g.length_s for g in entry.gaps] == pytest.approx([0.5, 0.2, 0.9, 0.3, 0.7])
+    assert [g.t_s for g in entry.gaps] == sorted(g.t_s for g in entry.gaps)
+    assert entry.samples_dropped == 0 and entry.share_of_reference == 1.0
+
+
+def test_share_used_is_the_kept_span_over_the_longest_span():
+    reference = np.arange(101) * PERIOD_S  # 1 s
+    laser = np.arange(0, 1.2, 0.02)  # 1.18 s
+    logs = [log_coverage("encoders.csv", reference, reference, (0.0, 0.25)), log_coverage("laser.csv", laser, reference, (0.0, 0.25))]
+    assert share_used((0.0, 0.25), logs) == pytest.approx(0.25 / 1.18, rel=1e-12)
+    document = coverage_document((0.0, 0.25), logs)
+    assert document["timeline_s"] == [0.0, 0.25] and [log["file"] for log in document["logs"]] == ["encoders.csv", "laser.csv"]
+    single = log_coverage("one.csv", np.array([3.0]), np.array([3.0]), (3.0, 3.0))
+    assert share_used((3.0, 3.0), [single]) == 1.0
