@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 from plpipe.cli import main
+from plpipe.io.schemas import validate
 
 DEMO = Path(__file__).resolve().parents[1] / "raw" / "demo-weaving"
 CHECK_KEYS = {"mean_y_before_m", "mean_y_after_m", "inside_before", "inside_after"}
@@ -34,6 +35,13 @@ def test_demo_end_to_end_shows_table_iii_pattern(demo_run):
     assert "PASSED" in proc.stdout and "report.html" in proc.stdout
     check = json.loads((root / "processed" / "demo-weaving" / "check.json").read_text())
     assert check["passed"] is True and check["systems"]["manipulator"]["inside_before"] is False
+    validate(check, "check", root / "check.json")
+    assert check["verdict"] == "passed" and check["reasons"] == []
+    # the deflecting manipulator stays tens of um from the PLs after correction: consistent, far from the tolerance
+    pairs = check["consistency"]["pairs"]
+    assert all(p["consistent"] for p in pairs) and check["consistency"]["suspects"] == []
+    assert max(p["rms_y_m"] for p in pairs) < 0.2 * check["consistency"]["max_disagreement_m"]
+    assert not all(p["consistent"] for p in check["consistency"]["pairs_before"])  # 1.3 mm sag before
     # the contract's keys, exactly present
     assert {"experiment", "samples", "window_s", "true_range_m", "systems", "passed"} <= set(check)
     assert set(check["systems"]) == {"manipulator", "pl1", "pl2", "mle"}

@@ -23,6 +23,17 @@ def test_defaults_and_resolution(tmp_path):
     assert manipulator.chain.resolution_rad == manipulator.resolution_rad
 
 
+def test_check_tolerances_default_and_read(tmp_path):
+    from plpipe.io.config import DEFAULT_MAX_DISAGREEMENT_M, DEFAULT_MIN_COVERAGE
+
+    check = load_config(write_experiment(tmp_path / "default")).check
+    assert (check.max_disagreement_m, check.min_coverage) == (DEFAULT_MAX_DISAGREEMENT_M, DEFAULT_MIN_COVERAGE) == (1e-3, 0.9)
+    config = base_config()
+    config["check"] = {"max_disagreement_m": 2.5e-4, "min_coverage": 1}
+    check = load_config(write_experiment(tmp_path / "set", config)).check
+    assert (check.max_disagreement_m, check.min_coverage) == (2.5e-4, 1.0)
+
+
 def test_paper_encoders():
     from plpipe.core.kinematics import encoder_resolution
 
@@ -75,6 +86,10 @@ BAD = [
     ("laser.sensor.1", None, "laser.sensor", "too short"),
     ("schema_version", 2, "schema_version", "1 was expected"),
     ("check", {"t_start": 5.0, "t_end": 1.0}, "check.t_end", "must be after t_start"),
+    ("check", {"max_disagreement_m": 0.0}, "check.max_disagreement_m", "0.0"),
+    ("check", {"min_coverage": 1.5}, "check.min_coverage", "1.5"),
+    ("check", {"min_coverage": -0.1}, "check.min_coverage", "-0.1"),
+    ("check", {"max_disagreement": 1e-3}, "check.max_disagreement", "unknown key"),
     ("experiment.operator", "me", "experiment.operator", "unknown key"),
 ]
 

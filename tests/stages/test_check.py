@@ -47,6 +47,14 @@ def test_means_match_an_independent_computation(demo):
         share = ((window[f"{name}_y_corr"] >= window["yr_lo"]) & (window[f"{name}_y_corr"] <= window["yr_hi"])).mean()
         assert entry["share_inside_after"] == pytest.approx(share, abs=1e-15)
     assert document["passed"] is True and document["passed_before"] is False
+    for pair in document["consistency"]["pairs"]:
+        a, b = pair["a"], pair["b"]
+        dx, dy = (window[f"{a}_{q}_corr"] - window[f"{b}_{q}_corr"] for q in "xy")
+        sxx, sxy, syy = (window[f"{a}_{k}"] + window[f"{b}_{k}"] for k in ("sxx", "sxy", "syy"))
+        nis = (syy * dx**2 - 2 * sxy * dx * dy + sxx * dy**2) / (sxx * syy - sxy**2)
+        assert pair["rms_x_m"] == pytest.approx(np.sqrt((dx**2).mean()), rel=1e-12)
+        assert pair["rms_y_m"] == pytest.approx(np.sqrt((dy**2).mean()), rel=1e-12)
+        assert pair["normalised_rms"] == pytest.approx(np.sqrt(nis.mean() / 2), rel=1e-9)
     assert set(document["resolution"]) == {"pose", "systems", "mle", "ratio"}
 
 
@@ -59,6 +67,10 @@ def test_chunked_reading_gives_the_same_document(demo, tmp_path, monkeypatch):
         for key, value in entry.items():
             assert chunked["systems"][name][key] == pytest.approx(value, rel=1e-12, abs=1e-15)
     assert chunked["true_range_m"] == pytest.approx(whole["true_range_m"], rel=1e-13)
+    for key in ("pairs", "pairs_before"):
+        for cut, one in zip(chunked["consistency"][key], whole["consistency"][key]):
+            assert cut == {k: pytest.approx(v, rel=1e-12) if isinstance(v, float) else v for k, v in one.items()}
+    assert chunked["coverage"] == whole["coverage"] and chunked["verdict"] == whole["verdict"] == "passed"
 
 
 def test_window_limits_the_samples(tmp_path):

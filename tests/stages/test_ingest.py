@@ -80,6 +80,24 @@ def test_other_clock_interpolated_and_outside_dropped(tmp_path):
     assert frame.loc[~inside, ["yr_lo", "yr_hi"]].isna().all().all()
 
 
+def test_coverage_of_every_log_is_stored_in_the_metadata(tmp_path):
+    # PL from 0.15 s to 0.95 s with a pause 0.45 -> 0.75 s; laser 0 .. 0.5 s; reference 0 .. 1 s every 0.1 s
+    pl_t = np.concatenate([np.linspace(0.15, 0.45, 7), np.linspace(0.75, 0.95, 5)])
+    folder = two_clock_experiment(tmp_path / "exp", pl_t, np.round(1000 * pl_t).astype(int), [0.0, 0.25, 0.5])
+    _, ctx = run_ingest(folder, tmp_path)
+    coverage = read_metadata(ctx.processed / "ingest.parquet")["coverage"]
+    assert coverage["timeline_s"] == pytest.approx([0.2, 0.9], abs=1e-15)
+    assert coverage["share_used"] == pytest.approx(0.7 / 1.0, rel=1e-12)  # of the reference's 1 s, the longest span
+    encoders, pl, laser = coverage["logs"]
+    assert [log["file"] for log in coverage["logs"]] == ["enc.csv", "pl.csv", "laser.csv"]
+    assert (encoders["samples"], encoders["samples_dropped"], encoders["share_of_reference"], encoders["gap_count"]) == (11, 3, 1.0, 0)
+    assert (pl["samples"], pl["samples_dropped"], pl["gap_count"]) == (12, 2, 1)  # 0.15 and 0.95 lie outside 0.2 .. 0.9
+    assert pl["share_of_reference"] == pytest.approx(8 / 11) and pl["median_period_s"] == pytest.approx(0.05)
+    assert pl["gaps"] == [{"t_s": pytest.approx(0.45), "length_s": pytest.approx(0.3)}]
+    assert (laser["samples"], laser["samples_dropped"], laser["span_s"]) == (3, 1, 0.5)  # 0.0 is before the timeline
+    assert laser["share_of_reference"] == pytest.approx(6 / 11)
+
+
 def test_no_overlap_in_time(tmp_path):
     folder = two_clock_experiment(tmp_path / "exp", [5.0, 6.0], [0, 1], [0.0, 1.0])
     with pytest.raises(InputError, match="no overlap in time") as info:
