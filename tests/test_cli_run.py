@@ -46,7 +46,7 @@ def test_demo_end_to_end_shows_table_iii_pattern(demo_run):
 
 def test_check_json_prints_check_file(demo_run):
     root, _ = demo_run
-    result = CliRunner().invoke(main, ["check", str(DEMO), "--processed", str(root / "processed"), "--reports", str(root / "reports"), "--json"])
+    result = CliRunner().invoke(main, ["check", str(DEMO), "--processed", str(root / "processed"), "--json"])
     assert result.exit_code == 0, result.output
     assert json.loads(result.output) == json.loads((root / "processed" / "demo-weaving" / "check.json").read_text())
 
@@ -69,7 +69,7 @@ def test_one_bad_experiment_does_not_stop_the_others(tmp_path):
     (broken / "laser.csv").unlink()
     args = ["run", str(broken), str(DEMO), "--processed", str(tmp_path / "p"), "--reports", str(tmp_path / "r")]
     result = CliRunner().invoke(main, args)
-    assert result.exit_code == 2
+    assert result.exit_code == 1  # some experiment could not be processed: as in batch
     assert "laser.csv: file not found" in result.output and "demo-weaving: PASSED" in result.output
 
 

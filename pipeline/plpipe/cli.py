@@ -1,7 +1,13 @@
 """The ``plpipe`` command line: parse options, call stages, map errors to exit codes.
 
-Exit status: 0 done; 1 a check failed under ``--strict`` or a batch had
-failures; 2 bad input or usage (one line ``error: ...`` on stderr).
+Exit status, the same rule for every command (:func:`exit_status`): 0 done;
+1 some experiment could not be processed while others were, or a check
+failed under ``--strict``; 2 nothing could be processed, bad input or usage
+(one line ``error: ...`` on stderr).
+
+Each command takes only the options it uses: the option groups below are
+combined per command (a stage command also takes the options of the earlier
+stages it brings up to date).
 """
 
 from __future__ import annotations
@@ -47,7 +53,7 @@ def handle_errors(command: Callable[..., Any]) -> Callable[..., Any]:
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(__version__, prog_name="plpipe")
+@click.version_option(__version__, "-V", "--version", prog_name="plpipe")
 @click.option("--debug", is_flag=True, help="Show tracebacks instead of one-line errors.")
 def main(debug: bool) -> None:
     """Precise end-effector positions from passive link systems.
@@ -83,21 +89,43 @@ def simulate(out_dir: Path, seed: int, duration_s: float | None, rate_hz: float 
     click.echo(f"wrote {folder}")
 
 
-def experiment_options(command: Callable[..., Any]) -> Callable[..., Any]:
-    """Options shared by ``run`` and every stage command."""
-    path = click.Path(file_okay=False, path_type=Path)
-    decorators = [
-        click.option("--processed", "processed_root", type=path, default=Path("processed"), show_default=True, help="Root of the processed tables."),
-        click.option("--reports", "reports_root", type=path, default=Path("reports"), show_default=True, help="Root of the reports."),
-        click.option("--lambda", "forgetting_factor", type=click.FloatRange(0, 1, min_open=True), default=None, help="RLS forgetting factor, overrides [rls] lambda."),
-        click.option("--mode", type=click.Choice(["online", "offline"]), default=None, help="RLS mode, overrides [rls] mode."),
-        click.option("--engine", type=click.Choice(["fast", "filterpy"]), default=None, help="RLS engine, overrides [rls] engine."),
-        click.option("--force", is_flag=True, help="Rerun stages even when their inputs are unchanged."),
-        click.option("--dry-run", is_flag=True, help="Only print which stages would run, and why."),
-    ]
-    for decorator in reversed(decorators):
-        command = decorator(command)
-    return command
+DIRECTORY = click.Path(file_okay=False, path_type=Path)
+
+
+def option_group(*decorators: Callable[[Any], Any]) -> Callable[[Any], Any]:
+    """One decorator applying several click options, listed in the order ``--help`` shows them."""
+
+    def apply(command: Callable[..., Any]) -> Callable[..., Any]:
+        for decorator in reversed(decorators):
+            command = decorator(command)
+        return command
+
+    return apply
+
+
+#: What every command that runs stages takes: where the tables go, and whether to rerun.
+STAGE_OPTIONS = option_group(
+    click.option("--processed", "processed_root", type=DIRECTORY, default=Path("processed"), show_default=True, help="Root of the processed tables."),
+    click.option("--force", is_flag=True, help="Rerun stages even when their inputs are unchanged."),
+    click.option("--dry-run", is_flag=True, help="Only print which stages would run, and why."),
+)
+#: The RLS overrides: taken by the bias stage and every command that brings it up to date.
+RLS_OPTIONS = option_group(
+    click.option("--lambda", "forgetting_factor", type=click.FloatRange(0, 1, min_open=True), default=None, help="RLS forgetting factor, overrides [rls] lambda."),
+    click.option("--mode", type=click.Choice(["online", "offline"]), default=None, help="RLS mode, overrides [rls] mode."),
+    click.option("--engine", type=click.Choice(["fast", "filterpy"]), default=None, help="RLS engine, overrides [rls] engine."),
+)
+#: Where the reports go: taken by the report stage, run and batch.
+REPORT_OPTIONS = option_group(
+    click.option("--reports", "reports_root", type=DIRECTORY, default=Path("reports"), show_default=True, help="Root of the reports."),
+)
+#: How much run and batch say.
+VERBOSITY_OPTIONS = option_group(
+    click.option("-q", "--quiet", count=True, help="Only failures (-qq: nothing but the exit status and an exit-2 error line)."),
+    click.option("-v", "--verbose", count=True, help="A line for every stage or experiment, even unchanged ones, also when not on a terminal."),
+)
+#: Every option that changes what a run computes or writes (run and batch).
+ALL_RUN_OPTIONS = option_group(STAGE_OPTIONS, RLS_OPTIONS, REPORT_OPTIONS)
 
 
 def _options(**kwargs: Any):
@@ -112,22 +140,27 @@ def _stage_line(experiment: str, report: Any, dry_run: bool) -> str:
     return f"{experiment}: {report.name}: {'would run' if dry_run else 'ran'} ({report.reason})"
 
 
-def run_one(experiment_dir: Path, options: Any, until: str | None = None) -> Any:
-    """Run the stages of one experiment, with stage lines on stderr when it is a terminal (always in a dry run)."""
+def run_one(experiment_dir: Path, options: Any, until: str | None = None, verbosity: int = 0) -> Any:
+    """Run the stages of one experiment, saying what ran on stderr.
+
+    Stage lines go to stderr on a terminal (always with ``verbosity > 0``,
+    and on stdout in a dry run); the RLS warnings unless ``verbosity < 0``.
+    """
     from plpipe.runner.pipeline import run_experiment
 
     name = experiment_dir.name
-    chatty = options.dry_run or sys.stderr.isatty()
+    chatty = options.dry_run or verbosity > 0 or (verbosity == 0 and sys.stderr.isatty())
 
     def on_stage(report: Any) -> None:
         if chatty:
             click.echo(_stage_line(name, report, options.dry_run), err=not options.dry_run)
 
     def on_wait() -> None:
-        click.echo(f"{name}: waiting for another plpipe process to finish with it", err=True)
+        if verbosity >= 0:
+            click.echo(f"{name}: waiting for another plpipe process to finish with it", err=True)
 
     result = run_experiment(experiment_dir, options, until=until, on_stage=on_stage, on_wait=on_wait)
-    if "bias" in result.ran:
+    if "bias" in result.ran and verbosity >= 0:
         for warning in rls_warnings(result.context):
             click.echo(f"warning: {name}: RLS: {warning}", err=True)
     return result
@@ -141,6 +174,20 @@ def rls_warnings(ctx: Any) -> list[str]:
     return list(read_metadata(ctx.processed / bias.OUTPUT).get("diagnostics", {}).get("warnings", []))
 
 
+def exit_status(experiments: int, unusable: int, gate_failed: bool) -> int:
+    """The one exit-status rule of ``run`` and ``batch`` (the README's table).
+
+    2 when nothing could be processed (every experiment given had bad input
+    or crashed); 1 when some experiment could not be processed or, under
+    ``--strict``, a check did not pass; 0 otherwise.
+    """
+    if experiments and unusable == experiments:
+        return EXIT_BAD_INPUT
+    if unusable or gate_failed:
+        return EXIT_FAILED
+    return EXIT_OK
+
+
 STAGE_HELP = {
     "ingest": "Read the raw logs: joint angles on the reference timeline and the laser interval (ingest.parquet).",
     "positions": "Forward kinematics and resolution covariance of every system (positions.parquet, Eq. 1-5).",
@@ -149,12 +196,24 @@ STAGE_HELP = {
     "check": "Means before/after bias removal against the laser interval (check.json, Table III).",
     "report": "Self-contained HTML report with figures and paper tables (reports/<experiment>/).",
 }
-STAGE_NOTE = "Earlier stages are brought up to date first when their inputs changed; up-to-date stages are skipped."
+#: The options of each stage command: its own and those of the earlier stages it brings up to date.
+STAGE_COMMAND_OPTIONS = {
+    "ingest": (STAGE_OPTIONS,),
+    "positions": (STAGE_OPTIONS,),
+    "fuse": (STAGE_OPTIONS,),
+    "bias": (STAGE_OPTIONS, RLS_OPTIONS),
+    "check": (STAGE_OPTIONS, RLS_OPTIONS),
+    "report": (STAGE_OPTIONS, RLS_OPTIONS, REPORT_OPTIONS),
+}
+STAGE_NOTE = (
+    "Earlier stages are brought up to date first when their inputs changed; up-to-date stages are skipped. "
+    "A stage takes only the options that it or an earlier stage uses."
+)
 
 
 def _stage_command(name: str) -> None:
-    @experiment_options
-    @click.argument("experiment_dir", type=click.Path(file_okay=False, path_type=Path))
+    @option_group(*STAGE_COMMAND_OPTIONS[name])
+    @click.argument("experiment_dir", type=DIRECTORY)
     @handle_errors
     def command(experiment_dir: Path, **kwargs: Any) -> None:
         as_json = kwargs.pop("as_json", False)
@@ -177,46 +236,48 @@ for _name in STAGE_HELP:
 
 
 @main.command()
-@experiment_options
-@click.argument("experiment_dirs", nargs=-1, required=True, type=click.Path(file_okay=False, path_type=Path))
+@ALL_RUN_OPTIONS
+@VERBOSITY_OPTIONS
+@click.argument("experiment_dirs", nargs=-1, required=True, type=DIRECTORY)
 @click.option("--strict", is_flag=True, help="Exit 1 when a check fails (a mean outside the laser range after bias removal).")
 @handle_errors
-def run(experiment_dirs: tuple[Path, ...], strict: bool, **kwargs: Any) -> None:
+def run(experiment_dirs: tuple[Path, ...], strict: bool, quiet: int, verbose: int, **kwargs: Any) -> None:
     """Run every stage (ingest, positions, fuse, bias, check, report) and print Table III.
 
     Stages whose inputs did not change since their last run are skipped
     (--force reruns them). A failed check is reported, but is an error only
     with --strict. With several experiments, one with bad input is reported
-    (error: ...) and the others still run; the exit status is then 2.
+    (error: ...) and the others still run. Exit status: 0 done, 1 some
+    experiment could not be processed (or a check failed under --strict),
+    2 nothing could be processed or usage (as for batch).
 
     \b
     Example:
       plpipe run raw/demo-weaving
-      plpipe run raw/exp-01 raw/exp-02 --lambda 0.9999 --strict
+      plpipe run raw/exp-01 raw/exp-02 --lambda 0.9999 --strict -q
     """
     from plpipe.report.summary import format_check_summary
     from plpipe.stages import check, report
 
-    options = _options(**kwargs)
-    failed, bad = False, []
+    options, verbosity = _options(**kwargs), verbose - quiet
+    failed, bad = False, 0
     for folder in experiment_dirs:
         try:
-            result = run_one(folder, options)
+            result = run_one(folder, options, verbosity=verbosity)
         except PlpipeError as error:
             if len(experiment_dirs) == 1:
                 raise
-            click.echo(f"error: {error}", err=True)
-            bad.append(folder)
+            if verbosity > -2:
+                click.echo(f"error: {error}", err=True)
+            bad += 1
             continue
         if options.dry_run:
             continue
         document = check.load(result.context)
         failed |= not document["passed"]
-        click.echo(format_check_summary(document, result.context.reports / report.OUTPUT))
-    if bad:
-        sys.exit(EXIT_BAD_INPUT)
-    if strict and failed:
-        sys.exit(EXIT_FAILED)
+        if verbosity >= 0 or (verbosity == -1 and not document["passed"]):
+            click.echo(format_check_summary(document, result.context.reports / report.OUTPUT))
+    sys.exit(exit_status(len(experiment_dirs), bad, strict and failed))
 
 
 def parse_pose(value: str) -> tuple[float, float, float]:
@@ -327,21 +388,16 @@ class Progress:
 @main.command()
 @click.argument("raw_root", type=click.Path(exists=True, file_okay=False, path_type=Path))
 @click.option("--jobs", "-j", type=click.IntRange(min=1), default=None, help="Parallel processes [default: number of cores].")
-@click.option("--processed", "processed_root", type=click.Path(file_okay=False, path_type=Path), default=Path("processed"), show_default=True, help="Root of the processed tables.")
-@click.option("--reports", "reports_root", type=click.Path(file_okay=False, path_type=Path), default=Path("reports"), show_default=True, help="Root of the reports.")
-@click.option("--lambda", "forgetting_factor", type=click.FloatRange(0, 1, min_open=True), default=None, help="RLS forgetting factor for every experiment.")
-@click.option("--force", is_flag=True, help="Rerun every stage of every experiment.")
-@click.option("--dry-run", is_flag=True, help="Only print which stages of which experiments would run, and why.")
-@click.option("-q", "--quiet", count=True, help="Only failures (-qq: nothing but the exit status).")
-@click.option("-v", "--verbose", count=True, help="A line for every experiment, even unchanged ones.")
+@ALL_RUN_OPTIONS
+@VERBOSITY_OPTIONS
 @handle_errors
 def batch(raw_root: Path, jobs: int | None, quiet: int, verbose: int, **kwargs: Any) -> None:
     """Process every experiment folder under RAW_ROOT in parallel, skipping what is up to date.
 
     One broken experiment never stops the others. Writes reports/index.html
-    and processed/batch-summary.json. Exit status: 0 all succeeded, 1 any
+    and processed/batch-summary.json. Exit status: 0 all succeeded, 1 some
     experiment failed (bad input or a crash; a failed check is not a
-    failure), 2 usage.
+    failure), 2 every experiment failed, or usage (as for run).
 
     \b
     Example:
@@ -373,8 +429,10 @@ def batch(raw_root: Path, jobs: int | None, quiet: int, verbose: int, **kwargs: 
     index = write_index(summary, Path(options.reports_root))
     if verbosity > -2:
         click.echo(f"{summary['succeeded']} of {summary['experiments']} experiments succeeded, {summary['checks_failed']} check(s) failed; {index}")
-    if summary["failed"]:
-        sys.exit(EXIT_FAILED)
+    status = exit_status(summary["experiments"], summary["failed"], gate_failed=False)
+    if status == EXIT_BAD_INPUT:
+        _fail(f"{raw_root}: none of the {summary['experiments']} experiment(s) could be processed")
+    sys.exit(status)
 
 
 @main.command()

@@ -112,7 +112,7 @@ def test_a_held_lock_makes_the_other_process_wait_and_say_so(tmp_path, simulated
     lock_dir.mkdir(parents=True)
     with open(lock_dir / ".lock", "w") as handle:
         fcntl.flock(handle, fcntl.LOCK_EX)
-        proc = _plpipe("check", str(folder), "--processed", str(tmp_path / "processed"), "--reports", str(tmp_path / "reports"))
+        proc = _plpipe("check", str(folder), "--processed", str(tmp_path / "processed"))
         said = _stderr_until(proc, "waiting for another plpipe process", timeout_s=120)  # however slow its start-up
         time.sleep(0.5)
         assert proc.poll() is None, "it waits while the lock is held"
@@ -131,7 +131,7 @@ def test_lock_dies_with_its_holder(tmp_path, simulated):
     assert holder.stdout.readline().strip() == "held"
     holder.kill()  # kill -9: the kernel drops the flock
     holder.wait()
-    result = CliRunner().invoke(main, ["check", str(folder), "--processed", str(tmp_path / "processed"), "--reports", str(tmp_path / "reports")])
+    result = CliRunner().invoke(main, ["check", str(folder), "--processed", str(tmp_path / "processed")])
     assert result.exit_code == 0, result.output
 
 
