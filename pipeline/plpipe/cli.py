@@ -22,6 +22,7 @@ from typing import Any
 import click
 from plpipe import __version__
 from plpipe.errors import PlpipeError
+from plpipe.simulate import defaults as simulation
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -71,21 +72,30 @@ def emit_json(document: Any) -> None:
 
 @main.command()
 @click.argument("out_dir", type=click.Path(file_okay=False, path_type=Path))
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the random errors and noise.")
-@click.option("--duration", "duration_s", type=click.FloatRange(min=0, min_open=True), default=None, help="Length of the log [s].")
-@click.option("--rate", "rate_hz", type=click.FloatRange(min=0, min_open=True), default=None, help="Sampling rate of the reference encoders [Hz].")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the random errors, noise and homing biases.")
+@click.option("--duration", "duration_s", type=click.FloatRange(min=0, min_open=True), default=simulation.DEFAULT_DURATION_S, show_default=True, help="Length of the log [s].")
+@click.option("--rate", "rate_hz", type=click.FloatRange(min=0, min_open=True), default=simulation.DEFAULT_RATE_HZ, show_default=True, help="Sampling rate of the reference encoders [Hz].")
+@click.option(
+    "--biases", type=click.Choice(["drawn", "reference"]), default="drawn", show_default=True,
+    help="Homing biases drawn from the seed, each system's of the size of the demo's (seed 0 keeps the demo's own), or the demo's for every seed.",
+)
+@click.option("--bias-scale", type=click.FloatRange(min=0), default=simulation.DEFAULT_BIAS_SCALE, show_default=True, help="Factor on every injected homing bias (0: none).")
 @handle_errors
-def simulate(out_dir: Path, seed: int, duration_s: float | None, rate_hz: float | None) -> None:
+def simulate(out_dir: Path, seed: int, duration_s: float, rate_hz: float, biases: str, bias_scale: float) -> None:
     """Write a simulated experiment folder of the paper's set-up (plus truth.parquet).
+
+    Every seed gives other tracking errors, clock jitter, laser noise and
+    homing biases; the same seed and options give the same bytes.
 
     \b
     Example:
       plpipe simulate raw/sim-01 --seed 1 --duration 30 --rate 500
+      plpipe simulate raw/sim-02 --seed 2 --bias-scale 3
     """
+    from plpipe.simulate.model import Biases
     from plpipe.simulate.writer import simulate_experiment
 
-    kwargs = {k: v for k, v in {"duration_s": duration_s, "rate_hz": rate_hz}.items() if v is not None}
-    folder = simulate_experiment(out_dir, seed=seed, **kwargs)
+    folder = simulate_experiment(out_dir, seed=seed, duration_s=duration_s, rate_hz=rate_hz, biases=Biases(biases), bias_scale=bias_scale)
     click.echo(f"wrote {folder}")
 
 

@@ -244,7 +244,7 @@ def unwrap_reference(logged, bits):
 @settings(max_examples=50, deadline=None)
 @given(
     bits=st.integers(4, 24),
-    start=st.floats(-0.49, 0.49),
+    start=st.floats(-0.45, 0.45),  # round(start * 2 half) stays below half (0.49 rounded 7.5 up to 8 at 4 bits)
     steps=st.lists(st.floats(-0.45, 0.45), min_size=1, max_size=60),
 )
 def test_counter_register_unwraps_to_the_counts(bits, start, steps):

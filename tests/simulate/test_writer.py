@@ -74,7 +74,7 @@ def test_same_seed_same_bytes_other_seed_differs(tmp_path):
 def test_cli_writes_the_same_folder(tmp_path):
     result = CliRunner().invoke(main, ["simulate", str(tmp_path / "cli" / "exp"), "--seed", "3", "--duration", "2", "--rate", "100"])
     assert result.exit_code == 0, result.output
-    direct = simulate_experiment(tmp_path / "direct" / "exp", seed=3, **SMALL)
+    direct = simulate_experiment(tmp_path / "direct" / "exp", seed=3, biases=sim.Biases.DRAWN, **SMALL)
     for name in TEXT_FILES:
         assert (tmp_path / "cli" / "exp" / name).read_bytes() == (direct / name).read_bytes(), name
 

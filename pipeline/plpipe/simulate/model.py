@@ -28,8 +28,9 @@ Pure numpy; the stage :mod:`plpipe.simulate.writer` writes the files.
 
 from __future__ import annotations
 
+import enum
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from plpipe.core.ik import wrap_angle
@@ -89,6 +90,8 @@ LASER_JITTER = 0.1  # fraction of the laser period
 REFERENCE_START_S = 0.01  # [s] first reference sample; the PL and laser logs start before it
 TIME_DECIMALS = 6  # timestamps are rounded to 1 us, then the motion is sampled at the rounded time
 MIN_SAMPLES = 2  # every clock must log at least this many samples
+REFERENCE_BIAS_SEED = 0  # the seed whose homing biases are the set-up's own (the shipped demo's)
+BIAS_STREAM = 4  # spawn key of the homing-bias random stream; simulate() uses streams 0-3
 
 
 @dataclass(frozen=True)
@@ -629,6 +632,57 @@ def laser_readings(motion: TrueMotion, laser: LaserSetup, rng: np.random.Generat
     y_face = motion.y + slope * (spot_x - motion.x)  # face height under each beam [m]
     noise = rng.normal(0.0, laser.noise_std_m, size=y_face.shape)
     return sign * (y_face - y_at_zero) + noise  # y = y_at_zero + sign * reading
+
+
+class Biases(enum.Enum):
+    """Where the injected homing biases come from."""
+
+    DRAWN = "drawn"  #: drawn from the seed (seed 0: the set-up's own), see :func:`seeded_biases`
+    REFERENCE = "reference"  #: the set-up's own, the same for every seed
+
+
+def seeded_biases(setup: SimulationSetup, seed: int, biases: Biases = Biases.DRAWN, scale: float = 1.0) -> SimulationSetup:
+    """The set-up with every system's homing biases chosen by ``biases`` and multiplied by ``scale``.
+
+    With :attr:`Biases.DRAWN` and a seed other than ``REFERENCE_BIAS_SEED``,
+    system s's biases are drawn as ``sigma_s z``, ``z ~ N(0, I_k)``, where
+    ``sigma_s`` is the root mean square of its own homing biases (so PL1's
+    are of the size of the demo's, PL2 stays nearly exact and a chain without
+    a bias keeps none). The draw uses a random stream of its own
+    (``BIAS_STREAM``): the tracking error, clock jitter and laser noise of a
+    seed are the same whatever the biases.
+
+    Parameters
+    ----------
+    setup : SimulationSetup
+        The set-up; its homing biases give each system's bias size [rad].
+    seed : int
+        The simulation's seed.
+    biases : Biases
+        Drawn from the seed, or the set-up's own.
+    scale : float
+        Factor applied to every homing bias [1]; 0 removes them.
+
+    Returns
+    -------
+    SimulationSetup
+        ``setup`` with each system's ``homing_bias_rad`` replaced [rad].
+
+    Raises
+    ------
+    ConfigError
+        ``scale`` negative or not finite.
+    """
+    if not (np.isfinite(scale) and scale >= 0.0):
+        raise ConfigError(f"bias scale must be a finite number >= 0, got {scale!r}", where="bias-scale")
+    reference = [np.asarray(s.homing_bias_rad, dtype=float) for s in setup.systems]
+    if biases is Biases.DRAWN and seed != REFERENCE_BIAS_SEED:
+        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(BIAS_STREAM,)))
+        sizes = np.concatenate([np.full(b.size, np.sqrt(np.mean(b**2))) for b in reference])
+        drawn = sizes * rng.standard_normal(sizes.size)
+        reference = np.split(drawn, np.cumsum([b.size for b in reference])[:-1])
+    systems = [replace(s, homing_bias_rad=tuple(float(v) for v in scale * b + 0.0)) for s, b in zip(setup.systems, reference)]  # + 0.0: no -0.0
+    return replace(setup, reference=systems[0], passive=tuple(systems[1:]))
 
 
 def _check_run(duration_s: float, rate_hz: float, setup: SimulationSetup) -> None:

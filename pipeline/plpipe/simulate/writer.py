@@ -20,10 +20,19 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from plpipe.errors import ConfigError
 from plpipe.io.atomic import atomic_path, atomic_write_text
-from plpipe.simulate.model import TIME_DECIMALS, Simulation, SimulationSetup, SystemSetup, counter_register, simulate
+from plpipe.simulate.defaults import DEFAULT_BIAS_SCALE, DEFAULT_DURATION_S, DEFAULT_RATE_HZ
+from plpipe.simulate.model import (
+    REFERENCE_BIAS_SEED,
+    TIME_DECIMALS,
+    Biases,
+    Simulation,
+    SimulationSetup,
+    SystemSetup,
+    counter_register,
+    seeded_biases,
+    simulate,
+)
 
-DEFAULT_DURATION_S = 60.0  # [s] a real weaving log's length
-DEFAULT_RATE_HZ = 1000.0  # [Hz] reference encoder sampling rate
 CONFIG_FILE = "experiment.toml"
 REFERENCE_FILE = "encoders.csv"
 PASSIVE_FILE = "pl.csv"
@@ -37,6 +46,8 @@ RLS_LAMBDA = 0.999999  # forgetting factor of the paper, 1 - 1e-6 (Eq. 36)
 RLS_P0 = 0.15  # [rad^2] P0 = p0 I (Eq. 36)
 RLS_MODE = "online"
 COMMENT_COLUMN = 32  # where the trailing comments of experiment.toml start
+REFERENCE_BIASES_TEXT = "PL1 carries a homing bias of about -0.25 mm in y, PL2 is nearly exact"
+OTHER_BIASES_TEXT = "the PLs carry the homing biases that truth.parquet holds"
 
 
 def format_number(value: float) -> str:
@@ -62,9 +73,19 @@ def toml_line(key: str, value: Any, comment: str = "") -> str:
     return f"{line:<{COMMENT_COLUMN - 1}} # {comment}" if comment else line
 
 
-def command_line(seed: int, duration_s: float, rate_hz: float) -> str:
-    """The ``plpipe simulate`` options that regenerate a folder."""
-    return f"--seed {seed} --duration {format_number(duration_s)} --rate {format_number(rate_hz)}"
+def command_line(seed: int, duration_s: float, rate_hz: float, biases: Biases = Biases.DRAWN, bias_scale: float = DEFAULT_BIAS_SCALE) -> str:
+    """The ``plpipe simulate`` options that regenerate a folder (bias options only where they differ from the defaults)."""
+    line = f"--seed {seed} --duration {format_number(duration_s)} --rate {format_number(rate_hz)}"
+    if biases is not Biases.DRAWN and seed != REFERENCE_BIAS_SEED:
+        line += f" --biases {biases.value}"
+    if bias_scale != DEFAULT_BIAS_SCALE:
+        line += f" --bias-scale {format_number(bias_scale)}"
+    return line
+
+
+def reference_biases(seed: int, biases: Biases, bias_scale: float) -> bool:
+    """Whether the injected homing biases are the set-up's own, unscaled (the shipped demo's)."""
+    return (biases is Biases.REFERENCE or seed == REFERENCE_BIAS_SEED) and bias_scale == DEFAULT_BIAS_SCALE
 
 
 def reference_columns(system: SystemSetup) -> list[str]:
@@ -117,7 +138,7 @@ def _system_toml(system: SystemSetup, file: str, columns: list[str], reference: 
     ]
 
 
-def experiment_toml(setup: SimulationSetup, name: str, options: str, window_s: tuple[float, float]) -> str:
+def experiment_toml(setup: SimulationSetup, name: str, options: str, window_s: tuple[float, float], biases_text: str = REFERENCE_BIASES_TEXT) -> str:
     """The commented experiment.toml of a simulated folder; ``window_s`` is the [check] span [s]."""
     lines = [
         "# A simulated weaving experiment of the paper's set-up, written by `plpipe simulate`.",
@@ -131,8 +152,7 @@ def experiment_toml(setup: SimulationSetup, name: str, options: str, window_s: t
         toml_line(
             "description",
             f"Simulated weaving of Eq. 29 with a small y and phi excitation ({options}): the manipulator "
-            "sags about 1.35 mm under gravity, PL1 carries a homing bias of about -0.25 mm in y, "
-            "PL2 is nearly exact, two lasers bracket the true y.",
+            f"sags about 1.35 mm under gravity, {biases_text}, two lasers bracket the true y.",
         ),
         "",
         "# One [[system]] per link system; the first is the reference and its timestamps are the timeline.",
@@ -263,6 +283,8 @@ def simulate_experiment(
     seed: int = 0,
     duration_s: float = DEFAULT_DURATION_S,
     rate_hz: float = DEFAULT_RATE_HZ,
+    biases: Biases = Biases.REFERENCE,
+    bias_scale: float = DEFAULT_BIAS_SCALE,
     **options: Any,
 ) -> Path:
     """Simulate an experiment and write its folder.
@@ -272,11 +294,19 @@ def simulate_experiment(
     out_dir : Path
         The experiment folder (created; a previous simulation in it is replaced).
     seed : int
-        Seed of the tracking error, clock jitter and laser noise.
+        Seed of the tracking error, clock jitter and laser noise (and of the
+        homing biases with ``biases=Biases.DRAWN``).
     duration_s : float
         Length of the reference log [s].
     rate_hz : float
         Sampling rate of the reference encoders [Hz].
+    biases : Biases
+        ``REFERENCE`` (the default here, so that set-ups passed in keep their
+        biases): the set-up's own homing biases; ``DRAWN`` (the command's
+        default): drawn from the seed, see
+        :func:`~plpipe.simulate.model.seeded_biases`.
+    bias_scale : float
+        Factor on every homing bias [1].
     **options
         Fields of :class:`~plpipe.simulate.model.SimulationSetup` to replace
         (``weaving=Weaving(excitation_y_m=0.0)``, ``passive=(...)``).
@@ -294,9 +324,9 @@ def simulate_experiment(
     """
     out_dir = Path(out_dir)
     _check_target(out_dir)
-    setup = _setup(options)
+    setup = seeded_biases(_setup(options), seed, biases, bias_scale)
     simulation = simulate(setup, duration_s, rate_hz, seed)
-    arguments = command_line(seed, duration_s, rate_hz)
+    arguments = command_line(seed, duration_s, rate_hz, biases, bias_scale)
     if options:
         arguments += f" (and set-up options {', '.join(sorted(options))})"
     document = {"generator": f"plpipe simulate {arguments}", "setup": dataclasses.asdict(setup)}
@@ -306,5 +336,6 @@ def simulate_experiment(
     atomic_write_text(out_dir / PASSIVE_FILE, passive_csv(simulation))
     atomic_write_text(out_dir / LASER_FILE, laser_csv(simulation))
     window = (setup.reference_clock.start_s, round(setup.reference_clock.start_s + duration_s, TIME_DECIMALS))
-    atomic_write_text(out_dir / CONFIG_FILE, experiment_toml(setup, out_dir.name, arguments, window))
+    biases_text = REFERENCE_BIASES_TEXT if reference_biases(seed, biases, bias_scale) else OTHER_BIASES_TEXT
+    atomic_write_text(out_dir / CONFIG_FILE, experiment_toml(setup, out_dir.name, arguments, window, biases_text))
     return out_dir
