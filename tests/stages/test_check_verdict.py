@@ -45,8 +45,9 @@ def variant(clean, tmp_path, breakage=None):
     return folder
 
 
-def plpipe(tmp_path, *args):
-    return CliRunner().invoke(main, [*args, "--processed", str(tmp_path / "p"), "--reports", str(tmp_path / "r")])
+def plpipe(tmp_path, command, *args):
+    reports = ["--reports", str(tmp_path / "r")] if command == "run" else []  # check takes only the options it uses
+    return CliRunner().invoke(main, [command, *args, "--processed", str(tmp_path / "p"), *reports])
 
 
 @pytest.fixture(scope="module")
