@@ -27,7 +27,8 @@ from plpipe.simulate import defaults as simulation
 EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
-QUIET_ALL = -2  # batch verbosity that prints nothing but the exit status
+QUIET_ONLY_ATTENTION = -1  # batch verbosity (-q): one line per experiment that failed or did not pass
+QUIET_ALL = -2  # batch verbosity (-qq) that prints nothing but the exit status
 
 
 def _fail(message: str) -> None:
@@ -416,7 +417,7 @@ class Progress:
 
     def _shown(self, result: dict[str, Any]) -> bool:
         if self.verbosity < 0:
-            return self.verbosity == -1 and needs_attention(result)
+            return self.verbosity == QUIET_ONLY_ATTENTION and needs_attention(result)
         return needs_attention(result) or self.verbosity > 0 or (bool(result["ran"]) and not self.bar)
 
     def _line(self, result: dict[str, Any]) -> str:

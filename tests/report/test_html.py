@@ -198,13 +198,15 @@ def test_failed_check_names_the_estimates_outside(make_inputs):
 
 def test_inconsistent_check_shows_its_reasons_and_pairwise_table(make_inputs):
     inputs = make_inputs(samples=60)
-    check = {**inputs.check, "verdict": "inconsistent", "passed": False, "reasons": ["pl2 and pl1 disagree by 5.6 mm."]}
+    check = {**inputs.check, "verdict": "inconsistent", "passed": False, "reasons": ["pl2 and pl1 disagree by 5.6 mm."],
+             "warnings": ["RLS: weakly excited", "coverage: pl.csv has 1 gap(s)"]}
     check["consistency"] = {**check["consistency"], "suspects": ["pl2"]}
     html = page_html(dataclasses.replace(inputs, check=check), [], None)
     verdict = parse(html).by_id("verdict")
     assert verdict.attrs["class"] == "verdict failed" and verdict.attrs["data-verdict"] == "inconsistent"
     assert "INCONSISTENT" in verdict.text() and "pl2 and pl1 disagree by 5.6 mm." in verdict.text()
     assert "suspect by leave-one-out: PL2" in verdict.text()
+    assert "coverage: pl.csv has 1 gap(s)" in verdict.text() and "weakly excited" not in verdict.text()  # RLS: its own section
     table = parse(html).by_id("consistency")
     assert table.text().count("Manipulator") == 2 and "0.041" in table.text()  # hypot(0.010, 0.040) mm
 

@@ -21,6 +21,7 @@ MM_PER_M = 1000.0  # [mm/m]
 DROPPED_WARNING_SHARE = 0.01  # [1] share of a log's samples left out of the timeline above which it is warned about ...
 EDGE_SAMPLES = 2  # [1] ... besides one sample before and one after the timeline, which a log on its own clock drops as a rule
 FULL_SHARE = 1.0  # [1]
+COVERAGE_PREFIX = "coverage: "  # the source of a coverage warning in check.json's warnings
 
 
 class Verdict(Enum):
@@ -103,17 +104,17 @@ def coverage_warnings(coverage: Mapping[str, Any], minimum: float) -> list[str]:
     for log in coverage["logs"]:
         if log["samples_dropped"] > DROPPED_WARNING_SHARE * log["samples"] + EDGE_SAMPLES:
             warnings.append(
-                f"coverage: {log['samples_dropped']} of the {log['samples']} samples of {log['file']} lie outside "
+                f"{COVERAGE_PREFIX}{log['samples_dropped']} of the {log['samples']} samples of {log['file']} lie outside "
                 f"the timeline ({coverage['timeline_s'][0]:.6g} to {coverage['timeline_s'][1]:.6g} s) and are not used."
             )
         if log["gap_count"]:
             gap = max(log["gaps"], key=lambda g: g["length_s"])
             warnings.append(
-                f"coverage: {log['file']} has {log['gap_count']} gap(s) longer than {GAP_PERIODS:g} sample periods "
+                f"{COVERAGE_PREFIX}{log['file']} has {log['gap_count']} gap(s) longer than {GAP_PERIODS:g} sample periods "
                 f"({log['median_period_s']:.3g} s), the longest {gap['length_s']:.3g} s from t = {gap['t_s']:.6g} s."
             )
     if minimum <= coverage["laser_share_of_window"] < FULL_SHARE:
-        warnings.append(f"coverage: the laser interval covers {_share(coverage['laser_share_of_window'])} of the check window.")
+        warnings.append(f"{COVERAGE_PREFIX}the laser interval covers {_share(coverage['laser_share_of_window'])} of the check window.")
     return warnings
 
 

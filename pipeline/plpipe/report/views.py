@@ -7,6 +7,7 @@ import numbers
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from plpipe.core.verdict import COVERAGE_PREFIX
 from plpipe.report.numbers import MISSING, MM_PER_M, Scientific, format_fixed, is_missing, scientific_parts
 from plpipe.report.style import display_name
 from plpipe.report.tables import field, means_table, resolution_table
@@ -97,6 +98,7 @@ def verdict(check: Mapping[str, Any]) -> dict[str, Any]:
         "tolerance": format_fixed(field(consistency, "max_disagreement_m", "consistency") * MM_PER_M, RMS_DECIMALS),
         "pairs": [_pair_row(pair) for pair in field(consistency, "pairs", "consistency")],
         "suspects": [display_name(s) for s in field(consistency, "suspects", "consistency")],
+        "coverage_warnings": [value_text(w) for w in field(check, "warnings", "check") if str(w).startswith(COVERAGE_PREFIX)],
     }
 
 

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from plpipe.core.coverage import coverage_document, log_coverage
+from plpipe.core.coverage import GAP_PERIODS, LISTED_GAPS, coverage_document, log_coverage
 from plpipe.core.signals import counts_to_angles, laser_interval, resample, span_of, unwrap_counts
 from plpipe.core.tiles import tiles
 from plpipe.errors import InputError
@@ -43,9 +43,9 @@ def outputs(ctx: StageContext) -> list[Path]:
 
 
 def params(ctx: StageContext) -> dict[str, Any]:
-    """The settings of experiment.toml this stage uses."""
+    """The settings of experiment.toml this stage uses (and the gap rule of its coverage metadata)."""
     systems = [{key: getattr(s, key) for key in INGEST_KEYS} for s in ctx.config.systems]
-    return {"systems": systems, "laser": asdict(ctx.config.laser)}
+    return {"systems": systems, "laser": asdict(ctx.config.laser), "coverage": {"gap_periods": GAP_PERIODS, "listed_gaps": LISTED_GAPS}}
 
 
 def _read_logs(systems: tuple[SystemConfig, ...]) -> dict[tuple[Path, str], dict[str, np.ndarray]]:
