@@ -38,6 +38,8 @@ def test_disagreement_reason_names_the_pair_and_numbers():
     text = disagreement_reason(pair, 1e-3)
     assert text.startswith("After bias removal manipulator and pl2 disagree by 5.594 mm RMS")
     assert "x 5.592 mm, y 0.159 mm" in text and "657 times their resolution" in text and "1.000 mm" in text
+    large = PairDisagreement("pl1", "pl2", 5.583e-3, 0.161e-3, 1310.62, False)
+    assert "1311 times their resolution" in disagreement_reason(large, 1e-3)
 
 
 @pytest.mark.parametrize(

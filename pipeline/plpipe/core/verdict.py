@@ -21,6 +21,7 @@ MM_PER_M = 1000.0  # [mm/m]
 DROPPED_WARNING_SHARE = 0.01  # [1] share of a log's samples left out of the timeline above which it is warned about ...
 EDGE_SAMPLES = 2  # [1] ... besides one sample before and one after the timeline, which a log on its own clock drops as a rule
 FULL_SHARE = 1.0  # [1]
+PLAIN_DIGITS_UP_TO = 1000.0  # [1] ratios from here on are printed as whole numbers (1380, not 1.38e+03)
 COVERAGE_PREFIX = "coverage: "  # the source of a coverage warning in check.json's warnings
 
 
@@ -52,6 +53,11 @@ def _mm(value_m: float) -> str:
     return f"{MM_PER_M * value_m:.3f} mm"
 
 
+def _times(value: float) -> str:
+    """A ratio to three significant digits below PLAIN_DIGITS_UP_TO, a whole number from there on."""
+    return f"{value:.3g}" if value < PLAIN_DIGITS_UP_TO else f"{value:.0f}"
+
+
 def _share(value: float) -> str:
     return f"{100.0 * value:.1f}%"
 
@@ -60,7 +66,7 @@ def disagreement_reason(pair: PairDisagreement, tolerance_m: float) -> str:
     """Why one pair of chains is inconsistent."""
     return (
         f"After bias removal {pair.a} and {pair.b} disagree by {_mm(pair.rms_m)} RMS "
-        f"(x {_mm(pair.rms_x_m)}, y {_mm(pair.rms_y_m)}; {pair.normalised_rms:.3g} times their resolution), "
+        f"(x {_mm(pair.rms_x_m)}, y {_mm(pair.rms_y_m)}; {_times(pair.normalised_rms)} times their resolution), "
         f"more than the tolerance max_disagreement_m = {_mm(tolerance_m)}."
     )
 
