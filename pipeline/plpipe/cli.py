@@ -65,6 +65,28 @@ def main(debug: bool) -> None:
     """
 
 
+@main.command()
+@click.argument("experiment_dir", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.option("--force", is_flag=True, help="Replace an existing experiment.toml.")
+@handle_errors
+def init(experiment_dir: Path, force: bool) -> None:
+    """Write a commented experiment.toml for a new folder of logs, to fill in.
+
+    It lists the CSV and Parquet logs found in the folder with their columns,
+    and every key of the contract with its default; values only you know are
+    marked FILL IN, and plpipe names those left until none is. An existing
+    experiment.toml is never overwritten (unless --force).
+
+    \b
+    Example:
+      plpipe init raw/exp-01 && $EDITOR raw/exp-01/experiment.toml
+    """
+    from plpipe.io.init_template import write_template
+
+    target, template = write_template(experiment_dir, force)
+    click.echo(f"wrote {target}: {len(template.logs)} log file(s) listed, {len(template.unfilled)} value(s) to fill in (marked FILL IN)")
+
+
 def emit_json(document: Any) -> None:
     """Print a JSON document on stdout."""
     click.echo(json.dumps(document, indent=2, sort_keys=False))

@@ -114,3 +114,21 @@ def table_i_config() -> dict[str, Any]:
         for name, (links, base, offset, weight) in TABLE_I.items()
     ]
     return config
+
+
+def fill_in(template: dict[str, Any], values: dict[str, Any]) -> dict[str, Any]:
+    """A parsed ``plpipe init`` template with ``values`` written over it, as a user fills it in.
+
+    Tables are merged key by key, arrays of tables entry by entry (entries
+    beyond the template's blocks are appended, as a user copies a block).
+    """
+    merged = copy.deepcopy(template)
+    for key, value in values.items():
+        if isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key] = fill_in(merged[key], value)
+        elif isinstance(value, list) and value and isinstance(value[0], dict) and isinstance(merged.get(key), list):
+            blocks = merged[key]
+            merged[key] = [fill_in(blocks[i], entry) if i < len(blocks) else copy.deepcopy(entry) for i, entry in enumerate(value)]
+        else:
+            merged[key] = copy.deepcopy(value)
+    return merged

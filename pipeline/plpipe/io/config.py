@@ -16,6 +16,7 @@ from typing import Any
 
 from plpipe.core.kinematics import Chain, encoder_resolution
 from plpipe.errors import ConfigError
+from plpipe.io.placeholders import require_filled_in
 from plpipe.io.schemas import validate
 
 CONFIG_NAME = "experiment.toml"
@@ -263,6 +264,7 @@ def load_config(experiment: str | Path) -> ExperimentConfig:
     if not path.parent.is_dir():
         raise ConfigError("experiment folder not found", path.parent)
     document = _plain(parse_toml(path))
+    require_filled_in(document, path)  # a template of plpipe init: name what is left before the schema complains
     validate(document, "experiment", path)
     folder = path.parent
     systems = tuple(_system(entry, i, folder, path) for i, entry in enumerate(document["system"]))

@@ -20,6 +20,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from plpipe.errors import ConfigError
 from plpipe.io.atomic import atomic_path, atomic_write_text
+from plpipe.io.toml_text import toml_line
 from plpipe.simulate.defaults import DEFAULT_BIAS_SCALE, DEFAULT_DURATION_S, DEFAULT_RATE_HZ
 from plpipe.simulate.model import (
     REFERENCE_BIAS_SEED,
@@ -45,7 +46,6 @@ MM_PER_M = 1000.0  # [mm/m]
 RLS_LAMBDA = 0.999999  # forgetting factor of the paper, 1 - 1e-6 (Eq. 36)
 RLS_P0 = 0.15  # [rad^2] P0 = p0 I (Eq. 36)
 RLS_MODE = "online"
-COMMENT_COLUMN = 32  # where the trailing comments of experiment.toml start
 REFERENCE_BIASES_TEXT = "PL1 carries a homing bias of about -0.25 mm in y, PL2 is nearly exact"
 OTHER_BIASES_TEXT = "the PLs carry the homing biases that truth.parquet holds"
 
@@ -54,23 +54,6 @@ def format_number(value: float) -> str:
     """A number as TOML and the command line write it: integral values without a fraction."""
     value = float(value)
     return str(int(value)) if value.is_integer() else repr(value)
-
-
-def toml_value(value: Any) -> str:
-    """A TOML literal for a string, integer, float or list of them."""
-    if isinstance(value, str):
-        return json.dumps(value)  # JSON string escapes are valid TOML basic-string escapes
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(toml_value(v) for v in value) + "]"
-    if isinstance(value, (int, np.integer)):
-        return str(int(value))
-    return repr(float(value))
-
-
-def toml_line(key: str, value: Any, comment: str = "") -> str:
-    """``key = value``, with the comment aligned at ``COMMENT_COLUMN``."""
-    line = f"{key} = {toml_value(value)}"
-    return f"{line:<{COMMENT_COLUMN - 1}} # {comment}" if comment else line
 
 
 def command_line(seed: int, duration_s: float, rate_hz: float, biases: Biases = Biases.DRAWN, bias_scale: float = DEFAULT_BIAS_SCALE) -> str:
