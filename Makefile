@@ -13,6 +13,7 @@ $(STAMP): pyproject.toml pipeline/plpipe/core/_rls_kernel.c
 	touch $(STAMP)
 
 install: $(STAMP)
+	@echo "plpipe is installed: $(BIN)/plpipe (or 'source $(BIN)/activate', then plpipe)"
 
 demo: $(STAMP)
 	$(BIN)/plpipe run raw/demo-weaving
