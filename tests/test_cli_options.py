@@ -120,3 +120,12 @@ def test_run_quiet_shows_a_failed_check_and_strict_exits_1(tmp_path, simulated):
     assert quiet.exit_code == 0 and quiet.output.startswith("shifted: FAILED")
     strict = invoke("run", folder, *outputs(tmp_path), "-qq", "--strict")
     assert strict.exit_code == 1 and strict.output == ""
+
+
+def test_shell_completion_as_the_readme_documents_it():
+    script = CliRunner().invoke(main, [], prog_name="plpipe", env={"_PLPIPE_COMPLETE": "bash_source"})
+    assert script.exit_code == 0 and "_plpipe_completion()" in script.output and "complete -o nosort -F _plpipe_completion plpipe" in script.output
+    env = {"_PLPIPE_COMPLETE": "bash_complete", "COMP_WORDS": "plpipe ingest --", "COMP_CWORD": "2"}
+    options = CliRunner().invoke(main, [], prog_name="plpipe", env=env)
+    assert options.exit_code == 0
+    assert sorted(line.split(",")[1] for line in options.output.splitlines()) == ["--dry-run", "--force", "--help", "--processed"]
