@@ -82,9 +82,10 @@ def init(experiment_dir: Path, force: bool) -> None:
       plpipe init raw/exp-01 && $EDITOR raw/exp-01/experiment.toml
     """
     from plpipe.io.init_template import write_template
+    from plpipe.io.placeholders import PLACEHOLDER
 
     target, template = write_template(experiment_dir, force)
-    click.echo(f"wrote {target}: {len(template.logs)} log file(s) listed, {len(template.unfilled)} value(s) to fill in (marked FILL IN)")
+    click.echo(f"wrote {target}: {len(template.logs)} log file(s) listed, {len(template.unfilled)} value(s) to fill in (marked {PLACEHOLDER})")
 
 
 def emit_json(document: Any) -> None:
@@ -98,7 +99,7 @@ def emit_json(document: Any) -> None:
 @click.option("--duration", "duration_s", type=click.FloatRange(min=0, min_open=True), default=simulation.DEFAULT_DURATION_S, show_default=True, help="Length of the log [s].")
 @click.option("--rate", "rate_hz", type=click.FloatRange(min=0, min_open=True), default=simulation.DEFAULT_RATE_HZ, show_default=True, help="Sampling rate of the reference encoders [Hz].")
 @click.option(
-    "--biases", type=click.Choice(["drawn", "reference"]), default="drawn", show_default=True,
+    "--biases", type=click.Choice([b.value for b in simulation.Biases]), default=simulation.Biases.DRAWN.value, show_default=True,
     help="Homing biases drawn from the seed, each system's of the size of the demo's (seed 0 keeps the demo's own), or the demo's for every seed.",
 )
 @click.option("--bias-scale", type=click.FloatRange(min=0), default=simulation.DEFAULT_BIAS_SCALE, show_default=True, help="Factor on every injected homing bias (0: none).")
@@ -114,10 +115,9 @@ def simulate(out_dir: Path, seed: int, duration_s: float, rate_hz: float, biases
       plpipe simulate raw/sim-01 --seed 1 --duration 30 --rate 500
       plpipe simulate raw/sim-02 --seed 2 --bias-scale 3
     """
-    from plpipe.simulate.model import Biases
     from plpipe.simulate.writer import simulate_experiment
 
-    folder = simulate_experiment(out_dir, seed=seed, duration_s=duration_s, rate_hz=rate_hz, biases=Biases(biases), bias_scale=bias_scale)
+    folder = simulate_experiment(out_dir, seed=seed, duration_s=duration_s, rate_hz=rate_hz, biases=simulation.Biases(biases), bias_scale=bias_scale)
     click.echo(f"wrote {folder}")
 
 

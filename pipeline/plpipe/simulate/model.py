@@ -28,7 +28,6 @@ Pure numpy; the stage :mod:`plpipe.simulate.writer` writes the files.
 
 from __future__ import annotations
 
-import enum
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 
@@ -37,6 +36,7 @@ from plpipe.core.ik import wrap_angle
 from plpipe.core.kinematics import Chain, encoder_resolution, forward_kinematics, joint_positions
 from plpipe.core.resolution import chain_joint_angles
 from plpipe.errors import ConfigError
+from plpipe.simulate.defaults import DEFAULT_BIAS_SCALE, Biases
 
 # --- Paper set-up (Table I, Eq. 24, Eq. 29, Section IV-A) -------------------------------
 WEAVING_CENTRE_X_M = 0.444  # [m] Eq. 29
@@ -634,14 +634,7 @@ def laser_readings(motion: TrueMotion, laser: LaserSetup, rng: np.random.Generat
     return sign * (y_face - y_at_zero) + noise  # y = y_at_zero + sign * reading
 
 
-class Biases(enum.Enum):
-    """Where the injected homing biases come from."""
-
-    DRAWN = "drawn"  #: drawn from the seed (seed 0: the set-up's own), see :func:`seeded_biases`
-    REFERENCE = "reference"  #: the set-up's own, the same for every seed
-
-
-def seeded_biases(setup: SimulationSetup, seed: int, biases: Biases = Biases.DRAWN, scale: float = 1.0) -> SimulationSetup:
+def seeded_biases(setup: SimulationSetup, seed: int, biases: Biases = Biases.DRAWN, scale: float = DEFAULT_BIAS_SCALE) -> SimulationSetup:
     """The set-up with every system's homing biases chosen by ``biases`` and multiplied by ``scale``.
 
     With :attr:`Biases.DRAWN` and a seed other than ``REFERENCE_BIAS_SEED``,
