@@ -102,6 +102,22 @@ def test_run_and_batch_give_the_same_exit_status(tmp_path, simulated, good, bad,
         assert result.output.count("laser.csv: file not found") == len(bad)
 
 
+
+@pytest.mark.parametrize(("good", "bad", "expected"), [(("a",), (), EXIT_OK), (("a",), ("b",), EXIT_FAILED), ((), ("b",), EXIT_BAD_INPUT)])
+def test_dry_runs_follow_the_same_rule(tmp_path, simulated, good, bad, expected):
+    folders = lab(tmp_path, simulated, good, ())
+    for name in bad:  # a config error shows in a dry run too (a missing log only when the stage runs)
+        shutil.copytree(simulated, tmp_path / "raw" / name)
+        toml = tmp_path / "raw" / name / "experiment.toml"
+        toml.write_text(toml.read_text().replace("[rls]", "[rls]\nlamda = 0.5", 1))
+        folders.append(tmp_path / "raw" / name)
+    ran = invoke("run", *folders, *outputs(tmp_path), "--dry-run")
+    batched = invoke("batch", tmp_path / "raw", "--jobs", "1", *outputs(tmp_path), "--dry-run")
+    assert (ran.exit_code, batched.exit_code) == (expected, expected), ran.output + batched.output
+    assert all("would run" in result.output for result in (ran, batched) if good)
+    assert not (tmp_path / "p").exists()
+
+
 def test_run_quiet_prints_nothing_when_all_pass_and_verbose_lists_every_stage(tmp_path, simulated):
     (folder,) = lab(tmp_path, simulated, good=("a",))
     first = invoke("run", folder, *outputs(tmp_path), "-q")

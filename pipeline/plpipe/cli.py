@@ -192,7 +192,7 @@ def run_one(experiment_dir: Path, options: Any, until: str | None = None, verbos
             click.echo(f"{name}: waiting for another plpipe process to finish with it", err=True)
 
     result = run_experiment(experiment_dir, options, until=until, on_stage=on_stage, on_wait=on_wait)
-    if "bias" in result.ran and verbosity >= 0:
+    if "bias" in result.ran and not options.dry_run and verbosity >= 0:  # a dry run wrote no bias.parquet
         for warning in rls_warnings(result.context):
             click.echo(f"warning: {name}: RLS: {warning}", err=True)
     return result
@@ -455,15 +455,15 @@ def batch(raw_root: Path, jobs: int | None, quiet: int, verbose: int, **kwargs: 
             reasons = result.get("reasons", {})
             todo = [f"{name} ({why})" for name, why in reasons.items() if name in result["ran"]]
             click.echo(f"{result['experiment']}: " + (result["error"] or ("would run " + ", ".join(todo) if todo else "up to date")))
-        return
-    summary = batch_summary(results, raw_root, options, time.perf_counter() - started)
-    write_summary(summary, options)
-    index = write_index(summary, Path(options.reports_root))
-    if verbosity > -2:
-        click.echo(f"{summary['succeeded']} of {summary['experiments']} experiments succeeded, {summary['checks_failed']} check(s) failed; {index}")
-    status = exit_status(summary["experiments"], summary["failed"], gate_failed=False)
+    else:
+        summary = batch_summary(results, raw_root, options, time.perf_counter() - started)
+        write_summary(summary, options)
+        index = write_index(summary, Path(options.reports_root))
+        if verbosity > -2:
+            click.echo(f"{summary['succeeded']} of {summary['experiments']} experiments succeeded, {summary['checks_failed']} check(s) failed; {index}")
+    status = exit_status(len(results), sum(result["status"] != "ok" for result in results), gate_failed=False)
     if status == EXIT_BAD_INPUT:
-        _fail(f"{raw_root}: none of the {summary['experiments']} experiment(s) could be processed")
+        _fail(f"{raw_root}: none of the {len(results)} experiment(s) could be processed")
     sys.exit(status)
 
 
