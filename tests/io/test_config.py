@@ -32,6 +32,10 @@ def test_check_tolerances_default_and_read(tmp_path):
     config["check"] = {"max_disagreement_m": 2.5e-4, "min_coverage": 1}
     check = load_config(write_experiment(tmp_path / "set", config)).check
     assert (check.max_disagreement_m, check.min_coverage) == (2.5e-4, 1.0)
+    from plpipe.io.schemas import load_schema
+
+    schema = load_schema("experiment")["properties"]["check"]["properties"]  # what plpipe init writes
+    assert (schema["max_disagreement_m"]["default"], schema["min_coverage"]["default"]) == (DEFAULT_MAX_DISAGREEMENT_M, DEFAULT_MIN_COVERAGE)
 
 
 def test_paper_encoders():
