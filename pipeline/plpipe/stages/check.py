@@ -102,8 +102,8 @@ class _Accumulator:
     pose: np.ndarray = field(default_factory=lambda: np.zeros(3))
     before: dict[str, IntervalSums] = field(default_factory=dict)
     after: dict[str, IntervalSums] = field(default_factory=dict)
-    pairs_before: dict[tuple[str, str], PairSums] = field(default_factory=dict)
-    pairs_after: dict[tuple[str, str], PairSums] = field(default_factory=dict)
+    pairs_before: dict[tuple[str, str], PairSums] = field(init=False)
+    pairs_after: dict[tuple[str, str], PairSums] = field(init=False)
 
     def __post_init__(self) -> None:
         self.pairs_before = _empty_pairs(self.chains)
