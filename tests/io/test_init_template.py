@@ -85,7 +85,7 @@ def test_defaults_and_optional_keys(tmp_path):
     system = document["system"][0]
     assert (system["base_m"], system["quadrature"], system["gear_ratio"], system["elbow"], system["counter_bits"]) == ([0.0, 0.0], 4, 1, -1, 0)
     assert "rls_p0" not in system and "# rls_p0 = ..." in text  # optional, no default: commented out
-    assert document["check"] == {} and "# t_start = ..." in text
+    assert document["check"] == {"max_disagreement_m": 0.001, "min_coverage": 0.9} and "# t_start = ..." in text
 
 
 def test_template_filled_in_loads_as_the_same_experiment(tmp_path):
