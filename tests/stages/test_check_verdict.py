@@ -9,6 +9,8 @@ from plpipe.cli import main
 from plpipe.io.schemas import validate
 from plpipe.simulate.writer import simulate_experiment
 
+from tests.helpers.builders import base_config, write_experiment
+
 DURATION_S, RATE_HZ = 8.0, 100.0  # [s], [Hz]: short enough for the suite, long enough for the biases to settle
 
 
@@ -133,3 +135,18 @@ def test_a_cached_rerun_prints_the_same_warnings_and_verdict(broken_runs):
     assert warnings and warnings == [line for line in second.stderr.splitlines() if line.startswith("warning: ")]
     assert [w.split(": ", 2)[2] for w in warnings] == check_json(tmp_path, folder)["warnings"]
     assert first.stdout.splitlines()[0] == second.stdout.splitlines()[0] and "INCONSISTENT" in first.stdout
+
+
+@pytest.mark.parametrize(("tolerance_m", "verdict"), [(None, "inconsistent"), (0.01, "failed")])
+def test_two_chains_name_no_suspect_and_the_tolerance_is_read_from_the_config(tmp_path, tolerance_m, verdict):
+    config = base_config()  # two chains whose counts describe different motions: 4.7 mm apart, means 50 mm below the lasers
+    if tolerance_m is not None:
+        config["check"] = {"max_disagreement_m": tolerance_m}
+    folder = write_experiment(tmp_path / "two", config)
+    assert plpipe(tmp_path, "check", str(folder)).exit_code == 0
+    document = check_json(tmp_path, folder)
+    assert document["verdict"] == verdict and document["consistency"]["suspects"] == []
+    assert document["consistency"]["max_disagreement_m"] == (tolerance_m or 1e-3)
+    two_chains = [r for r in document["reasons"] if "only two chains" in r]
+    assert len(two_chains) == (verdict == "inconsistent")
+    assert document["reasons"][-1].startswith("After bias removal the mean y of mle")  # every reason, failed ones last
