@@ -1,6 +1,8 @@
 """CLI conventions: --version, each stage takes only the options it uses, one exit-status rule for run and batch."""
 
+import re
 import shutil
+from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
@@ -145,3 +147,12 @@ def test_shell_completion_as_the_readme_documents_it():
     options = CliRunner().invoke(main, [], prog_name="plpipe", env=env)
     assert options.exit_code == 0
     assert sorted(line.split(",")[1] for line in options.output.splitlines()) == ["--dry-run", "--force", "--help", "--processed"]
+
+
+def test_readme_lists_every_command_and_the_exit_status_table():
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    table = readme[readme.index("## Commands and exit status") : readme.index("## Batch and scheduling")]
+    missing = [name for name in main.commands if not re.search(rf"`plpipe [^`]*\b{name}\b", table)]
+    assert missing == []
+    assert all(f"| **{status}** |" in table for status in (EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT))
+    assert "_PLPIPE_COMPLETE=bash_source plpipe" in readme and "/opt/plpipe/.venv/bin/plpipe" in readme
