@@ -44,7 +44,12 @@ class LogFile:
 
     def comment_lines(self) -> list[str]:
         """Comment lines naming the file and its columns, wrapped between columns at ``LINE_WIDTH``."""
-        items = [f"({self.problem})"] if self.problem else [f"{c}," for c in self.columns[:-1]] + list(self.columns[-1:]) or ["(no columns)"]
+        if self.problem:
+            items = [f"({self.problem})"]
+        elif self.columns:
+            items = [f"{column}," for column in self.columns[:-1]] + [self.columns[-1]]
+        else:
+            items = ["(no columns)"]
         lines, line = [], f"#   {self.relative}: {items[0]}"
         for item in items[1:]:
             if len(line) + 1 + len(item) > LINE_WIDTH:
@@ -134,10 +139,12 @@ def _hint(schema: dict[str, Any], root: dict[str, Any]) -> str:
 
 
 def _is_table(schema: dict[str, Any]) -> bool:
+    """Whether a (resolved) schema is a TOML table."""
     return schema.get("type") == "object"
 
 
 def _is_table_array(schema: dict[str, Any], root: dict[str, Any]) -> bool:
+    """Whether a schema is an array of tables (``[[name]]``)."""
     return schema.get("type") == "array" and _is_table(_resolve(schema.get("items", {}), root))
 
 
@@ -148,6 +155,7 @@ class _Writer:
         self.root, self.logs, self.lines = root, logs, []
 
     def leaf(self, key: str, schema: dict[str, Any], required: bool) -> None:
+        """One key: its constant or default, else a placeholder (required) or a commented line (optional)."""
         hint = _hint(schema, self.root)
         resolved = _resolve(schema, self.root)
         if "const" in resolved:
@@ -162,6 +170,7 @@ class _Writer:
             self.lines.append(aligned_comment(f"# {key} = ...", f"optional, no default: {hint}"))
 
     def table(self, path: str, schema: dict[str, Any], header: str) -> None:
+        """A table's header and keys, then its sub-tables."""
         resolved = _resolve(schema, self.root)
         properties, required = resolved.get("properties", {}), set(resolved.get("required", ()))
         tables = {k: v for k, v in properties.items() if _is_table(_resolve(v, self.root)) or _is_table_array(v, self.root)}
@@ -174,6 +183,7 @@ class _Writer:
             self.nested(f"{path}.{key}" if path else key, item, key in required)
 
     def nested(self, path: str, schema: dict[str, Any], required: bool) -> None:
+        """A sub-table, or an array of tables written as its minimum number of blocks, with a comment above."""
         resolved = _resolve(schema, self.root)
         about = [resolved["description"]] if "description" in resolved else []
         if _is_table(resolved):
