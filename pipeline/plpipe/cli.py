@@ -15,6 +15,7 @@ from typing import Any
 
 import click
 from plpipe import __version__
+from plpipe.core.rls_settings import RlsEngine, RlsKernel, RlsMode
 from plpipe.errors import PlpipeError
 
 EXIT_OK = 0
@@ -83,15 +84,32 @@ def simulate(out_dir: Path, seed: int, duration_s: float | None, rate_hz: float 
     click.echo(f"wrote {folder}")
 
 
+def _forgetting_factor(ctx: click.Context, param: click.Parameter, value: float | None) -> float | None:
+    """``--lambda``, checked by the rule of ``[rls] lambda`` (the one check of its range)."""
+    if value is None:
+        return None
+    from plpipe.io.config import check_forgetting_factor
+
+    try:
+        return check_forgetting_factor(value, None, "--lambda")
+    except PlpipeError as error:
+        raise click.BadParameter(error.message, ctx, param) from None
+
+
+def lambda_option(help_text: str) -> Callable[..., Any]:
+    """The ``--lambda`` option (``forgetting_factor`` in the code)."""
+    return click.option("--lambda", "forgetting_factor", type=float, default=None, callback=_forgetting_factor, help=help_text)
+
+
 def experiment_options(command: Callable[..., Any]) -> Callable[..., Any]:
     """Options shared by ``run`` and every stage command."""
     path = click.Path(file_okay=False, path_type=Path)
     decorators = [
         click.option("--processed", "processed_root", type=path, default=Path("processed"), show_default=True, help="Root of the processed tables."),
         click.option("--reports", "reports_root", type=path, default=Path("reports"), show_default=True, help="Root of the reports."),
-        click.option("--lambda", "forgetting_factor", type=click.FloatRange(0, 1, min_open=True), default=None, help="RLS forgetting factor, overrides [rls] lambda."),
-        click.option("--mode", type=click.Choice(["online", "offline"]), default=None, help="RLS mode, overrides [rls] mode."),
-        click.option("--engine", type=click.Choice(["fast", "filterpy"]), default=None, help="RLS engine, overrides [rls] engine."),
+        lambda_option("RLS forgetting factor in (0, 1], overrides [rls] lambda."),
+        click.option("--mode", type=click.Choice(RlsMode, case_sensitive=False), default=None, help="RLS mode, overrides [rls] mode."),
+        click.option("--engine", type=click.Choice(RlsEngine, case_sensitive=False), default=None, help="RLS engine, overrides [rls] engine."),
         click.option("--force", is_flag=True, help="Rerun stages even when their inputs are unchanged."),
         click.option("--dry-run", is_flag=True, help="Only print which stages would run, and why."),
     ]
@@ -128,9 +146,21 @@ def run_one(experiment_dir: Path, options: Any, until: str | None = None) -> Any
 
     result = run_experiment(experiment_dir, options, until=until, on_stage=on_stage, on_wait=on_wait)
     if "bias" in result.ran:
+        if result.context.rls.engine is RlsEngine.FAST:
+            warn_fallback_kernel()
         for warning in rls_warnings(result.context):
             click.echo(f"warning: {name}: RLS: {warning}", err=True)
     return result
+
+
+@functools.cache
+def warn_fallback_kernel() -> None:
+    """Say once per process when the fast RLS engine runs its numpy kernel (not compiled, or forced)."""
+    from plpipe.core.rls_kernel import selected_kernel
+
+    choice = selected_kernel()
+    if choice.kernel is RlsKernel.NUMPY:
+        click.echo(f"warning: RLS: the fast engine runs its numpy kernel ({choice.reason}): slower, the same numbers", err=True)
 
 
 def rls_warnings(ctx: Any) -> list[str]:
@@ -329,7 +359,7 @@ class Progress:
 @click.option("--jobs", "-j", type=click.IntRange(min=1), default=None, help="Parallel processes [default: number of cores].")
 @click.option("--processed", "processed_root", type=click.Path(file_okay=False, path_type=Path), default=Path("processed"), show_default=True, help="Root of the processed tables.")
 @click.option("--reports", "reports_root", type=click.Path(file_okay=False, path_type=Path), default=Path("reports"), show_default=True, help="Root of the reports.")
-@click.option("--lambda", "forgetting_factor", type=click.FloatRange(0, 1, min_open=True), default=None, help="RLS forgetting factor for every experiment.")
+@lambda_option("RLS forgetting factor in (0, 1] for every experiment.")
 @click.option("--force", is_flag=True, help="Rerun every stage of every experiment.")
 @click.option("--dry-run", is_flag=True, help="Only print which stages of which experiments would run, and why.")
 @click.option("-q", "--quiet", count=True, help="Only failures (-qq: nothing but the exit status).")
@@ -362,6 +392,8 @@ def batch(raw_root: Path, jobs: int | None, quiet: int, verbose: int, **kwargs: 
     progress = Progress(len(folders), verbosity if not options.dry_run else -1)
     results = run_batch(folders, options, jobs or default_jobs(), on_result=progress)
     progress.close()
+    if not options.dry_run and any("bias" in result["ran"] for result in results):
+        warn_fallback_kernel()
     if options.dry_run:
         for result in results:
             reasons = result.get("reasons", {})

@@ -15,6 +15,8 @@ from plpipe.core.kinematics import Chain, encoder_resolution, forward_kinematics
 from plpipe.core.resolution import chain_joint_angles
 from plpipe.errors import ConfigError, NumericalError
 
+from tests.helpers.rls_kernels import IMPLEMENTATION_IDS, IMPLEMENTATIONS, forced_kernel
+
 MANIPULATOR_R = encoder_resolution(1000, 4, 100)  # [rad] 9.0e-4 deg, Section IV-A
 PL_R = encoder_resolution(300_000, 4, 1)  # [rad] 3.0e-4 deg, Section IV-A
 PAPER_CHAINS = (  # Table I
@@ -32,7 +34,7 @@ P0 = 0.15  # [rad^2] Eq. 36
 PINNED_P0 = 1e-14  # [rad^2] a reference trusted to ~1e-7 rad pins the common offset
 LOOSE_P0 = 1e2  # [rad^2] a prior that does not shrink the weakest PL direction (Eq. 36's 0.15 does, on 4000 samples)
 LAMBDAS = (1.0, 1.0 - 1e-6, 0.9999, 0.999)
-ENGINES = tuple(rls.RlsEngine)
+KERNELS = tuple(rls.RlsKernel)
 AGREEMENT_RAD = 1e-10  # FAST vs FILTERPY (the issue's requirement)
 
 
@@ -154,12 +156,14 @@ def test_filterpy_engine_is_the_literal_recursion(excited, lam):
     np.testing.assert_allclose(diagnostics.trace_variance_growth, np.maximum.reduceat(growth, np.arange(0, 1500, stride)), rtol=1e-8)
 
 
+@pytest.mark.parametrize("kernel", KERNELS, ids=str)
 @pytest.mark.parametrize("lam", LAMBDAS)
-def test_fast_engine_matches_filterpy(excited, lam):
+def test_fast_engine_matches_filterpy(excited, lam, kernel):
     _, H, z = excited
     p0 = np.full(9, P0)
-    fast = rls.rls_bias(H, z, lam, p0, engine="fast")
-    reference = rls.rls_bias(H, z, lam, p0, engine="filterpy")
+    with forced_kernel(kernel):
+        fast = rls.rls_bias(H, z, lam, p0, engine=rls.RlsEngine.FAST)
+    reference = rls.rls_bias(H, z, lam, p0, engine=rls.RlsEngine.FILTERPY)
     assert np.abs(fast.theta_history - reference.theta_history).max() <= AGREEMENT_RAD
     np.testing.assert_allclose(fast.covariance_final, reference.covariance_final, rtol=1e-8, atol=1e-14)
     assert fast.diagnostics.peak_variance_growth == pytest.approx(reference.diagnostics.peak_variance_growth, rel=1e-8)
@@ -177,12 +181,13 @@ def test_information_form_quantities(excited):
     np.testing.assert_allclose(result.theta_final, np.linalg.solve(information, vector), rtol=0, atol=1e-11)
 
 
-@pytest.mark.parametrize("engine", ENGINES)
-def test_chunked_equals_one_piece(engine):
+@pytest.mark.parametrize(("engine", "kernel"), IMPLEMENTATIONS, ids=IMPLEMENTATION_IDS)
+def test_chunked_equals_one_piece(engine, kernel):
     n = 20_000 if engine is rls.RlsEngine.FAST else 2_000  # FAST crosses its internal blocks
     _, H, z = synthetic(n, seed=3)
-    whole = rls.rls_bias(H, z, 0.9999, np.full(9, P0), engine=engine, chunk_size=n)
-    chunked = rls.rls_bias(H, z, 0.9999, np.full(9, P0), engine=engine, chunk_size=n // 7 + 3)
+    with forced_kernel(kernel):
+        whole = rls.rls_bias(H, z, 0.9999, np.full(9, P0), engine=engine, chunk_size=n)
+        chunked = rls.rls_bias(H, z, 0.9999, np.full(9, P0), engine=engine, chunk_size=n // 7 + 3)
     np.testing.assert_allclose(chunked.theta_history, whole.theta_history, rtol=0, atol=1e-13)
     np.testing.assert_allclose(chunked.covariance_final, whole.covariance_final, rtol=1e-10, atol=0)
     assert chunked.diagnostics.trace_samples == whole.diagnostics.trace_samples
@@ -212,7 +217,7 @@ def test_any_chunking_gives_the_same_history(excited, cuts, lam):
 
 
 @settings(max_examples=15, deadline=None)
-@given(a=st.floats(-10, 10), b=st.floats(-10, 10), lam=st.sampled_from(LAMBDAS), engine=st.sampled_from(ENGINES))
+@given(a=st.floats(-10, 10), b=st.floats(-10, 10), lam=st.sampled_from(LAMBDAS), engine=st.sampled_from(tuple(rls.RlsEngine)))
 def test_estimate_is_linear_in_the_position_differences(excited, a, b, lam, engine):
     # Theta_0 = 0 and a fixed H: Theta(a z1 + b z2) = a Theta(z1) + b Theta(z2)
     _, H, z = excited
@@ -244,7 +249,7 @@ def test_recovers_injected_biases_and_the_systems_agree():
     weak = result.diagnostics.weak_directions  # only the directions the pinned manipulator holds
     assert weak and all(d.held_by_prior and d.prior_information > 1e12 for d in weak)
     assert not any("bias direction" in w for w in result.diagnostics.warnings)
-    corrected = [a + d for a, d in zip(angles, rls.split_unknowns(rls.apply_mode(result.theta_history, "offline"), JOINTS))]
+    corrected = [a + d for a, d in zip(angles, rls.split_unknowns(rls.apply_mode(result.theta_history, rls.RlsMode.OFFLINE), JOINTS))]
     xy = positions_of(PAPER_CHAINS, corrected)
     spread = []
     for chain, a in zip(PAPER_CHAINS, corrected):
@@ -265,10 +270,8 @@ def test_online_mode_converges_to_the_same_agreement():
 
 def test_apply_mode_offline_uses_the_given_final():
     history = np.arange(12.0).reshape(4, 3)
-    np.testing.assert_array_equal(rls.apply_mode(history, "offline"), np.tile([9.0, 10.0, 11.0], (4, 1)))
-    np.testing.assert_array_equal(rls.apply_mode(history[:2], "offline", theta_final=[1.0, 2.0, 3.0]), [[1, 2, 3], [1, 2, 3]])
-    with pytest.raises(ConfigError, match="online, offline"):
-        rls.apply_mode(history, "causal")
+    np.testing.assert_array_equal(rls.apply_mode(history, rls.RlsMode.OFFLINE), np.tile([9.0, 10.0, 11.0], (4, 1)))
+    np.testing.assert_array_equal(rls.apply_mode(history[:2], rls.RlsMode.OFFLINE, theta_final=[1.0, 2.0, 3.0]), [[1, 2, 3], [1, 2, 3]])
 
 
 # --- excitation diagnostics ----------------------------------------------------------------
@@ -313,18 +316,21 @@ WINDUP_LAMBDA = 0.999
 
 @pytest.fixture(scope="module")
 def windup():
-    """1500 random poses, then the robot stands still for 18500 samples: (H, z, result per engine)."""
+    """1500 random poses, then the robot stands still for 18500 samples: (H, z, result per (engine, kernel))."""
     _, H, z = synthetic(20_000, seed=7, still_from=1500)
-    results = {engine: rls.rls_bias(H, z, WINDUP_LAMBDA, np.full(9, P0), engine=engine, labels=LABELS) for engine in ENGINES}
+    results = {}
+    for engine, kernel in IMPLEMENTATIONS:
+        with forced_kernel(kernel):
+            results[engine, kernel] = rls.rls_bias(H, z, WINDUP_LAMBDA, np.full(9, P0), engine=engine, labels=LABELS)
     return H, z, results
 
 
-@pytest.mark.parametrize("engine", ENGINES)
-def test_windup_is_bounded_and_warned(windup, engine):
+@pytest.mark.parametrize("implementation", IMPLEMENTATIONS, ids=IMPLEMENTATION_IDS)
+def test_windup_is_bounded_and_warned(windup, implementation):
     # lambda^n erases the prior in the 5 directions the still posture does not excite
     lam = WINDUP_LAMBDA
     H, z, results = windup
-    result = results[engine]
+    result = results[implementation]
     diagnostics = result.diagnostics
     assert diagnostics.windup and diagnostics.peak_variance_growth > rls.WINDUP_GROWTH
     assert any("covariance wind-up" in w for w in diagnostics.warnings)
@@ -338,8 +344,9 @@ def test_windup_is_bounded_and_warned(windup, engine):
     assert np.abs(z[-1] - H[-1] @ result.theta_final).max() < 1e-5  # [m], PL/manipulator resolution scale
 
 
-def test_windup_engines_agree(windup):
-    fast, reference = windup[2][rls.RlsEngine.FAST], windup[2][rls.RlsEngine.FILTERPY]
+@pytest.mark.parametrize("kernel", KERNELS, ids=str)
+def test_windup_engines_agree(windup, kernel):
+    fast, reference = windup[2][rls.RlsEngine.FAST, kernel], windup[2][rls.RlsEngine.FILTERPY, None]
     # P reaches 1e6 P0 in 5 directions: the covariance-form reference loses digits there
     np.testing.assert_allclose(fast.theta_history, reference.theta_history, rtol=0, atol=1e-8)
     assert fast.diagnostics.peak_variance_growth == pytest.approx(reference.diagnostics.peak_variance_growth, rel=1e-4)
@@ -400,22 +407,15 @@ def test_helpers_lay_out_the_unknowns():
 # --- bad input -------------------------------------------------------------------------------
 
 
-@settings(max_examples=25, deadline=None)
-@given(lam=st.one_of(st.floats(max_value=0.0), st.floats(min_value=1.0, exclude_min=True), st.just(math.nan)))
-def test_forgetting_factor_outside_the_interval(excited, lam):
-    _, H, z = excited
-    with pytest.raises(ConfigError, match=r"forgetting factor must be in \(0, 1\]"):
-        rls.rls_bias(H[:10], z[:10], lam, np.full(9, P0))
-
-
 @settings(max_examples=20, deadline=None)
 @given(sample=st.integers(0, 299), row=st.integers(0, 3), column=st.integers(0, 8),
-       value=st.sampled_from([math.nan, math.inf, -math.inf]), engine=st.sampled_from(ENGINES))
-def test_non_finite_regressor_names_its_sample(excited, sample, row, column, value, engine):
+       value=st.sampled_from([math.nan, math.inf, -math.inf]), implementation=st.sampled_from(IMPLEMENTATIONS))
+def test_non_finite_regressor_names_its_sample(excited, sample, row, column, value, implementation):
     _, H, z = excited
     H = H[:300].copy()
     H[sample, row, column] = value
-    with pytest.raises(NumericalError, match="H is not finite") as error:
+    engine, kernel = implementation
+    with forced_kernel(kernel), pytest.raises(NumericalError, match="H is not finite") as error:
         rls.rls_bias(H, z[:300], 0.999, np.full(9, P0), engine=engine)
     assert error.value.where == f"sample {sample}"
 
@@ -472,10 +472,6 @@ def test_regressors_need_two_systems_and_finite_values():
 
 def test_bad_engine_and_settings():
     _, H, z = synthetic(20)
-    with pytest.raises(ConfigError, match="fast, filterpy"):
-        rls.rls_bias(H, z, 1.0, np.full(9, P0), engine="numba")
-    with pytest.raises(ConfigError, match="forgetting factor"):
-        rls.rls_bias(H, z, "fast", np.full(9, P0))
     with pytest.raises(ConfigError, match="finite and positive"):
         rls.rls_bias(H, z, 1.0, ["a"] * 9)
     with pytest.raises(ConfigError, match="chunk size"):

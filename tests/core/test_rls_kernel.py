@@ -1,24 +1,43 @@
-"""The compiled information-form recursion (plpipe/core/_rls_kernel.c) against a literal numpy loop."""
+"""The information-form recursion of the fast engine: both kernels (plpipe/core/_rls_kernel.c and its numpy
+fallback) against a literal numpy loop and against each other; the choice of kernel."""
 
 import numpy as np
 import pytest
-from plpipe.core._rls_kernel import BLOCK_SAMPLES, NO_FAILURE
-from plpipe.core._rls_kernel import information_recursion as _compiled
+from plpipe.core import rls_kernel
+from plpipe.core.rls_kernel import KERNEL_VARIABLE, NO_FAILURE, numpy_recursion, selected_kernel
+from plpipe.core.rls_settings import RlsKernel
+from plpipe.errors import ConfigError
 
+from tests.helpers.rls_kernels import forced_kernel
+
+_rls_kernel = pytest.importorskip("plpipe.core._rls_kernel", reason="the compiled kernel is not installed")
+BLOCK_SAMPLES = _rls_kernel.BLOCK_SAMPLES  # the C kernel's blocks
 SAMPLES = 2 * BLOCK_SAMPLES + 300  # three blocks, the last one partial
 UNKNOWNS = 5
 ROWS = 4
+KERNELS = {RlsKernel.COMPILED: rls_kernel._compiled(), RlsKernel.NUMPY: numpy_recursion}
+AGREEMENT = 1e-12  # [1] relative: the two kernels give the same numbers
 
 
-def information_recursion(H, z, lam, prior_information, weights, S, b, probes, theta, variance):
-    """The kernel on H (m, q, p), z (m, q) and theta (m, p), passed samples last as it works on them."""
-    samples_last = np.empty(theta.shape[::-1])
-    failed = _compiled(
-        np.ascontiguousarray(H.transpose(1, 2, 0)), np.ascontiguousarray(z.T), lam, prior_information, weights, S, b,
-        probes, samples_last, variance, *H.shape,
-    )
-    theta[...] = samples_last.T
-    return failed
+def samples_last(run):
+    """A kernel called on H (m, q, p), z (m, q) and theta (m, p), passing them samples last as it works on them."""
+
+    def information_recursion(H, z, forgetting_factor, prior_information, weights, S, b, probes, theta, variance):
+        history = np.empty(theta.shape[::-1])
+        failed = run(
+            np.ascontiguousarray(H.transpose(1, 2, 0)), np.ascontiguousarray(z.T), forgetting_factor, prior_information,
+            weights, S, b, probes, history, variance,
+        )
+        theta[...] = history.T
+        return failed
+
+    return information_recursion
+
+
+@pytest.fixture(params=list(KERNELS), ids=str)
+def kernel(request):
+    """Each kernel in turn."""
+    return samples_last(KERNELS[request.param])
 
 
 def _problem(rng):
@@ -28,33 +47,45 @@ def _problem(rng):
     return H, z
 
 
-def _literal(H, z, lam, prior_information, weights, S, b):
+def _literal(H, z, forgetting_factor, prior_information, weights, S, b):
     """Theta_n = (S_n + w_n P_0^-1)^-1 b_n and diag(P_n), sample by sample with numpy."""
     theta, variance = [], []
     for n in range(H.shape[0]):
-        S = lam * S + H[n].T @ H[n]  # S_n = lambda S_{n-1} + H_n^T H_n
-        b = lam * b + H[n].T @ z[n]  # b_n = lambda b_{n-1} + H_n^T z_n
+        S = forgetting_factor * S + H[n].T @ H[n]  # S_n = lambda S_{n-1} + H_n^T H_n
+        b = forgetting_factor * b + H[n].T @ z[n]  # b_n = lambda b_{n-1} + H_n^T z_n
         A = S + np.diag(weights[n] * prior_information)
         theta.append(np.linalg.solve(A, b))
         variance.append(np.diag(np.linalg.inv(A)))
     return S, b, np.array(theta), np.array(variance)
 
 
-@pytest.mark.parametrize("lam", [1.0, 0.9999, 0.99, 0.5])
-def test_recursion_matches_the_literal_loop(lam):
-    rng = np.random.default_rng(0)
-    H, z = _problem(rng)
+def _inputs(rng, forgetting_factor):
+    """Prior information, prior weights, S and b carried from an earlier chunk, and probes."""
     prior_information = rng.uniform(0.5, 2.0, size=UNKNOWNS)
-    weights = np.maximum(lam ** np.arange(1.0, SAMPLES + 1.0), 1e-3)
+    weights = np.maximum(forgetting_factor ** np.arange(1.0, SAMPLES + 1.0), 1e-3)
     S0 = rng.normal(size=(UNKNOWNS, UNKNOWNS))
-    S0 = S0 @ S0.T  # carried from an earlier chunk: symmetric, positive semi-definite
+    S0 = S0 @ S0.T  # symmetric, positive semi-definite
     b0 = rng.normal(size=UNKNOWNS)
     probes = np.array([0, 15, BLOCK_SAMPLES - 1, BLOCK_SAMPLES, SAMPLES - 1], dtype=np.int64)
+    return prior_information, weights, S0, b0, probes
+
+
+def _run(kernel, H, z, forgetting_factor, prior_information, weights, S0, b0, probes):
+    """(failed, S, b, theta, variance) of one kernel call; S0 and b0 are left as they were."""
     S, b = S0.copy(), b0.copy()
-    theta = np.empty((SAMPLES, UNKNOWNS))
+    theta = np.empty((H.shape[0], UNKNOWNS))
     variance = np.empty((probes.size, UNKNOWNS))
-    failed = information_recursion(H, z, lam, prior_information, weights, S, b, probes, theta, variance)
-    S_ref, b_ref, theta_ref, variance_ref = _literal(H, z, lam, prior_information, weights, S0, b0)
+    failed = kernel(H, z, forgetting_factor, prior_information, weights, S, b, probes, theta, variance)
+    return failed, S, b, theta, variance
+
+
+@pytest.mark.parametrize("forgetting_factor", [1.0, 0.9999, 0.99, 0.5])
+def test_recursion_matches_the_literal_loop(kernel, forgetting_factor):
+    rng = np.random.default_rng(0)
+    H, z = _problem(rng)
+    prior_information, weights, S0, b0, probes = _inputs(rng, forgetting_factor)
+    failed, S, b, theta, variance = _run(kernel, H, z, forgetting_factor, prior_information, weights, S0, b0, probes)
+    S_ref, b_ref, theta_ref, variance_ref = _literal(H, z, forgetting_factor, prior_information, weights, S0, b0)
     assert failed == NO_FAILURE
     np.testing.assert_allclose(S, S_ref, rtol=1e-12, atol=1e-9)  # sums of O(1e3) terms of O(1)
     np.testing.assert_allclose(b, b_ref, rtol=1e-12, atol=1e-9)
@@ -62,7 +93,29 @@ def test_recursion_matches_the_literal_loop(lam):
     np.testing.assert_allclose(variance, variance_ref[probes], rtol=1e-9, atol=1e-15)
 
 
-def test_reports_the_first_sample_without_positive_definite_information():
+@pytest.mark.parametrize("forgetting_factor", [1.0, 1.0 - 1e-6, 0.9999, 0.999, 0.99, 0.7, 0.5, 0.1])
+def test_the_kernels_give_the_same_numbers(forgetting_factor):
+    # stretches of the scaled sums: one for the whole call (lambda near 1), some hundreds, one per sample (lambda <= 0.5)
+    rng = np.random.default_rng(3)
+    H, z = _problem(rng)
+    H[SAMPLES // 2 :] *= 1e-3  # a weakly excited second half: P grows (wind-up)
+    inputs = _inputs(rng, forgetting_factor)
+    compiled = _run(samples_last(KERNELS[RlsKernel.COMPILED]), H, z, forgetting_factor, *inputs)
+    fallback = _run(samples_last(KERNELS[RlsKernel.NUMPY]), H, z, forgetting_factor, *inputs)
+    assert compiled[0] == fallback[0] == NO_FAILURE
+    for ours, theirs in zip(fallback[1:], compiled[1:]):
+        np.testing.assert_allclose(ours, theirs, rtol=AGREEMENT, atol=AGREEMENT * np.abs(theirs).max())
+
+
+def test_numpy_kernel_leaves_the_state_alone_without_samples():
+    S, b = np.eye(3), np.ones(3)
+    args = (np.zeros((2, 3, 0)), np.zeros((2, 0)), 0.5, np.ones(3), np.zeros(0), S, b, np.empty(0, dtype=np.int64))
+    assert numpy_recursion(*args, np.empty((3, 0)), np.empty((0, 3))) == NO_FAILURE
+    np.testing.assert_array_equal(S, np.eye(3))
+    np.testing.assert_array_equal(b, np.ones(3))
+
+
+def test_reports_the_first_sample_without_positive_definite_information(kernel):
     rng = np.random.default_rng(1)
     H, z = _problem(rng)
     bad = BLOCK_SAMPLES + 7
@@ -70,21 +123,53 @@ def test_reports_the_first_sample_without_positive_definite_information():
     theta = np.empty((SAMPLES, UNKNOWNS))
     variance = np.empty((0, UNKNOWNS))
     args = (1.0, np.ones(UNKNOWNS), np.ones(SAMPLES), np.zeros((UNKNOWNS, UNKNOWNS)), np.zeros(UNKNOWNS))
-    assert information_recursion(H, z, *args, np.empty(0, dtype=np.int64), theta, variance) == bad
+    assert kernel(H, z, *args, np.empty(0, dtype=np.int64), theta, variance) == bad
 
 
-def test_indefinite_prior_fails_at_the_first_sample():
+def test_indefinite_prior_fails_at_the_first_sample(kernel):
     H = np.zeros((10, 2, 3))  # no information from the data
     theta = np.empty((10, 3))
-    failed = information_recursion(
+    failed = kernel(
         H, np.zeros((10, 2)), 1.0, -np.ones(3), np.ones(10), np.zeros((3, 3)), np.zeros(3),
         np.empty(0, dtype=np.int64), theta, np.empty((0, 3)),
     )
     assert failed == 0
 
 
-def test_refuses_buffers_of_the_wrong_size():
+def test_compiled_kernel_refuses_buffers_of_the_wrong_size():
     H = np.zeros((4, 2, 3))
     with pytest.raises(ValueError, match="theta"):
-        _compiled(H, np.zeros((2, 4)), 1.0, np.ones(3), np.ones(4), np.zeros((3, 3)), np.zeros(3),
+        _rls_kernel.information_recursion(H, np.zeros((2, 4)), 1.0, np.ones(3), np.ones(4), np.zeros((3, 3)), np.zeros(3),
                   np.empty(0, dtype=np.int64), np.empty((3, 3)), np.empty((0, 3)), 4, 2, 3)
+
+
+@pytest.mark.parametrize(("variable", "kernel", "reason"), [
+    (None, RlsKernel.COMPILED, "installed"),
+    ("", RlsKernel.COMPILED, "installed"),
+    ("compiled", RlsKernel.COMPILED, "installed"),
+    ("numpy", RlsKernel.NUMPY, "PLPIPE_RLS_KERNEL=numpy"),
+])
+def test_the_variable_chooses_the_kernel(variable, kernel, reason):
+    with forced_kernel(variable):
+        choice = selected_kernel()
+    assert (choice.kernel, choice.reason) == (kernel, reason)
+    assert choice.run is numpy_recursion if kernel is RlsKernel.NUMPY else choice.run is not numpy_recursion
+
+
+def test_an_unknown_kernel_is_a_config_error():
+    with forced_kernel("fortran"), pytest.raises(ConfigError, match="compiled, numpy") as error:
+        selected_kernel()
+    assert error.value.where == KERNEL_VARIABLE
+
+
+def _not_built():
+    raise ImportError("No module named 'plpipe.core._rls_kernel'")
+
+
+def test_without_the_compiled_kernel_numpy_runs_unless_compiled_is_required(monkeypatch):
+    monkeypatch.setattr(rls_kernel, "_compiled", _not_built)
+    with forced_kernel(None):
+        choice = selected_kernel()
+    assert choice.kernel is RlsKernel.NUMPY and "not installed" in choice.reason
+    with forced_kernel("compiled"), pytest.raises(ConfigError, match="compiled kernel is not installed"):
+        selected_kernel()

@@ -4,6 +4,7 @@ import copy
 import math
 
 import pytest
+from plpipe.core.rls_settings import RlsEngine, RlsMode
 from plpipe.errors import ConfigError
 from plpipe.io.config import load_config
 
@@ -18,7 +19,7 @@ def test_defaults_and_resolution(tmp_path):
     assert manipulator.direction == (1, 1) and manipulator.counter_bits == 0
     assert pl1.weight == 1.0 and manipulator.weight == 0.5
     assert pl1.base_m == (0.0, 0.0) and pl1.elbow == -1 and pl1.rls_p0 is None
-    assert config.rls.forgetting_factor == 1.0 and config.rls.mode == "online"
+    assert config.rls.forgetting_factor == 1.0 and config.rls.mode is RlsMode.ONLINE and config.rls.engine is RlsEngine.FAST
     assert config.laser.metres_per_unit == 1e-3
     assert manipulator.chain.resolution_rad == manipulator.resolution_rad
 
@@ -57,6 +58,8 @@ BAD = [
     ("rls.lamda", 0.9, "rls.lamda", "unknown key 'lamda'"),
     ("rls.lambda", 1.5, "rls.lambda", "1.5"),
     ("rls.lambda", 0.0, "rls.lambda", "0.0"),
+    ("rls.lambda", math.nan, "rls.lambda", "nan is not a finite number"),
+    ("rls.engine", "numba", "rls.engine", "numba"),
     ("rls.mode", "batch", "rls.mode", "batch"),
     ("system.0.name", "mle", "system[0].name", "reserved"),
     ("system.0.name", "Manipulator", "system[0].name", "does not match"),

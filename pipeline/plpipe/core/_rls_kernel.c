@@ -36,9 +36,9 @@ typedef struct {
 } Recursion;
 
 /* Samples per stretch of the scaled cumulative sums: lambda^-stretch <= 2 (all samples for lambda = 1). */
-static Py_ssize_t stretch_length(double lam, Py_ssize_t m) {
-    if (lam == 1.0) return m > 0 ? m : 1;
-    const double length = floor(log(2.0) / -log(lam));
+static Py_ssize_t stretch_length(double forgetting_factor, Py_ssize_t m) {
+    if (forgetting_factor == 1.0) return m > 0 ? m : 1;
+    const double length = floor(log(2.0) / -log(forgetting_factor));
     return length < 1.0 ? 1 : (length > (double)m ? (m > 0 ? m : 1) : (Py_ssize_t)length);
 }
 
@@ -86,12 +86,12 @@ static void store_carry(const Recursion *r, double *S, double *b) {
  * enough that lambda^-s <= 2. The accumulator is only added to, never rescaled per sample, which
  * keeps weakly excited directions of S accurate under wind-up (the plain recursion loses about two
  * digits more there). */
-static inline void block_sums(Recursion *r, double lam, Py_ssize_t start, Py_ssize_t count) {
+static inline void block_sums(Recursion *r, double forgetting_factor, Py_ssize_t start, Py_ssize_t count) {
     const Py_ssize_t q = r->q, p = r->p, m = r->m, packed = p * (p + 1) / 2;
     double *restrict A = r->A, *restrict rhs = r->rhs, *restrict power = r->power, *restrict inverse_power = r->inverse_power;
     for (Py_ssize_t n = 0; n < count; n++) {
         const Py_ssize_t s = (start + n) % r->stretch;
-        power[n] = lam == 1.0 ? 1.0 : pow(lam, (double)s); /* lambda^s */
+        power[n] = forgetting_factor == 1.0 ? 1.0 : pow(forgetting_factor, (double)s); /* lambda^s */
         inverse_power[n] = 1.0 / power[n];
     }
     for (Py_ssize_t c = 0; c < packed + p; c++) {
@@ -107,7 +107,7 @@ static inline void block_sums(Recursion *r, double lam, Py_ssize_t start, Py_ssi
         Py_ssize_t restart = (r->stretch - start % r->stretch) % r->stretch; /* first n with (start + n) % stretch == 0 */
         for (Py_ssize_t n = 0; n < count; n++) {
             if (n == restart) { /* a new stretch from y_prev, the sum after the previous sample */
-                base = lam * previous;
+                base = forgetting_factor * previous;
                 running = 0.0;
                 restart += r->stretch;
             }
@@ -192,12 +192,12 @@ static void inverse_diagonal(Recursion *r, Py_ssize_t n, double *out) {
 /* The whole recursion; returns the first sample without a positive definite A_n, or NO_FAILURE.
  * Compiled twice (AVX2 + FMA and baseline x86-64), chosen at load time by the CPU. */
 __attribute__((target_clones("arch=haswell", "default")))
-static Py_ssize_t run(Recursion *r, double lam, const int64_t *probes, Py_ssize_t probe_count, double *theta, double *variance) {
+static Py_ssize_t run(Recursion *r, double forgetting_factor, const int64_t *probes, Py_ssize_t probe_count, double *theta, double *variance) {
     const Py_ssize_t p = r->p;
     Py_ssize_t probe = 0;
     for (Py_ssize_t start = 0; start < r->m; start += BLOCK_SAMPLES) {
         const Py_ssize_t count = r->m - start < BLOCK_SAMPLES ? r->m - start : BLOCK_SAMPLES;
-        block_sums(r, lam, start, count);
+        block_sums(r, forgetting_factor, start, count);
         for (Py_ssize_t i = 0; i < p; i++) {
             double *a = r->A + packed_index(i, i) * BLOCK_SAMPLES;
             for (Py_ssize_t n = 0; n < count; n++) a[n] += r->weights[start + n] * r->prior_information[i]; /* + w_n P_0^-1 */
@@ -222,7 +222,7 @@ static int check_size(const Py_buffer *buffer, Py_ssize_t items, Py_ssize_t item
 }
 
 PyDoc_STRVAR(information_recursion_doc,
-    "information_recursion(H, z, lam, prior_information, weights, S, b, probes, theta, variance, m, q, p) -> int\n\n"
+    "information_recursion(H, z, forgetting_factor, prior_information, weights, S, b, probes, theta, variance, m, q, p) -> int\n\n"
     "Eq. 34 in information form over m samples. Buffers are C-contiguous, samples last for the data:\n"
     "H (q, p, m), z (q, m), prior_information (p,) = 1 / diag(P_0), weights (m,) = w_n, S (p, p) and\n"
     "b (p,) carried and updated in place, probes (k,) int64 ascending; written: theta (p, m), samples\n"
@@ -255,14 +255,14 @@ static int allocate(Recursion *r) {
 
 static PyObject *information_recursion(PyObject *self, PyObject *args) {
     Py_buffer H, z, prior, weights, S, b, probes, theta, variance;
-    double lam;
+    double forgetting_factor;
     Py_ssize_t m, q, p;
-    if (!PyArg_ParseTuple(args, "y*y*dy*y*w*w*y*w*w*nnn", &H, &z, &lam, &prior, &weights, &S, &b, &probes, &theta, &variance, &m, &q, &p))
+    if (!PyArg_ParseTuple(args, "y*y*dy*y*w*w*y*w*w*nnn", &H, &z, &forgetting_factor, &prior, &weights, &S, &b, &probes, &theta, &variance, &m, &q, &p))
         return NULL;
     Py_buffer *all[] = {&H, &z, &prior, &weights, &S, &b, &probes, &theta, &variance};
     const Py_ssize_t probe_count = probes.len / (Py_ssize_t)sizeof(int64_t);
     PyObject *result = NULL;
-    Recursion r = {m, q, p, stretch_length(lam, m), H.buf, z.buf, prior.buf, weights.buf};
+    Recursion r = {m, q, p, stretch_length(forgetting_factor, m), H.buf, z.buf, prior.buf, weights.buf};
     if (m < 0 || q < 1 || p < 1) {
         PyErr_SetString(PyExc_ValueError, "need m >= 0 samples, q >= 1 rows and p >= 1 unknowns");
     } else if (check_size(&H, m * q * p, 8, "H") && check_size(&z, m * q, 8, "z") && check_size(&prior, p, 8, "prior_information") &&
@@ -275,7 +275,7 @@ static PyObject *information_recursion(PyObject *self, PyObject *args) {
             Py_ssize_t failed;
             Py_BEGIN_ALLOW_THREADS
             plan_entries(&r, S.buf, b.buf);
-            failed = run(&r, lam, probes.buf, probe_count, theta.buf, variance.buf);
+            failed = run(&r, forgetting_factor, probes.buf, probe_count, theta.buf, variance.buf);
             store_carry(&r, S.buf, b.buf);
             Py_END_ALLOW_THREADS
             result = PyLong_FromSsize_t(failed);

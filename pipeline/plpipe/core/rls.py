@@ -60,11 +60,11 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
-from enum import Enum
 from typing import Any
 
 import numpy as np
-from plpipe.core import _rls_kernel
+from plpipe.core.rls_kernel import NO_FAILURE, selected_kernel
+from plpipe.core.rls_settings import RlsEngine, RlsKernel, RlsMode
 from plpipe.core.tiles import tiles
 from plpipe.errors import ConfigError, NumericalError
 
@@ -79,45 +79,6 @@ UPDATE_BLOCK_SAMPLES = 65_536  # [1] samples per engine call within rls_update: 
 DEFAULT_CHUNK_SAMPLES = 262_144  # [1] samples per rls_update call in rls_bias
 GROWTH_PROBE_STRIDE = 16  # [1] diag(P) is evaluated every this many samples (and at trace block ends)
 LARGEST_COMPONENTS = 3  # [1] eigenvector components named in a weak-direction warning
-
-
-class RlsMode(Enum):
-    """Which bias corrects sample n."""
-
-    ONLINE = "online"  # Theta_n, as the paper (causal)
-    OFFLINE = "offline"  # Theta_N, the final estimate, for every sample
-
-
-class RlsEngine(Enum):
-    """How the recursion is computed."""
-
-    FAST = "fast"  # information form, vectorised over samples
-    FILTERPY = "filterpy"  # filterpy KalmanFilter loop, the reference
-
-
-# --- configuration helpers -------------------------------------------------------------
-
-
-def _as_enum(kind: type[Enum], value: Any, where: str) -> Any:
-    """``kind(value)``, or ConfigError listing the choices."""
-    if isinstance(value, kind):
-        return value
-    try:
-        return kind(value)
-    except ValueError:
-        choices = ", ".join(member.value for member in kind)
-        raise ConfigError(f"must be one of {choices}, got {value!r}", where=where) from None
-
-
-def check_forgetting_factor(forgetting_factor: float) -> float:
-    """The forgetting factor lambda as a float in (0, 1], or ConfigError (Eq. 34)."""
-    try:
-        lam = float(forgetting_factor)
-    except (TypeError, ValueError):
-        lam = math.nan
-    if not (math.isfinite(lam) and 0.0 < lam <= 1.0):
-        raise ConfigError(f"forgetting factor must be in (0, 1], got {forgetting_factor!r}", where="forgetting_factor")
-    return lam
 
 
 def _positive_vector(values: Any, where: str) -> np.ndarray:
@@ -403,17 +364,17 @@ def rls_initial_state(prior_variance: np.ndarray, trace_stride: int = 1000) -> R
 # --- the two engines ---------------------------------------------------------------------
 
 
-def _prior_weights(prior_weight: float, lam: float, samples: int) -> tuple[np.ndarray, np.ndarray]:
+def _prior_weights(prior_weight: float, forgetting_factor: float, samples: int) -> tuple[np.ndarray, np.ndarray]:
     """w_n for the next ``samples`` samples, ``max(lambda w_{n-1}, 1 / COVARIANCE_CAP)``, and where the floor holds it."""
-    decayed = prior_weight * lam ** np.arange(1.0, samples + 1.0)  # lambda^j w_0
+    decayed = prior_weight * forgetting_factor ** np.arange(1.0, samples + 1.0)  # lambda^j w_0
     floored = decayed < 1.0 / COVARIANCE_CAP
     return np.where(floored, 1.0 / COVARIANCE_CAP, decayed), floored
 
 
 def _fast_run(
-    state: RlsState, H: np.ndarray, z: np.ndarray, lam: float, weights: np.ndarray, probes: np.ndarray
+    state: RlsState, H: np.ndarray, z: np.ndarray, forgetting_factor: float, weights: np.ndarray, probes: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The recursion in information form, compiled (``plpipe/core/_rls_kernel.c``).
+    """The recursion in information form, by this process's kernel (see :mod:`plpipe.core.rls_kernel`).
 
     Returns S and b after the block, Theta (m, p) [rad] and diag(P_n) at the probes (len(probes), p) [rad^2].
     """
@@ -421,12 +382,12 @@ def _fast_run(
     information_vector = np.array(state.information_vector)
     theta = np.empty((state.unknowns, H.shape[0]))  # samples last: each unknown's history contiguous
     variance = np.empty((probes.size, state.unknowns))
-    failed = _rls_kernel.information_recursion(
+    failed = selected_kernel().run(
         np.ascontiguousarray(H.transpose(1, 2, 0)), np.ascontiguousarray(z.T),  # samples last (free if H was built so)
-        lam, 1.0 / state.prior_variance, np.ascontiguousarray(weights), information, information_vector,
-        np.ascontiguousarray(probes, dtype=np.int64), theta, variance, *H.shape,
+        forgetting_factor, 1.0 / state.prior_variance, np.ascontiguousarray(weights), information, information_vector,
+        np.ascontiguousarray(probes, dtype=np.int64), theta, variance,
     )
-    if failed != _rls_kernel.NO_FAILURE:
+    if failed != NO_FAILURE:
         raise NumericalError(
             "the information matrix is not positive definite (prior variance too large for the excitation?)",
             where=f"sample {state.samples + failed}",
@@ -434,16 +395,21 @@ def _fast_run(
     return information, information_vector, theta.T, variance
 
 
-def _weighted_sums(state: RlsState, H: np.ndarray, z: np.ndarray, lam: float) -> tuple[np.ndarray, np.ndarray]:
+def kernel_of(engine: RlsEngine) -> RlsKernel | None:
+    """The kernel that computes the recursion for ``engine`` in this process (None: the filterpy loop)."""
+    return selected_kernel().kernel if engine is RlsEngine.FAST else None
+
+
+def _weighted_sums(state: RlsState, H: np.ndarray, z: np.ndarray, forgetting_factor: float) -> tuple[np.ndarray, np.ndarray]:
     """S and b after the block by direct sums (reference engine): ``S_m = lambda^m S_0 + sum_n lambda^(m-1-n) H_n^T H_n``."""
-    decay = lam ** np.arange(H.shape[0] - 1, -1.0, -1.0)  # lambda^(m-1-n)
-    scale = lam ** H.shape[0]
+    decay = forgetting_factor ** np.arange(H.shape[0] - 1, -1.0, -1.0)  # lambda^(m-1-n)
+    scale = forgetting_factor ** H.shape[0]
     information = scale * state.information + np.einsum("n,nri,nrj->ij", decay, H, H)
     return information, scale * state.information_vector + np.einsum("n,nri,nr->i", decay, H, z)
 
 
 def _filterpy_run(
-    state: RlsState, H: np.ndarray, z: np.ndarray, lam: float, weights: np.ndarray, floored: np.ndarray, probes: np.ndarray
+    state: RlsState, H: np.ndarray, z: np.ndarray, forgetting_factor: float, weights: np.ndarray, floored: np.ndarray, probes: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The recursion sample by sample with filterpy's KalmanFilter (reference engine).
 
@@ -457,11 +423,11 @@ def _filterpy_run(
     kf.F = np.eye(p)  # Theta is constant
     kf.Q = np.zeros((p, p))
     kf.R = np.eye(H.shape[1])  # R = I: the cost of Eq. 34
-    kf.alpha = 1.0 / math.sqrt(lam)  # predict: P <- P / lambda
+    kf.alpha = 1.0 / math.sqrt(forgetting_factor)  # predict: P <- P / lambda
     kf.x = state.theta.reshape(p, 1).copy()
     kf.P = state.covariance()
     # information the floor adds at each sample: (w_n - lambda w_{n-1}) P_0^-1
-    deficit = np.where(floored, weights - lam * np.r_[state.prior_weight, weights[:-1]], 0.0)
+    deficit = np.where(floored, weights - forgetting_factor * np.r_[state.prior_weight, weights[:-1]], 0.0)
     theta = np.empty((H.shape[0], p))
     variance = np.empty((H.shape[0], p))
     for n in range(H.shape[0]):
@@ -472,7 +438,7 @@ def _filterpy_run(
             kf.x, kf.P = kalman_update(kf.x, kf.P, np.zeros(p), np.eye(p), floor_rows)
         theta[n] = kf.x[:, 0]
         variance[n] = np.diag(kf.P)
-    return (*_weighted_sums(state, H, z, lam), theta, variance[probes])
+    return (*_weighted_sums(state, H, z, forgetting_factor), theta, variance[probes])
 
 
 def _probes(first_sample: int, samples: int, trace_stride: int) -> np.ndarray:
@@ -486,7 +452,7 @@ def _probes(first_sample: int, samples: int, trace_stride: int) -> np.ndarray:
 
 
 def _solve_block(
-    state: RlsState, H: np.ndarray, z: np.ndarray, lam: float, engine: RlsEngine, probes: np.ndarray
+    state: RlsState, H: np.ndarray, z: np.ndarray, forgetting_factor: float, engine: RlsEngine, probes: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """S and b after the block, prior weights (and where floored), Theta history and probe variances.
 
@@ -494,13 +460,13 @@ def _solve_block(
     warnings about it are silenced); they are then located in H and z for
     the error message.
     """
-    weights, floored = _prior_weights(state.prior_weight, lam, H.shape[0])
+    weights, floored = _prior_weights(state.prior_weight, forgetting_factor, H.shape[0])
     with np.errstate(invalid="ignore", over="ignore"):
         try:
             if engine is RlsEngine.FAST:
-                information, information_vector, theta, variance = _fast_run(state, H, z, lam, weights, probes)
+                information, information_vector, theta, variance = _fast_run(state, H, z, forgetting_factor, weights, probes)
             else:
-                information, information_vector, theta, variance = _filterpy_run(state, H, z, lam, weights, floored, probes)
+                information, information_vector, theta, variance = _filterpy_run(state, H, z, forgetting_factor, weights, floored, probes)
             bad = np.zeros(H.shape[0], dtype=bool)
             bad[probes] = ~np.isfinite(variance).all(axis=1)
             bad |= ~np.isfinite(theta).all(axis=1)
@@ -515,10 +481,10 @@ def _solve_block(
     return information, information_vector, weights, floored, theta, variance
 
 
-def _advance(state: RlsState, H: np.ndarray, z: np.ndarray, lam: float, engine: RlsEngine) -> tuple[RlsState, np.ndarray]:
+def _advance(state: RlsState, H: np.ndarray, z: np.ndarray, forgetting_factor: float, engine: RlsEngine) -> tuple[RlsState, np.ndarray]:
     """One block of samples: the new state and Theta after each sample (m, p)."""
     probes = _probes(state.samples, H.shape[0], state.trace.stride)
-    information, information_vector, weights, floored, theta, variance = _solve_block(state, H, z, lam, engine, probes)
+    information, information_vector, weights, floored, theta, variance = _solve_block(state, H, z, forgetting_factor, engine, probes)
     growth = variance / state.prior_variance  # P_jj / P0_jj at the probes
     per_sample = np.zeros(H.shape[0])
     per_sample[probes] = growth.max(axis=1, initial=0.0)
@@ -557,7 +523,7 @@ def rls_update(
     H_chunk: np.ndarray,
     z_chunk: np.ndarray,
     forgetting_factor: float,
-    engine: RlsEngine | str = RlsEngine.FAST,
+    engine: RlsEngine = RlsEngine.FAST,
 ) -> tuple[RlsState, np.ndarray]:
     """Run the recursion of Eq. 34 over the next chunk of samples.
 
@@ -575,7 +541,7 @@ def rls_update(
         Position differences [m].
     forgetting_factor : float
         lambda in (0, 1] (Eq. 34).
-    engine : RlsEngine or str
+    engine : RlsEngine
         FAST (information form) or FILTERPY (reference loop).
 
     Returns
@@ -585,12 +551,10 @@ def rls_update(
     theta_history : ndarray, shape (m, p)
         ``theta_history[j]`` is Theta after sample j of the chunk [rad].
     """
-    lam = check_forgetting_factor(forgetting_factor)
-    engine = _as_enum(RlsEngine, engine, "engine")
     H, z = _check_chunk(H_chunk, z_chunk, state.unknowns)
     history = np.empty((state.unknowns, H.shape[0])).T  # (m, p) view of memory laid out samples last
     for block in tiles(H.shape[0], UPDATE_BLOCK_SAMPLES):
-        state, history[block] = _advance(state, H[block], z[block], lam, engine)
+        state, history[block] = _advance(state, H[block], z[block], forgetting_factor, engine)
     return state, history
 
 
@@ -784,7 +748,7 @@ def _warnings(diagnostics: dict[str, Any], state: RlsState, labels: Sequence[str
 def rls_diagnostics(
     state: RlsState,
     forgetting_factor: float,
-    engine: RlsEngine | str = RlsEngine.FAST,
+    engine: RlsEngine = RlsEngine.FAST,
     convergence_tolerance: float | np.ndarray = CONVERGENCE_TOLERANCE_RAD,
     labels: Sequence[str] | None = None,
 ) -> RlsDiagnostics:
@@ -796,7 +760,7 @@ def rls_diagnostics(
         State after the last chunk (at least one sample).
     forgetting_factor : float
         lambda used for the run.
-    engine : RlsEngine or str
+    engine : RlsEngine
         Engine used for the run.
     convergence_tolerance : float or ndarray, shape (p,)
         Settling band of each unknown [rad].
@@ -807,8 +771,6 @@ def rls_diagnostics(
     -------
     RlsDiagnostics
     """
-    lam = check_forgetting_factor(forgetting_factor)
-    engine = _as_enum(RlsEngine, engine, "engine")
     if state.samples == 0:
         raise NumericalError("no samples: the RLS diagnostics need at least one")
     tolerance = _positive_vector(convergence_tolerance, "convergence_tolerance")
@@ -829,7 +791,7 @@ def rls_diagnostics(
     else:
         peak = (state.peak_growth, state.peak_growth_sample, state.peak_growth_unknown)
     values = {
-        "forgetting_factor": lam,
+        "forgetting_factor": float(forgetting_factor),
         "engine": engine.value,
         "samples": state.samples,
         "labels": labels,
@@ -883,7 +845,7 @@ def rls_bias(
     z: np.ndarray,
     forgetting_factor: float,
     prior_variance: np.ndarray,
-    engine: RlsEngine | str = RlsEngine.FAST,
+    engine: RlsEngine = RlsEngine.FAST,
     chunk_size: int = DEFAULT_CHUNK_SAMPLES,
     convergence_tolerance: float | np.ndarray = CONVERGENCE_TOLERANCE_RAD,
     labels: Sequence[str] | None = None,
@@ -900,7 +862,7 @@ def rls_bias(
         lambda in (0, 1] (Eq. 34, 36).
     prior_variance : ndarray, shape (p,)
         Diagonal of P_0 [rad^2] (Eq. 36).
-    engine : RlsEngine or str
+    engine : RlsEngine
         FAST or FILTERPY.
     chunk_size : int
         Samples per :func:`rls_update` call.
@@ -933,14 +895,14 @@ def rls_bias(
     )
 
 
-def apply_mode(theta_history: np.ndarray, mode: RlsMode | str, theta_final: np.ndarray | None = None) -> np.ndarray:
+def apply_mode(theta_history: np.ndarray, mode: RlsMode, theta_final: np.ndarray | None = None) -> np.ndarray:
     """The bias that corrects each sample (Eq. 35).
 
     Parameters
     ----------
     theta_history : ndarray, shape (n, p)
         Theta after each sample [rad].
-    mode : RlsMode or str
+    mode : RlsMode
         ONLINE: sample n uses Theta_n (the paper). OFFLINE: every sample uses Theta_N.
     theta_final : ndarray, shape (p,), optional
         Theta_N when ``theta_history`` is one chunk of a longer log; default
@@ -951,7 +913,6 @@ def apply_mode(theta_history: np.ndarray, mode: RlsMode | str, theta_final: np.n
     ndarray, shape (n, p)
         Bias per sample [rad]; for OFFLINE a read-only broadcast view.
     """
-    mode = _as_enum(RlsMode, mode, "mode")
     theta_history = np.asarray(theta_history, dtype=float)
     if theta_history.ndim != 2:
         raise NumericalError(f"expected a Theta history of shape (n, p), got {theta_history.shape}")

@@ -9,18 +9,24 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import jsonschema
 from plpipe.core.kinematics import Chain, encoder_resolution
+from plpipe.core.rls_settings import RlsEngine, RlsMode
 from plpipe.errors import ConfigError
-from plpipe.io.schemas import validate
+from plpipe.io.schemas import load_schema, validate
 
 CONFIG_NAME = "experiment.toml"
-DEFAULT_LAMBDA = 0.999999  # forgetting factor of the paper, 1 - 1e-6 (Eq. 36)
-DEFAULT_P0 = 0.15  # prior variance of each joint bias [rad^2] (Eq. 36)
+RLS_RULES = load_schema("experiment")["properties"]["rls"]["properties"]  # [rls] keys: range, choices, default
+DEFAULT_FORGETTING_FACTOR = float(RLS_RULES["lambda"]["default"])  # 1 - 1e-6, the paper's (Eq. 36)
+DEFAULT_P0 = float(RLS_RULES["p0"]["default"])  # prior variance of each joint bias [rad^2] (Eq. 36)
+DEFAULT_MODE = RlsMode(RLS_RULES["mode"]["default"])
+DEFAULT_ENGINE = RlsEngine(RLS_RULES["engine"]["default"])
 MM_PER_M = 1000.0
 
 
@@ -101,12 +107,12 @@ class LaserConfig:
 
 @dataclass(frozen=True)
 class RlsConfig:
-    """Settings of the RLS bias removal (Eq. 34-36)."""
+    """Settings of the RLS bias removal (Eq. 34-36); ``forgetting_factor`` is ``[rls] lambda``."""
 
-    forgetting_factor: float = DEFAULT_LAMBDA
+    forgetting_factor: float = DEFAULT_FORGETTING_FACTOR
     p0: float = DEFAULT_P0
-    mode: str = "online"
-    engine: str = "fast"
+    mode: RlsMode = DEFAULT_MODE
+    engine: RlsEngine = DEFAULT_ENGINE
 
 
 @dataclass(frozen=True)
@@ -214,6 +220,36 @@ def _check(entry: dict[str, Any], file: Path) -> CheckConfig:
     return check
 
 
+def check_forgetting_factor(value: float, file: str | Path | None, where: str) -> float:
+    """The forgetting factor lambda as a float, checked by the schema's rule for ``[rls] lambda`` (Eq. 34).
+
+    The one check of its range: at config load and for the command line's
+    ``--lambda``; the numerical code trusts the value.
+
+    Raises
+    ------
+    ConfigError
+        At ``file`` and ``where``, when the value is not a finite number in (0, 1].
+    """
+    rule = jsonschema.Draft202012Validator(RLS_RULES["lambda"])
+    error = jsonschema.exceptions.best_match(rule.iter_errors(value))
+    if error is None and not math.isfinite(value):  # NaN satisfies any range of a JSON Schema
+        error = jsonschema.ValidationError(f"{value!r} is not a finite number")
+    if error is not None:
+        raise ConfigError(f"forgetting factor: {error.message}", file, where)
+    return float(value)
+
+
+def _rls(entry: dict[str, Any], file: Path) -> RlsConfig:
+    """Build the RlsConfig of a validated ``[rls]`` table, choices as their enums."""
+    return RlsConfig(
+        forgetting_factor=check_forgetting_factor(entry.get("lambda", DEFAULT_FORGETTING_FACTOR), file, "rls.lambda"),
+        p0=float(entry.get("p0", DEFAULT_P0)),
+        mode=RlsMode(entry.get("mode", DEFAULT_MODE)),
+        engine=RlsEngine(entry.get("engine", DEFAULT_ENGINE)),
+    )
+
+
 def parse_toml(path: Path) -> dict[str, Any]:
     """Read a TOML file, turning every failure into a ConfigError."""
     try:
@@ -270,17 +306,11 @@ def load_config(experiment: str | Path) -> ExperimentConfig:
     duplicate = next((n for n in names if names.count(n) > 1), None)
     if duplicate:
         raise ConfigError(f"system name {duplicate!r} is used twice", path, "system.name")
-    rls = document.get("rls", {})
     return ExperimentConfig(
         path=path,
         systems=systems,
         laser=_laser(document["laser"], folder, path),
-        rls=RlsConfig(
-            forgetting_factor=float(rls.get("lambda", DEFAULT_LAMBDA)),
-            p0=float(rls.get("p0", DEFAULT_P0)),
-            mode=rls.get("mode", "online"),
-            engine=rls.get("engine", "fast"),
-        ),
+        rls=_rls(document.get("rls", {}), path),
         check=_check(document.get("check", {}), path),
         metadata={k: str(v) for k, v in document.get("experiment", {}).items()},
         document=document,

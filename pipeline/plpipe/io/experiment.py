@@ -6,6 +6,7 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from plpipe.core.rls_settings import RlsEngine, RlsMode
 from plpipe.io.config import ExperimentConfig, RlsConfig
 
 DEFAULT_PROCESSED = Path("processed")
@@ -21,9 +22,11 @@ class RunOptions:
     processed_root, reports_root : Path
         Roots of the outputs; each experiment gets a folder named after it.
     forgetting_factor : float, optional
-        Overrides ``[rls] lambda``.
-    mode, engine : str, optional
-        Override ``[rls] mode`` and ``[rls] engine``.
+        Overrides ``[rls] lambda``; already checked (``io.config.check_forgetting_factor``).
+    mode : RlsMode, optional
+        Overrides ``[rls] mode``.
+    engine : RlsEngine, optional
+        Overrides ``[rls] engine``.
     force : bool
         Rerun stages even when their inputs are unchanged.
     dry_run : bool
@@ -33,8 +36,8 @@ class RunOptions:
     processed_root: Path = DEFAULT_PROCESSED
     reports_root: Path = DEFAULT_REPORTS
     forgetting_factor: float | None = None
-    mode: str | None = None
-    engine: str | None = None
+    mode: RlsMode | None = None
+    engine: RlsEngine | None = None
     force: bool = False
     dry_run: bool = False
 

@@ -20,6 +20,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from plpipe.errors import ConfigError
 from plpipe.io.atomic import atomic_path, atomic_write_text
+from plpipe.io.config import DEFAULT_FORGETTING_FACTOR
 from plpipe.simulate.model import TIME_DECIMALS, Simulation, SimulationSetup, SystemSetup, counter_register, simulate
 
 DEFAULT_DURATION_S = 60.0  # [s] a real weaving log's length
@@ -33,7 +34,6 @@ TIME_COLUMN = "t"
 TIME_FORMAT = "%.6f"  # [s] 1 us, the core rounds sample times to it
 LASER_FORMAT = "%.4f"  # [mm] 0.1 um
 MM_PER_M = 1000.0  # [mm/m]
-RLS_LAMBDA = 0.999999  # forgetting factor of the paper, 1 - 1e-6 (Eq. 36)
 RLS_P0 = 0.15  # [rad^2] P0 = p0 I (Eq. 36)
 RLS_MODE = "online"
 COMMENT_COLUMN = 32  # where the trailing comments of experiment.toml start
@@ -162,7 +162,7 @@ def experiment_toml(setup: SimulationSetup, name: str, options: str, window_s: t
         "",
         "# RLS bias removal (Eq. 32-36); P0 is diagonal: rls_p0 of a system, else p0.",
         "[rls]",
-        toml_line("lambda", RLS_LAMBDA, "forgetting factor, 1 - 1e-6 (Eq. 36)"),
+        toml_line("lambda", DEFAULT_FORGETTING_FACTOR, "forgetting factor, 1 - 1e-6 (Eq. 36)"),
         toml_line("p0", RLS_P0, "P0 = p0 I (Eq. 36) [rad^2]"),
         toml_line("mode", RLS_MODE, "online (the paper) or offline"),
         "",

@@ -19,9 +19,8 @@ import numpy as np
 from plpipe.core.kinematics import pose_and_jacobian
 from plpipe.core.rls import (
     UPDATE_BLOCK_SAMPLES,
-    RlsEngine,
-    RlsMode,
     bias_regressors,
+    kernel_of,
     prior_variances,
     rls_diagnostics,
     rls_initial_state,
@@ -29,7 +28,9 @@ from plpipe.core.rls import (
     split_unknowns,
     trace_stride_for,
 )
+from plpipe.core.rls_settings import RlsMode
 from plpipe.core.tiles import tiles
+from plpipe.io.config import RlsConfig
 from plpipe.io.columns import bias_columns, fuse_block, numbered, pose_columns, theta_matrix, upstream_provenance
 from plpipe.io.experiment import StageContext
 from plpipe.io.overlap import prefetched
@@ -62,6 +63,18 @@ def prior_variance(ctx: StageContext) -> np.ndarray:
     """P_0 diagonal: each system's rls_p0 (else [rls] p0), repeated per joint (Eq. 36) [rad^2]."""
     systems = ctx.config.systems
     return prior_variances([ctx.rls.p0 if s.rls_p0 is None else s.rls_p0 for s in systems], [s.n_joints for s in systems])
+
+
+def rls_provenance(rls: RlsConfig) -> dict[str, Any]:
+    """The settings that computed the biases, under their contract names: ``lambda``, ``mode``, ``engine`` and
+    ``kernel`` (the FAST engine's implementation, ``compiled`` or ``numpy``; None for filterpy)."""
+    kernel = kernel_of(rls.engine)
+    return {"lambda": rls.forgetting_factor, "mode": rls.mode.value, "engine": rls.engine.value, "kernel": kernel and kernel.value}
+
+
+def recorded_rls(ctx: StageContext) -> dict[str, Any]:
+    """The settings that computed bias.parquet, as its metadata records them (without P_0)."""
+    return {key: value for key, value in read_metadata(ctx.processed / OUTPUT)["rls"].items() if key != "p0"}
 
 
 def _wanted(ctx: StageContext) -> list[str]:
@@ -104,7 +117,7 @@ def _estimates(ctx: StageContext, source: Path, state: Any) -> Iterator[tuple[in
         history = []
         for part in tiles(block["t"].size, REGRESSOR_ROWS):
             H, z = bias_regressors([j[part] for j in jacobians], [x[part] for x in points])
-            state, theta = rls_update(state, H, z, rls.forgetting_factor, RlsEngine(rls.engine))
+            state, theta = rls_update(state, H, z, rls.forgetting_factor, rls.engine)
             history.append(theta)
         yield offset, block, state, np.concatenate(history)
 
@@ -132,11 +145,11 @@ def run(ctx: StageContext) -> Path:
         diagnostics = rls_diagnostics(state, rls.forgetting_factor, rls.engine, labels=bias_columns(ctx.config))
         return {
             "provenance": upstream_provenance(source),
-            "rls": {"lambda": rls.forgetting_factor, "mode": rls.mode, "engine": rls.engine, "p0": prior_variance(ctx).tolist()},
+            "rls": {**rls_provenance(rls), "p0": prior_variance(ctx).tolist()},
             "diagnostics": diagnostics.to_dict(),
         }
 
     target = ctx.processed / OUTPUT
-    blocks = online() if RlsMode(rls.mode) is RlsMode.ONLINE else offline()
+    blocks = online() if rls.mode is RlsMode.ONLINE else offline()
     write_chunks(target, blocks, TABLE, metadata)
     return target

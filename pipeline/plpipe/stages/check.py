@@ -109,7 +109,6 @@ def compute(ctx: StageContext) -> dict[str, Any]:
         )
     limits = (sums.sum_lo / sums.samples, sums.sum_hi / sums.samples)
     systems = {name: _statistics(sums.before[name].statistics(limits), sums.after[name].statistics(limits)) for name in names}
-    rls = ctx.rls
     return {
         "experiment": ctx.config.name,
         "samples": sums.samples,
@@ -118,7 +117,7 @@ def compute(ctx: StageContext) -> dict[str, Any]:
         "systems": systems,
         "passed": all(entry["inside_after"] for entry in systems.values()),
         "passed_before": all(entry["inside_before"] for entry in systems.values()),
-        "rls": {"lambda": rls.forgetting_factor, "mode": rls.mode, "engine": rls.engine},
+        "rls": bias.recorded_rls(ctx),
         "resolution": _resolution_at_mean_pose(ctx, sums.pose / sums.samples),
         "provenance": upstream_provenance(ctx.processed / bias.OUTPUT),
     }

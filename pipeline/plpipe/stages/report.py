@@ -99,13 +99,7 @@ def _import_drawing() -> ModuleType:
 def _inputs(ctx: StageContext) -> ReportInputs:
     """Read everything the report shows."""
     bias_meta = read_metadata(ctx.processed / bias.OUTPUT)
-    rls = ctx.rls
-    provenance = {
-        **bias_meta.get("provenance", {}),
-        "lambda": rls.forgetting_factor,
-        "mode": rls.mode,
-        "engine": rls.engine,
-    }
+    provenance = {**bias_meta.get("provenance", {}), **bias.recorded_rls(ctx)}
     return ReportInputs(
         check=check.load(ctx),
         provenance=provenance,
