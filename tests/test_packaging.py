@@ -1,6 +1,8 @@
 """A non-editable install carries the schemas and templates the code reads at run time."""
 
 import json
+import os
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -40,16 +42,56 @@ def test_installed_wheel_validates_a_config(wheel, tmp_path):
     assert str(target) in out and "experiment.toml" in out
 
 
-def test_installed_wheel_runs_the_compiled_rls_engine(wheel, tmp_path):
+RLS_PROGRAM = (  # prints where the kernel comes from, which kernel runs and Theta_N of a tiny problem
+    "import json, numpy as np; from plpipe.core import rls; from plpipe.core.rls_kernel import selected_kernel;"
+    "H = np.tile(np.eye(2), (50, 1, 1)); z = np.tile([1e-3, -2e-3], (50, 1));"
+    "r = rls.rls_bias(H, z, 1.0, np.full(2, 1e-2)); print(rls.__file__); print(selected_kernel().kernel);"
+    "print(json.dumps(r.state.theta.tolist()))"
+)
+# 50 unit measurements of each bias against the prior 1e-2 rad^2: Theta = 50 z / (50 + 100)
+RLS_THETA = [1e-3 / 3, -2e-3 / 3]
+
+
+def _run_installed(wheel, tmp_path):
+    """Install the wheel into a fresh folder and run RLS_PROGRAM from it; its output lines."""
     target = tmp_path / "site"
     subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--target", str(target), str(wheel)], check=True, timeout=300)
-    code = (
-        "import json, numpy as np; from plpipe.core import _rls_kernel, rls; print(_rls_kernel.__file__);"
-        "H = np.tile(np.eye(2), (50, 1, 1)); z = np.tile([1e-3, -2e-3], (50, 1));"
-        "r = rls.rls_bias(H, z, 1.0, np.full(2, 1e-2)); print(json.dumps(r.theta_final.tolist()))"
-    )
     env = {"PYTHONPATH": str(target), "PATH": "/usr/bin:/bin"}
-    lines = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=tmp_path, check=True).stdout.splitlines()
+    lines = subprocess.run([sys.executable, "-c", RLS_PROGRAM], capture_output=True, text=True, env=env, cwd=tmp_path, check=True).stdout.splitlines()
     assert lines[0].startswith(str(target))
-    # 50 unit measurements of each bias against the prior 1e-2 rad^2: Theta = 50 z / (50 + 100)
-    np.testing.assert_allclose(json.loads(lines[1]), [1e-3 / 3, -2e-3 / 3], rtol=1e-12)
+    return lines
+
+
+def test_installed_wheel_runs_the_compiled_rls_engine(wheel, tmp_path):
+    assert any("/_rls_kernel." in name and name.endswith(".so") for name in zipfile.ZipFile(wheel).namelist())
+    lines = _run_installed(wheel, tmp_path)
+    assert lines[1] == "compiled"
+    np.testing.assert_allclose(json.loads(lines[2]), RLS_THETA, rtol=1e-12)
+
+
+def _fresh_source(folder):
+    """What a build reads, copied without the repository's build/ (pip builds in the tree, and would reuse its objects)."""
+    folder.mkdir()
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(ROOT / name, folder / name)
+    shutil.copytree(ROOT / "schemas", folder / "schemas")
+    shutil.copytree(ROOT / "pipeline", folder / "pipeline", symlinks=True, ignore=shutil.ignore_patterns("__pycache__", "*.so", "*.egg-info"))
+    return folder
+
+
+@pytest.mark.slow
+def test_without_a_compiler_the_wheel_builds_and_runs_the_numpy_kernel(tmp_path):
+    out = tmp_path / "wheel"
+    env = {**os.environ, "CC": "/bin/false"}  # every compile fails, as on a machine without gcc
+    source = _fresh_source(tmp_path / "source")
+    build = subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "-v", "--no-deps", "--wheel-dir", str(out), str(source)],
+        capture_output=True, text=True, timeout=300, env=env,
+    )
+    assert build.returncode == 0, build.stderr[-2000:]
+    assert 'building extension "plpipe.core._rls_kernel" failed' in build.stdout + build.stderr  # the optional extension
+    (wheel,) = out.glob("plpipe-*.whl")
+    assert not any("/_rls_kernel." in name and name.endswith(".so") for name in zipfile.ZipFile(wheel).namelist())
+    lines = _run_installed(wheel, tmp_path)
+    assert lines[1] == "numpy"
+    np.testing.assert_allclose(json.loads(lines[2]), RLS_THETA, rtol=1e-12)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from plpipe.core import rls
+from plpipe.core import rls, rls_diagnostics, rls_state
 from plpipe.core.kinematics import Chain, encoder_resolution, forward_kinematics, position_jacobian, resolution_covariance
 from plpipe.core.resolution import chain_joint_angles
 from plpipe.errors import ConfigError, NumericalError
@@ -143,10 +143,10 @@ def test_filterpy_engine_is_the_literal_recursion(excited, lam):
     p0 = np.full(9, P0)
     expected, P, variances = literal_rls(H, z, lam, p0)
     result = rls.rls_bias(H, z, lam, p0, engine=rls.RlsEngine.FILTERPY)
-    np.testing.assert_allclose(result.theta_history, expected, rtol=0, atol=1e-12)  # [rad]
-    np.testing.assert_allclose(result.covariance_final, P, rtol=1e-8, atol=1e-14)  # [rad^2]
+    np.testing.assert_allclose(result.bias, expected, rtol=0, atol=1e-12)  # [rad]
+    np.testing.assert_allclose(result.state.covariance(), P, rtol=1e-8, atol=1e-14)  # [rad^2]
     count = np.arange(1, 1501)  # diag(P) is probed every GROWTH_PROBE_STRIDE samples, at trace block ends and at the end
-    stride = rls.trace_stride_for(1500)
+    stride = rls_state.trace_stride_for(1500)
     probed = (count % rls.GROWTH_PROBE_STRIDE == 0) | (count % stride == 0) | (count == 1500)
     growth = np.where(probed, (variances / p0).max(axis=1), 0.0)
     diagnostics = result.diagnostics
@@ -164,8 +164,8 @@ def test_fast_engine_matches_filterpy(excited, lam, kernel):
     with forced_kernel(kernel):
         fast = rls.rls_bias(H, z, lam, p0, engine=rls.RlsEngine.FAST)
     reference = rls.rls_bias(H, z, lam, p0, engine=rls.RlsEngine.FILTERPY)
-    assert np.abs(fast.theta_history - reference.theta_history).max() <= AGREEMENT_RAD
-    np.testing.assert_allclose(fast.covariance_final, reference.covariance_final, rtol=1e-8, atol=1e-14)
+    assert np.abs(fast.bias - reference.bias).max() <= AGREEMENT_RAD
+    np.testing.assert_allclose(fast.state.covariance(), reference.state.covariance(), rtol=1e-8, atol=1e-14)
     assert fast.diagnostics.peak_variance_growth == pytest.approx(reference.diagnostics.peak_variance_growth, rel=1e-8)
     assert fast.diagnostics.settled_after == reference.diagnostics.settled_after
 
@@ -177,8 +177,8 @@ def test_information_form_quantities(excited):
     result = rls.rls_bias(H, z, lam, np.full(9, P0))
     information = weighted_information(H, lam) + lam**n / P0 * np.eye(9)
     vector = np.einsum("t,tri,tr->i", lam ** np.arange(n - 1, -1, -1.0), H, z)
-    np.testing.assert_allclose(np.linalg.inv(result.covariance_final), information, rtol=1e-9, atol=1e-9)
-    np.testing.assert_allclose(result.theta_final, np.linalg.solve(information, vector), rtol=0, atol=1e-11)
+    np.testing.assert_allclose(np.linalg.inv(result.state.covariance()), information, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(result.state.theta, np.linalg.solve(information, vector), rtol=0, atol=1e-11)
 
 
 @pytest.mark.parametrize(("engine", "kernel"), IMPLEMENTATIONS, ids=IMPLEMENTATION_IDS)
@@ -188,8 +188,8 @@ def test_chunked_equals_one_piece(engine, kernel):
     with forced_kernel(kernel):
         whole = rls.rls_bias(H, z, 0.9999, np.full(9, P0), engine=engine, chunk_size=n)
         chunked = rls.rls_bias(H, z, 0.9999, np.full(9, P0), engine=engine, chunk_size=n // 7 + 3)
-    np.testing.assert_allclose(chunked.theta_history, whole.theta_history, rtol=0, atol=1e-13)
-    np.testing.assert_allclose(chunked.covariance_final, whole.covariance_final, rtol=1e-10, atol=0)
+    np.testing.assert_allclose(chunked.bias, whole.bias, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(chunked.state.covariance(), whole.state.covariance(), rtol=1e-10, atol=0)
     assert chunked.diagnostics.trace_samples == whole.diagnostics.trace_samples
     assert chunked.diagnostics.settled_after == whole.diagnostics.settled_after
     assert chunked.diagnostics.peak_variance_growth == pytest.approx(whole.diagnostics.peak_variance_growth, rel=1e-10)
@@ -197,7 +197,7 @@ def test_chunked_equals_one_piece(engine, kernel):
 
 def test_empty_chunk_changes_nothing(excited):
     _, H, z = excited
-    state, _ = rls.rls_update(rls.rls_initial_state(np.full(9, P0)), H[:100], z[:100], 1.0)
+    state, _ = rls.rls_update(rls_state.rls_initial_state(np.full(9, P0)), H[:100], z[:100], 1.0)
     same, history = rls.rls_update(state, H[:0], z[:0], 1.0)
     assert history.shape == (0, 9) and same is state
 
@@ -208,8 +208,8 @@ def test_any_chunking_gives_the_same_history(excited, cuts, lam):
     _, H, z = excited
     H, z = H[:1200], z[:1200]
     p0 = np.full(9, P0)
-    _, whole = rls.rls_update(rls.rls_initial_state(p0), H, z, lam)
-    state, pieces = rls.rls_initial_state(p0), []
+    _, whole = rls.rls_update(rls_state.rls_initial_state(p0), H, z, lam)
+    state, pieces = rls_state.rls_initial_state(p0), []
     for start, stop in zip([0] + sorted(cuts), sorted(cuts) + [1200]):
         state, piece = rls.rls_update(state, H[start:stop], z[start:stop], lam)
         pieces.append(piece)
@@ -224,15 +224,15 @@ def test_estimate_is_linear_in_the_position_differences(excited, a, b, lam, engi
     H, z1 = H[:300], z[:300]
     z2 = np.random.default_rng(2).normal(scale=1e-3, size=z1.shape)
     p0 = np.full(9, P0)
-    theta = [rls.rls_bias(H, zz, lam, p0, engine=engine).theta_history for zz in (z1, z2, a * z1 + b * z2)]
+    theta = [rls.rls_bias(H, zz, lam, p0, engine=engine).bias for zz in (z1, z2, a * z1 + b * z2)]
     np.testing.assert_allclose(theta[2], a * theta[0] + b * theta[1], rtol=0, atol=1e-11 * (1 + abs(a) + abs(b)))
 
 
 def test_order_of_the_other_systems_does_not_matter(excited):
     _, H, z = excited
     swapped = synthetic(3000, chains=PAPER_CHAINS[::2] + PAPER_CHAINS[1:2], biases=BIASES[::2] + BIASES[1:2])
-    theta = rls.rls_bias(H, z, PAPER_LAMBDA, np.full(9, P0)).theta_history
-    theta_swapped = rls.rls_bias(swapped[1], swapped[2], PAPER_LAMBDA, np.full(9, P0)).theta_history
+    theta = rls.rls_bias(H, z, PAPER_LAMBDA, np.full(9, P0)).bias
+    theta_swapped = rls.rls_bias(swapped[1], swapped[2], PAPER_LAMBDA, np.full(9, P0)).bias
     np.testing.assert_allclose(theta_swapped, theta[:, [0, 1, 2, 6, 7, 8, 3, 4, 5]], rtol=0, atol=1e-12)
 
 
@@ -242,14 +242,14 @@ def test_order_of_the_other_systems_does_not_matter(excited):
 def test_recovers_injected_biases_and_the_systems_agree():
     angles, H, z = synthetic(4000, seed=5, biases=PL_ONLY_BIASES)
     prior = rls.prior_variances([PINNED_P0, LOOSE_P0, LOOSE_P0], JOINTS)  # pins the common offset to the manipulator
-    result = rls.rls_bias(H, z, PAPER_LAMBDA, prior, labels=LABELS)
+    result = rls.rls_bias(H, z, PAPER_LAMBDA, prior, mode=rls.RlsMode.OFFLINE, labels=LABELS)
     # Eq. 32 neglects the second order (l |bias|^2 ~ 2e-6 m): divided by |J| ~ 0.5 m/rad and amplified ~30x in
     # the weakest PL direction (information 1e-3 of the largest) it leaves ~4e-6 rad; quantisation adds ~1e-7
-    np.testing.assert_allclose(result.theta_final, np.ravel(PL_ONLY_BIASES), rtol=0, atol=1e-5)
+    np.testing.assert_allclose(result.state.theta, np.ravel(PL_ONLY_BIASES), rtol=0, atol=1e-5)
     weak = result.diagnostics.weak_directions  # only the directions the pinned manipulator holds
     assert weak and all(d.held_by_prior and d.prior_information > 1e12 for d in weak)
     assert not any("bias direction" in w for w in result.diagnostics.warnings)
-    corrected = [a + d for a, d in zip(angles, rls.split_unknowns(rls.apply_mode(result.theta_history, rls.RlsMode.OFFLINE), JOINTS))]
+    corrected = [a + d for a, d in zip(angles, rls.split_unknowns(result.bias, JOINTS))]
     xy = positions_of(PAPER_CHAINS, corrected)
     spread = []
     for chain, a in zip(PAPER_CHAINS, corrected):
@@ -262,16 +262,58 @@ def test_recovers_injected_biases_and_the_systems_agree():
 def test_online_mode_converges_to_the_same_agreement():
     angles, H, z = synthetic(4000, seed=6, biases=PL_ONLY_BIASES)
     result = rls.rls_bias(H, z, PAPER_LAMBDA, rls.prior_variances([PINNED_P0, LOOSE_P0, LOOSE_P0], JOINTS))
-    online = rls.apply_mode(result.theta_history, rls.RlsMode.ONLINE)
-    assert online is result.theta_history
+    online = result.bias
     late = slice(2000, None)  # Theta_n after half the log: twice the final tolerance of the test above
     np.testing.assert_allclose(online[late], np.broadcast_to(np.ravel(PL_ONLY_BIASES), online[late].shape), rtol=0, atol=2e-5)
 
 
-def test_apply_mode_offline_uses_the_given_final():
-    history = np.arange(12.0).reshape(4, 3)
-    np.testing.assert_array_equal(rls.apply_mode(history, rls.RlsMode.OFFLINE), np.tile([9.0, 10.0, 11.0], (4, 1)))
-    np.testing.assert_array_equal(rls.apply_mode(history[:2], rls.RlsMode.OFFLINE, theta_final=[1.0, 2.0, 3.0]), [[1, 2, 3], [1, 2, 3]])
+@pytest.mark.parametrize("chunk_size", [3000, 701])
+def test_offline_mode_corrects_every_sample_with_the_final_estimate(excited, chunk_size):
+    _, H, z = excited
+    p0 = np.full(9, P0)
+    online = rls.rls_bias(H, z, 0.9999, p0, mode=rls.RlsMode.ONLINE, chunk_size=chunk_size)
+    offline = rls.rls_bias(H, z, 0.9999, p0, mode=rls.RlsMode.OFFLINE, chunk_size=chunk_size)
+    np.testing.assert_array_equal(offline.bias, np.tile(online.bias[-1], (H.shape[0], 1)))
+    np.testing.assert_array_equal(offline.state.theta, online.state.theta)
+    assert offline.diagnostics == online.diagnostics  # the same recursion, only the correction differs
+    assert not np.allclose(online.bias[0], online.bias[-1])
+
+
+def test_the_driver_hands_back_each_block_with_its_bias(excited):
+    # blocks of uneven length, each block's regressors in pieces of uneven length
+    _, H, z = excited
+    edges = [0, 5, 1000, 1001, 2999, 3000]
+    blocks = [slice(a, b) for a, b in zip(edges[:-1], edges[1:])]
+    calls = []
+
+    def pieces(block):
+        middle = (block.start + block.stop) // 2
+        return [(H[block.start : middle], z[block.start : middle]), (H[middle : block.stop], z[middle : block.stop])]
+
+    def log():
+        calls.append(len(calls))
+        return iter(blocks)
+
+    whole = rls.rls_bias(H, z, 0.999, np.full(9, P0))
+    for mode, passes in ((rls.RlsMode.ONLINE, 1), (rls.RlsMode.OFFLINE, 2)):
+        calls.clear()
+        stream = rls.RlsStream(log, pieces, 0.999, np.full(9, P0), mode, rls.RlsEngine.FAST, H.shape[0])
+        handed = list(stream)
+        assert [block for block, _ in handed] == blocks and len(calls) == passes
+        expected = [whole.bias[block] if mode is rls.RlsMode.ONLINE else whole.state.theta for block in blocks]
+        for (_, bias), wanted in zip(handed, expected):
+            np.testing.assert_allclose(bias, wanted, rtol=0, atol=1e-13)
+        assert stream.state.samples == H.shape[0]
+        diagnostics = stream.diagnostics()
+        assert diagnostics.trace_samples == whole.diagnostics.trace_samples
+        np.testing.assert_allclose(diagnostics.information_eigenvalues, whole.diagnostics.information_eigenvalues, rtol=1e-10)
+
+
+def test_the_driver_wants_its_enums():
+    with pytest.raises(TypeError, match="RlsMode"):
+        rls.RlsStream(list, list, 1.0, np.ones(2), "offline", rls.RlsEngine.FAST, 10)
+    with pytest.raises(TypeError, match="RlsEngine"):
+        rls.rls_bias(np.ones((4, 2, 2)), np.ones((4, 2)), 1.0, np.ones(2), engine="fast")
 
 
 # --- excitation diagnostics ----------------------------------------------------------------
@@ -283,12 +325,12 @@ def test_common_offset_is_unobservable_with_a_common_base():
     _, H, z = synthetic(3000, chains=COMMON_BASE_CHAINS)
     result = rls.rls_bias(H, z, PAPER_LAMBDA, np.full(9, P0), labels=LABELS)
     weakest = result.diagnostics.weak_directions[0]
-    assert weakest.unobservable and weakest.relative <= rls.UNOBSERVABLE_RATIO and not weakest.held_by_prior
+    assert weakest.unobservable and weakest.relative <= rls_diagnostics.UNOBSERVABLE_RATIO and not weakest.held_by_prior
     common = np.zeros(9)
     common[[0, 3, 6]] = 1 / np.sqrt(3)
     assert np.dot(weakest.components, common) > 0.9999  # within ~1 deg of the common offset
     assert result.diagnostics.condition_number == pytest.approx(np.linalg.cond(weighted_information(H, PAPER_LAMBDA)), rel=1e-4)
-    assert result.diagnostics.condition_number > 1 / rls.UNOBSERVABLE_RATIO
+    assert result.diagnostics.condition_number > 1 / rls_diagnostics.UNOBSERVABLE_RATIO
     assert any(w.startswith("unobservable bias direction") and "manipulator_bias1" in w for w in result.diagnostics.warnings)
 
 
@@ -300,7 +342,7 @@ def test_paper_set_up_reports_the_common_offset_as_weak(excited):
     eig = np.linalg.eigvalsh(weighted_information(H, PAPER_LAMBDA))
     assert diagnostics.condition_number == pytest.approx(eig[-1] / eig[0], rel=1e-6)
     weakest = diagnostics.weak_directions[0]
-    assert not weakest.unobservable and weakest.relative < rls.WEAK_DIRECTION_RATIO
+    assert not weakest.unobservable and weakest.relative < rls_diagnostics.WEAK_DIRECTION_RATIO
     largest = {LABELS[j] for j in np.argsort(np.abs(weakest.components))[-3:]}
     assert largest == {"manipulator_bias1", "pl1_bias1", "pl2_bias1"}  # the bases are only ~3 cm apart
     with_prior = weighted_information(H, PAPER_LAMBDA) + PAPER_LAMBDA**3000 / P0 * np.eye(9)
@@ -332,23 +374,23 @@ def test_windup_is_bounded_and_warned(windup, implementation):
     H, z, results = windup
     result = results[implementation]
     diagnostics = result.diagnostics
-    assert diagnostics.windup and diagnostics.peak_variance_growth > rls.WINDUP_GROWTH
+    assert diagnostics.windup and diagnostics.peak_variance_growth > rls_diagnostics.WINDUP_GROWTH
     assert any("covariance wind-up" in w for w in diagnostics.warnings)
     # the floor: first sample j with lambda^(j+1) < 1 / COVARIANCE_CAP
-    assert diagnostics.prior_floor_sample == math.floor(math.log(1 / rls.COVARIANCE_CAP) / math.log(lam))
-    assert np.all(np.isfinite(result.theta_history)) and np.all(np.isfinite(result.covariance_final))
-    scaled = result.covariance_final / np.sqrt(np.outer(np.full(9, P0), np.full(9, P0)))
-    assert np.linalg.eigvalsh(scaled).max() <= rls.COVARIANCE_CAP * (1 + 1e-6)
+    assert diagnostics.prior_floor_sample == math.floor(math.log(1 / rls_state.COVARIANCE_CAP) / math.log(lam))
+    assert np.all(np.isfinite(result.bias)) and np.all(np.isfinite(result.state.covariance()))
+    scaled = result.state.covariance() / np.sqrt(np.outer(np.full(9, P0), np.full(9, P0)))
+    assert np.linalg.eigvalsh(scaled).max() <= rls_state.COVARIANCE_CAP * (1 + 1e-6)
     assert diagnostics.final_covariance_growth == pytest.approx(np.linalg.eigvalsh(scaled).max(), rel=1e-6)
     # the excited directions keep the chains consistent at the still posture
-    assert np.abs(z[-1] - H[-1] @ result.theta_final).max() < 1e-5  # [m], PL/manipulator resolution scale
+    assert np.abs(z[-1] - H[-1] @ result.state.theta).max() < 1e-5  # [m], PL/manipulator resolution scale
 
 
 @pytest.mark.parametrize("kernel", KERNELS, ids=str)
 def test_windup_engines_agree(windup, kernel):
     fast, reference = windup[2][rls.RlsEngine.FAST, kernel], windup[2][rls.RlsEngine.FILTERPY, None]
     # P reaches 1e6 P0 in 5 directions: the covariance-form reference loses digits there
-    np.testing.assert_allclose(fast.theta_history, reference.theta_history, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(fast.bias, reference.bias, rtol=0, atol=1e-8)
     assert fast.diagnostics.peak_variance_growth == pytest.approx(reference.diagnostics.peak_variance_growth, rel=1e-4)
 
 
@@ -356,8 +398,8 @@ def test_no_overflow_where_exact_rls_would():
     # lambda^-n overflows after 709 / (1 - lambda) = 7090 samples at lambda = 0.9
     _, H, z = synthetic(8000, seed=8, still_from=200)
     result = rls.rls_bias(H, z, 0.9, np.full(9, P0))
-    assert np.all(np.isfinite(result.theta_history)) and result.diagnostics.windup
-    assert result.diagnostics.peak_variance_growth <= rls.COVARIANCE_CAP * (1 + 1e-6)
+    assert np.all(np.isfinite(result.bias)) and result.diagnostics.windup
+    assert result.diagnostics.peak_variance_growth <= rls_state.COVARIANCE_CAP * (1 + 1e-6)
     assert json.dumps(result.diagnostics.to_dict(), allow_nan=False)
 
 
@@ -376,8 +418,8 @@ def test_convergence_trace_and_settling(excited):
     _, H, z = excited
     tolerance = 2e-5
     result = rls.rls_bias(H, z, PAPER_LAMBDA, np.full(9, P0), convergence_tolerance=tolerance)
-    diagnostics, history = result.diagnostics, result.theta_history
-    stride = rls.trace_stride_for(3000)
+    diagnostics, history = result.diagnostics, result.bias
+    stride = rls_state.trace_stride_for(3000)
     assert diagnostics.trace_samples == tuple(range(stride - 1, 3000, stride))
     np.testing.assert_array_equal(diagnostics.trace_theta, history[list(diagnostics.trace_samples)])
     for j in range(9):  # brute force: the block after the last sample outside the band
@@ -437,7 +479,7 @@ def test_wrong_shapes_are_numerical_errors(shape_h, shape_z):
     H, z = np.zeros(shape_h), np.zeros(shape_z)
     valid = len(shape_h) == 3 and shape_h[0] > 0 and shape_h[1] > 0 and shape_h[2] == 4 and list(shape_z) == shape_h[:2]
     if valid:  # a well-formed problem is accepted (and gives Theta = 0 for z = 0)
-        np.testing.assert_array_equal(rls.rls_bias(H, z, 1.0, np.full(4, P0)).theta_final, 0.0)
+        np.testing.assert_array_equal(rls.rls_bias(H, z, 1.0, np.full(4, P0)).state.theta, 0.0)
     else:
         with pytest.raises(NumericalError):
             rls.rls_bias(H, z, 1.0, np.full(4, P0))
@@ -447,7 +489,7 @@ def test_wrong_shapes_are_numerical_errors(shape_h, shape_z):
 @given(p0=st.lists(st.one_of(st.floats(max_value=0.0), st.just(math.nan), st.just(math.inf)), min_size=1, max_size=3))
 def test_bad_prior_variance(p0):
     with pytest.raises(ConfigError, match="finite and positive"):
-        rls.rls_initial_state(np.r_[np.full(2, P0), p0])
+        rls_state.rls_initial_state(np.r_[np.full(2, P0), p0])
 
 
 @settings(max_examples=20, deadline=None)

@@ -22,9 +22,9 @@ gives P/lambda and its update the gain above, the same recursion.
 
     A_n = lambda A_{n-1} + H_n^T H_n,   b_n = lambda b_{n-1} + H_n^T z_n,   Theta_n = A_n^-1 b_n
 
-(A_0 = P_0^-1, b_0 = 0), compiled in C (``_rls_kernel.c``: the sums sample
-by sample, then a Cholesky solve per sample vectorised over the samples of
-a block). It agrees with FILTERPY to ~1e-13 rad on
+(A_0 = P_0^-1, b_0 = 0), by the compiled kernel (``_rls_kernel.c``: the sums
+sample by sample, then a Cholesky solve per sample vectorised over the
+samples of a block) or its numpy fallback (:mod:`plpipe.core.rls_kernel`). It agrees with FILTERPY to ~1e-13 rad on
 well-excited logs: forming H^T H squares the condition number, which stays
 far from costing 1e-10 rad there. Both engines carry the same
 information-form state (S_n, b_n, Theta_n) from one chunk to the next
@@ -45,52 +45,37 @@ term ``(1 - lambda) P_0^-1 / COVARIANCE_CAP`` per sample (a pseudo-measurement
 diagnostics report the sample at which the floor was reached and the peak
 growth of any variance over its prior.
 
-Diagnostics
------------
-Streamed with the state, so a log processed in chunks needs no more memory
-than one chunk: Theta decimated to about TRACE_POINTS blocks (with each
-block's range, for the settling sample), diag(P) / diag(P_0) every
-GROWTH_PROBE_STRIDE samples (wind-up), and at the end the eigen-analysis of
-the accumulated information S_N (excitation, weak and unobservable
-directions).
+Driver
+------
+:class:`RlsStream` is the one driver: it takes a log block by block (the
+caller's blocks, and a function giving each block's regressors), advances
+the state over them with :func:`rls_update` and hands each block back with
+the bias that corrects its samples (online: Theta_n; offline: Theta_N, after
+a first pass). The bias stage and :func:`rls_bias` (whole arrays) use it.
+The state and the diagnostics are in :mod:`plpipe.core.rls_state` and
+:mod:`plpipe.core.rls_diagnostics`.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from dataclasses import asdict, dataclass
-from typing import Any
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from typing import Generic, TypeVar
 
 import numpy as np
+from plpipe.core.rls_diagnostics import CONVERGENCE_TOLERANCE_RAD, RlsDiagnostics, rls_diagnostics
 from plpipe.core.rls_kernel import NO_FAILURE, selected_kernel
 from plpipe.core.rls_settings import RlsEngine, RlsKernel, RlsMode
+from plpipe.core.rls_state import COVARIANCE_CAP, RlsState, extend_trace, frozen, positive_vector, rls_initial_state, trace_stride_for
 from plpipe.core.tiles import tiles
 from plpipe.errors import ConfigError, NumericalError
 
-COVARIANCE_CAP = 1e6  # [1] P never exceeds this multiple of P_0 (floor on the prior's weight)
-WINDUP_GROWTH = 10.0  # [1] variance over prior variance above which wind-up is flagged
-WEAK_DIRECTION_RATIO = 1e-4  # [1] information eigenvalue / largest at or below which a direction is weak
-UNOBSERVABLE_RATIO = 1e-8  # [1] ... at or below which only second-order effects of the biases see it
-CONDITION_LIMIT = 1.0 / np.finfo(float).eps  # [1] condition number reported for a singular matrix
-CONVERGENCE_TOLERANCE_RAD = 1e-6  # [rad] default settling band around the final bias
-TRACE_POINTS = 200  # [1] points of the convergence trace of a whole log
 UPDATE_BLOCK_SAMPLES = 65_536  # [1] samples per engine call within rls_update: bounds the Theta/probe temporaries
-DEFAULT_CHUNK_SAMPLES = 262_144  # [1] samples per rls_update call in rls_bias
+DEFAULT_CHUNK_SAMPLES = 262_144  # [1] samples per block of rls_bias
 GROWTH_PROBE_STRIDE = 16  # [1] diag(P) is evaluated every this many samples (and at trace block ends)
-LARGEST_COMPONENTS = 3  # [1] eigenvector components named in a weak-direction warning
 
-
-def _positive_vector(values: Any, where: str) -> np.ndarray:
-    """A 1-D array of finite positive floats, or ConfigError."""
-    try:
-        array = np.atleast_1d(np.asarray(values, dtype=float))
-    except (TypeError, ValueError):
-        array = np.empty(0)
-    if array.ndim != 1 or array.size == 0 or not np.all(np.isfinite(array)) or np.any(array <= 0.0):
-        raise ConfigError(f"must be finite and positive numbers, got {values!r}", where=where)
-    return array
-
+Block = TypeVar("Block")  # a block of the caller's log (RlsStream hands it back with its bias)
 
 def _joint_counts(joint_counts: Sequence[int]) -> np.ndarray:
     """Joint counts k_i as positive ints, or ConfigError."""
@@ -115,7 +100,7 @@ def prior_variances(p0_per_system: Sequence[float], joint_counts: Sequence[int])
     ndarray, shape (p,)
         Prior variances, p = sum k_i [rad^2].
     """
-    p0 = _positive_vector(p0_per_system, "prior_variance")
+    p0 = positive_vector(p0_per_system, "prior_variance")
     counts = _joint_counts(joint_counts)
     if p0.size != counts.size:
         raise ConfigError(f"{p0.size} prior variances for {counts.size} systems", where="prior_variance")
@@ -150,6 +135,7 @@ def split_unknowns(theta: np.ndarray, joint_counts: Sequence[int]) -> list[np.nd
     if theta.shape[-1] != counts.sum():
         raise NumericalError(f"Theta has {theta.shape[-1]} unknowns, the systems have {int(counts.sum())} joints")
     return np.split(theta, np.cumsum(counts)[:-1], axis=-1)
+
 
 
 # --- regressors (Eq. 32-33) --------------------------------------------------------------
@@ -210,158 +196,7 @@ def bias_regressors(
     return H.transpose(2, 0, 1), z.T
 
 
-# --- state -------------------------------------------------------------------------------
-
-
-def _frozen(array: np.ndarray) -> np.ndarray:
-    """``array`` marked read-only, for the frozen dataclasses."""
-    array = np.array(array)
-    array.setflags(write=False)
-    return array
-
-
-@dataclass(frozen=True)
-class ConvergenceTrace:
-    """Theta decimated over time, built block by block as chunks arrive.
-
-    Block b holds samples ``[b stride, (b + 1) stride)``; the last block may be
-    incomplete (it ends at the latest sample).
-
-    Attributes
-    ----------
-    stride : int
-        Samples per block.
-    block_end : ndarray, shape (K,)
-        Index of the last sample of each block (int).
-    theta : ndarray, shape (K, p)
-        Theta after that sample [rad].
-    low, high : ndarray, shape (K, p)
-        Smallest and largest Theta within the block [rad].
-    growth : ndarray, shape (K,)
-        Largest ``P_jj / P0_jj`` within the block [1].
-    """
-
-    stride: int
-    block_end: np.ndarray
-    theta: np.ndarray
-    low: np.ndarray
-    high: np.ndarray
-    growth: np.ndarray
-
-
-def _empty_trace(stride: int, unknowns: int) -> ConvergenceTrace:
-    """A trace with no block yet."""
-    empty = _frozen(np.empty((0, unknowns)))
-    return ConvergenceTrace(stride, _frozen(np.empty(0, dtype=np.int64)), empty, empty, empty, _frozen(np.empty(0)))
-
-
-def _extend_trace(trace: ConvergenceTrace, first_sample: int, theta: np.ndarray, growth: np.ndarray) -> ConvergenceTrace:
-    """Add the samples ``first_sample ...`` (Theta history and variance growth) to the trace."""
-    block = (first_sample + np.arange(theta.shape[0])) // trace.stride
-    starts = np.flatnonzero(np.r_[True, np.diff(block) != 0])
-    ends = np.r_[starts[1:], theta.shape[0]] - 1
-    low = np.minimum.reduceat(theta, starts, axis=0)
-    high = np.maximum.reduceat(theta, starts, axis=0)
-    peak = np.maximum.reduceat(growth, starts)
-    kept = trace.block_end.size
-    if kept and trace.block_end[-1] // trace.stride == block[0]:  # the chunk continues the open block
-        kept -= 1
-        low[0] = np.minimum(low[0], trace.low[-1])
-        high[0] = np.maximum(high[0], trace.high[-1])
-        peak[0] = max(peak[0], trace.growth[-1])
-    return ConvergenceTrace(
-        trace.stride,
-        _frozen(np.r_[trace.block_end[:kept], first_sample + ends]),
-        _frozen(np.concatenate([trace.theta[:kept], theta[ends]])),
-        _frozen(np.concatenate([trace.low[:kept], low])),
-        _frozen(np.concatenate([trace.high[:kept], high])),
-        _frozen(np.r_[trace.growth[:kept], peak]),
-    )
-
-
-@dataclass(frozen=True)
-class RlsState:
-    """Everything the recursion carries from one chunk to the next.
-
-    Attributes
-    ----------
-    prior_variance : ndarray, shape (p,)
-        Diagonal of P_0 [rad^2].
-    information : ndarray, shape (p, p)
-        S_n, lambda-weighted sum of H^T H, without the prior [1/rad^2].
-    information_vector : ndarray, shape (p,)
-        b_n, lambda-weighted sum of H^T z [1/rad].
-    theta : ndarray, shape (p,)
-        Theta_n [rad].
-    trace : ConvergenceTrace
-        Decimated history for the diagnostics.
-    samples : int
-        Samples processed, n.
-    prior_weight : float
-        w_n, the prior's weight in ``A_n = S_n + w_n P_0^-1`` [1].
-    floor_sample : int or None
-        First sample at which w_n was held at ``1 / COVARIANCE_CAP``.
-    peak_growth : float
-        Largest ``P_jj / P0_jj`` over all samples so far [1].
-    peak_growth_sample, peak_growth_unknown : int or None
-        Where it happened (sample, unknown j).
-    """
-
-    prior_variance: np.ndarray
-    information: np.ndarray
-    information_vector: np.ndarray
-    theta: np.ndarray
-    trace: ConvergenceTrace
-    samples: int = 0
-    prior_weight: float = 1.0
-    floor_sample: int | None = None
-    peak_growth: float = 0.0
-    peak_growth_sample: int | None = None
-    peak_growth_unknown: int | None = None
-
-    @property
-    def unknowns(self) -> int:
-        """Number of unknowns p."""
-        return self.prior_variance.size
-
-    def information_with_prior(self) -> np.ndarray:
-        """``A_n = S_n + w_n P_0^-1`` = P_n^-1, shape (p, p) [1/rad^2]."""
-        return self.information + np.diag(self.prior_weight / self.prior_variance)
-
-    def covariance(self) -> np.ndarray:
-        """``P_n = A_n^-1``, shape (p, p) [rad^2]."""
-        return np.linalg.solve(self.information_with_prior(), np.eye(self.unknowns))
-
-
-def trace_stride_for(samples: int) -> int:
-    """Block length giving about TRACE_POINTS trace points for a log of ``samples``."""
-    return max(1, math.ceil(samples / TRACE_POINTS))
-
-
-def rls_initial_state(prior_variance: np.ndarray, trace_stride: int = 1000) -> RlsState:
-    """State before the first sample: Theta_0 = 0, P_0 = diag(prior_variance) (Eq. 34, 36).
-
-    Parameters
-    ----------
-    prior_variance : ndarray, shape (p,)
-        Diagonal of P_0 [rad^2] (see :func:`prior_variances`).
-    trace_stride : int
-        Samples per block of the convergence trace (see :func:`trace_stride_for`).
-
-    Returns
-    -------
-    RlsState
-    """
-    p0 = _positive_vector(prior_variance, "prior_variance")
-    if isinstance(trace_stride, bool) or not isinstance(trace_stride, (int, np.integer)) or trace_stride < 1:
-        raise ConfigError(f"trace stride must be a positive integer, got {trace_stride!r}", where="trace_stride")
-    zeros = np.zeros(p0.size)
-    return RlsState(
-        _frozen(p0), _frozen(np.zeros((p0.size, p0.size))), _frozen(zeros), _frozen(zeros), _empty_trace(int(trace_stride), p0.size)
-    )
-
-
-# --- the two engines ---------------------------------------------------------------------
+# --- the two engines and one step ----------------------------------------------------------
 
 
 def _prior_weights(prior_weight: float, forgetting_factor: float, samples: int) -> tuple[np.ndarray, np.ndarray]:
@@ -393,11 +228,6 @@ def _fast_run(
             where=f"sample {state.samples + failed}",
         )
     return information, information_vector, theta.T, variance
-
-
-def kernel_of(engine: RlsEngine) -> RlsKernel | None:
-    """The kernel that computes the recursion for ``engine`` in this process (None: the filterpy loop)."""
-    return selected_kernel().kernel if engine is RlsEngine.FAST else None
 
 
 def _weighted_sums(state: RlsState, H: np.ndarray, z: np.ndarray, forgetting_factor: float) -> tuple[np.ndarray, np.ndarray]:
@@ -465,8 +295,10 @@ def _solve_block(
         try:
             if engine is RlsEngine.FAST:
                 information, information_vector, theta, variance = _fast_run(state, H, z, forgetting_factor, weights, probes)
-            else:
+            elif engine is RlsEngine.FILTERPY:
                 information, information_vector, theta, variance = _filterpy_run(state, H, z, forgetting_factor, weights, floored, probes)
+            else:  # a programming error: settings are parsed into their enums where they enter
+                raise TypeError(f"engine must be an RlsEngine, got {engine!r}")
             bad = np.zeros(H.shape[0], dtype=bool)
             bad[probes] = ~np.isfinite(variance).all(axis=1)
             bad |= ~np.isfinite(theta).all(axis=1)
@@ -495,10 +327,10 @@ def _advance(state: RlsState, H: np.ndarray, z: np.ndarray, forgetting_factor: f
         floor_sample = state.samples + int(np.argmax(floored))
     new_state = RlsState(
         prior_variance=state.prior_variance,
-        information=_frozen(information),
-        information_vector=_frozen(information_vector),
-        theta=_frozen(theta[-1]),
-        trace=_extend_trace(state.trace, state.samples, theta, per_sample),
+        information=frozen(information),
+        information_vector=frozen(information_vector),
+        theta=frozen(theta[-1]),
+        trace=extend_trace(state.trace, state.samples, theta, per_sample),
         samples=state.samples + H.shape[0],
         prior_weight=float(weights[-1]),
         floor_sample=floor_sample,
@@ -558,265 +390,91 @@ def rls_update(
     return state, history
 
 
-# --- diagnostics -------------------------------------------------------------------------
+# --- the driver --------------------------------------------------------------------------
 
 
-def _plain(value: Any) -> Any:
-    """Tuples (also nested in dicts) as lists, for JSON."""
-    if isinstance(value, dict):
-        return {key: _plain(item) for key, item in value.items()}
-    if isinstance(value, (tuple, list)):
-        return [_plain(item) for item in value]
-    return value
+class RlsStream(Generic[Block]):
+    """The recursion of Eq. 34 over a log in blocks, each block handed back with the bias that corrects it (Eq. 35).
 
-
-@dataclass(frozen=True)
-class WeakDirection:
-    """A weakly excited (or unobservable) combination of biases.
-
-    Attributes
-    ----------
-    eigenvalue : float
-        Eigenvalue of the accumulated data information S_N [1/rad^2].
-    relative : float
-        ``eigenvalue / largest eigenvalue`` [1].
-    prior_information : float
-        ``v^T w_N P_0^-1 v``, the prior's information along it [1/rad^2].
-    unobservable : bool
-        ``relative <= UNOBSERVABLE_RATIO``: the data see it only through
-        second-order effects (e.g. a common offset of all chains).
-    held_by_prior : bool
-        The prior holds it at least as firmly as the data hold their best
-        direction (``prior_information >= largest eigenvalue``), e.g. a
-        reference system given a tiny p0 to pin the common offset.
-    components : tuple of float, length p
-        Unit eigenvector v in Theta order, largest-magnitude component positive.
-    """
-
-    eigenvalue: float
-    relative: float
-    prior_information: float
-    unobservable: bool
-    held_by_prior: bool
-    components: tuple[float, ...]
-
-    def describe(self, labels: Sequence[str]) -> str:
-        """The largest components as ``"0.577 a + 0.577 b + ..."``."""
-        order = np.argsort(-np.abs(self.components))[:LARGEST_COMPONENTS]
-        return " + ".join(f"{self.components[j]:.3g} {labels[j]}" for j in order).replace("+ -", "- ")
-
-
-@dataclass(frozen=True)
-class RlsDiagnostics:
-    """What the user needs to judge the bias estimate (convergence, excitation, wind-up).
-
-    Attributes
-    ----------
-    forgetting_factor : float
-        lambda [1].
-    engine : str
-        Engine that computed Theta.
-    samples : int
-        Samples n.
-    labels : tuple of str, length p
-        Name of each unknown.
-    prior_variance : tuple of float, length p
-        Diagonal of P_0 [rad^2].
-    information_eigenvalues : tuple of float, length p
-        Eigenvalues of S_N (lambda-weighted sum of H^T H, no prior), ascending [1/rad^2].
-    condition_number, condition_number_with_prior : float
-        Condition numbers of S_N and of ``A_N = S_N + w_N P_0^-1``
-        (CONDITION_LIMIT when numerically singular) [1].
-    weak_directions : tuple of WeakDirection
-        Eigenvectors of S_N at or below WEAK_DIRECTION_RATIO of the largest,
-        weakest first (warned about unless held by the prior).
-    peak_variance_growth : float
-        Largest ``P_jj / P0_jj`` over all samples [1].
-    peak_variance_growth_sample : int
-        Sample where it occurred.
-    peak_variance_growth_label : str
-        Unknown j whose variance it was.
-    final_covariance_growth : float
-        Largest eigenvalue of ``P_0^-1/2 P_N P_0^-1/2`` [1].
-    windup : bool
-        ``peak_variance_growth > WINDUP_GROWTH``: P grew past its prior
-        (lambda < 1 with poor excitation).
-    prior_floor_sample : int or None
-        First sample at which the prior's weight was held at 1 / COVARIANCE_CAP.
-    trace_samples : tuple of int, length K
-        Sample index of each convergence-trace point.
-    trace_theta : tuple of tuple of float, shape (K, p)
-        Theta after those samples [rad].
-    trace_variance_growth : tuple of float, length K
-        Largest ``P_jj / P0_jj`` in each trace block [1].
-    convergence_tolerance : tuple of float, length p
-        Settling band of each unknown [rad].
-    settled_after : tuple of int, length p
-        First sample from which Theta_j stays within the band around its
-        final value, resolved to the trace blocks (a block boundary; ``samples``
-        if the last block still leaves the band).
-    warnings : tuple of str
-        Human-readable warnings for the log and the report.
-    """
-
-    forgetting_factor: float
-    engine: str
-    samples: int
-    labels: tuple[str, ...]
-    prior_variance: tuple[float, ...]
-    information_eigenvalues: tuple[float, ...]
-    condition_number: float
-    condition_number_with_prior: float
-    weak_directions: tuple[WeakDirection, ...]
-    peak_variance_growth: float
-    peak_variance_growth_sample: int
-    peak_variance_growth_label: str
-    final_covariance_growth: float
-    windup: bool
-    prior_floor_sample: int | None
-    trace_samples: tuple[int, ...]
-    trace_theta: tuple[tuple[float, ...], ...]
-    trace_variance_growth: tuple[float, ...]
-    convergence_tolerance: tuple[float, ...]
-    settled_after: tuple[int, ...]
-    warnings: tuple[str, ...]
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain JSON-serialisable dict (lists, floats, ints, str, bool, None)."""
-        return _plain(asdict(self))
-
-
-def _condition(eigenvalues: np.ndarray) -> float:
-    """Largest over smallest eigenvalue of a PSD matrix, CONDITION_LIMIT if numerically singular."""
-    largest, smallest = eigenvalues[-1], eigenvalues[0]
-    if largest <= 0.0 or smallest * CONDITION_LIMIT <= largest:
-        return float(CONDITION_LIMIT)
-    return float(largest / smallest)
-
-
-def _weak_directions(state: RlsState) -> tuple[np.ndarray, tuple[WeakDirection, ...]]:
-    """Eigenvalues of S_N (ascending) and its weak directions, weakest first."""
-    eigenvalues, vectors = np.linalg.eigh(state.information)
-    largest = eigenvalues[-1]
-    relative = np.clip(eigenvalues, 0.0, None) / largest if largest > 0.0 else np.zeros_like(eigenvalues)
-    directions = []
-    for j in np.flatnonzero(relative <= WEAK_DIRECTION_RATIO):
-        vector = vectors[:, j] * np.sign(vectors[np.argmax(np.abs(vectors[:, j])), j])  # largest component positive
-        prior_information = float(vector @ (state.prior_weight / state.prior_variance * vector))  # v^T w P_0^-1 v
-        directions.append(
-            WeakDirection(
-                eigenvalue=float(eigenvalues[j]),
-                relative=float(relative[j]),
-                prior_information=prior_information,
-                unobservable=bool(relative[j] <= UNOBSERVABLE_RATIO),
-                held_by_prior=bool(prior_information >= largest),
-                components=tuple(vector.tolist()),
-            )
-        )
-    return eigenvalues, tuple(directions)
-
-
-def _settled_after(trace: ConvergenceTrace, theta_final: np.ndarray, tolerance: np.ndarray, samples: int) -> np.ndarray:
-    """First block start from which every later Theta_j is within ``tolerance`` of its final value."""
-    outside = (trace.low < theta_final - tolerance) | (trace.high > theta_final + tolerance)  # (K, p)
-    last_outside = np.where(outside.any(axis=0), outside.shape[0] - 1 - np.argmax(outside[::-1], axis=0), -1)
-    return np.where(last_outside >= 0, trace.block_end[np.maximum(last_outside, 0)] + 1, 0).clip(max=samples)
-
-
-def _warnings(diagnostics: dict[str, Any], state: RlsState, labels: Sequence[str]) -> tuple[str, ...]:
-    """Human-readable warnings from the computed diagnostics."""
-    messages = []
-    if diagnostics["windup"]:
-        floor = diagnostics["prior_floor_sample"]
-        messages.append(
-            f"covariance wind-up: the variance of {diagnostics['peak_variance_growth_label']} grew to "
-            f"{diagnostics['peak_variance_growth']:.3g} x its prior at sample {diagnostics['peak_variance_growth_sample']} "
-            f"(forgetting factor {diagnostics['forgetting_factor']:g} with poor excitation); P is kept below "
-            f"{COVARIANCE_CAP:g} x P0" + ("" if floor is None else f" by holding the prior's weight from sample {floor} on")
-        )
-    for direction in (d for d in diagnostics["weak_directions"] if not d.held_by_prior):
-        kind = "unobservable" if direction.unobservable else "weakly excited"
-        messages.append(
-            f"{kind} bias direction (information {direction.relative:.2e} of the largest): {direction.describe(labels)}"
-        )
-    unsettled = [labels[j] for j, sample in enumerate(diagnostics["settled_after"]) if sample >= state.samples]
-    if unsettled:
-        messages.append(f"not settled within the tolerance before the end of the log: {', '.join(unsettled)}")
-    return tuple(messages)
-
-
-def rls_diagnostics(
-    state: RlsState,
-    forgetting_factor: float,
-    engine: RlsEngine = RlsEngine.FAST,
-    convergence_tolerance: float | np.ndarray = CONVERGENCE_TOLERANCE_RAD,
-    labels: Sequence[str] | None = None,
-) -> RlsDiagnostics:
-    """Convergence, excitation and wind-up of a finished (or partial) run.
+    Iterate it once. ONLINE: each block as soon as its samples are
+    estimated, with Theta_n for sample n. OFFLINE: a first pass over all
+    blocks estimates Theta_N, then a second pass hands every block back with
+    it. Afterwards :attr:`state` is the final state; :meth:`diagnostics`
+    describes it.
 
     Parameters
     ----------
-    state : RlsState
-        State after the last chunk (at least one sample).
+    blocks : callable returning an iterable of Block
+        The log in consecutive blocks; called once (ONLINE) or twice (OFFLINE).
+    regressors : callable Block -> iterable of (H, z)
+        The regressors of a block's samples in order, in pieces of any
+        length (bounding the memory of H): H (m, q, p) [m/rad], z (m, q) [m]
+        (see :func:`bias_regressors`).
     forgetting_factor : float
-        lambda used for the run.
+        lambda in (0, 1] (Eq. 34), checked where the settings enter.
+    prior_variance : ndarray, shape (p,)
+        Diagonal of P_0 [rad^2] (Eq. 36).
+    mode : RlsMode
+        Which bias corrects sample n.
     engine : RlsEngine
-        Engine used for the run.
-    convergence_tolerance : float or ndarray, shape (p,)
-        Settling band of each unknown [rad].
-    labels : sequence of str, length p, optional
-        Names of the unknowns (see :func:`unknown_labels`); default ``unknown<j>``.
+        FAST (information form) or FILTERPY (reference loop).
+    samples : int
+        Length of the whole log (sets the convergence trace's stride).
 
-    Returns
-    -------
-    RlsDiagnostics
+    Attributes
+    ----------
+    state : RlsState
+        After the samples estimated so far.
     """
-    if state.samples == 0:
-        raise NumericalError("no samples: the RLS diagnostics need at least one")
-    tolerance = _positive_vector(convergence_tolerance, "convergence_tolerance")
-    if tolerance.size not in (1, state.unknowns):
-        raise ConfigError(f"{tolerance.size} tolerances for {state.unknowns} unknowns", where="convergence_tolerance")
-    tolerance = np.broadcast_to(tolerance, (state.unknowns,))
-    labels = tuple(labels) if labels is not None else tuple(f"unknown{j}" for j in range(state.unknowns))
-    if len(labels) != state.unknowns:
-        raise ConfigError(f"{len(labels)} labels for {state.unknowns} unknowns", where="labels")
-    eigenvalues, weak = _weak_directions(state)
-    scale = np.sqrt(state.prior_variance)
-    with_prior = state.information_with_prior()
-    final_growth = np.diag(state.covariance()) / state.prior_variance  # the last sample counts as a probe
-    trace_growth = state.trace.growth.copy()
-    trace_growth[-1] = max(trace_growth[-1], final_growth.max())
-    if final_growth.max() > state.peak_growth:
-        peak = (float(final_growth.max()), state.samples - 1, int(np.argmax(final_growth)))
-    else:
-        peak = (state.peak_growth, state.peak_growth_sample, state.peak_growth_unknown)
-    values = {
-        "forgetting_factor": float(forgetting_factor),
-        "engine": engine.value,
-        "samples": state.samples,
-        "labels": labels,
-        "prior_variance": tuple(state.prior_variance.tolist()),
-        "information_eigenvalues": tuple(eigenvalues.tolist()),
-        "condition_number": _condition(eigenvalues),
-        "condition_number_with_prior": _condition(np.linalg.eigvalsh(with_prior)),
-        "weak_directions": weak,
-        "peak_variance_growth": peak[0],
-        "peak_variance_growth_sample": peak[1],
-        "peak_variance_growth_label": labels[peak[2]],
-        # lambda_max(P0^-1/2 P P0^-1/2) = 1 / lambda_min(P0^1/2 A P0^1/2)
-        "final_covariance_growth": float(1.0 / np.linalg.eigvalsh(scale[:, None] * with_prior * scale[None, :])[0]),
-        "windup": peak[0] > WINDUP_GROWTH,
-        "prior_floor_sample": state.floor_sample,
-        "trace_samples": tuple(state.trace.block_end.tolist()),
-        "trace_theta": tuple(map(tuple, state.trace.theta.tolist())),
-        "trace_variance_growth": tuple(trace_growth.tolist()),
-        "convergence_tolerance": tuple(tolerance.tolist()),
-        "settled_after": tuple(_settled_after(state.trace, state.theta, tolerance, state.samples).tolist()),
-    }
-    return RlsDiagnostics(**values, warnings=_warnings(values, state, labels))
+
+    def __init__(
+        self,
+        blocks: Callable[[], Iterable[Block]],
+        regressors: Callable[[Block], Iterable[tuple[np.ndarray, np.ndarray]]],
+        forgetting_factor: float,
+        prior_variance: np.ndarray,
+        mode: RlsMode,
+        engine: RlsEngine,
+        samples: int,
+    ):
+        if not isinstance(mode, RlsMode):  # a programming error: settings are parsed into their enums where they enter
+            raise TypeError(f"mode must be an RlsMode, got {mode!r}")
+        self._blocks, self._regressors = blocks, regressors
+        self.forgetting_factor, self.mode, self.engine = forgetting_factor, mode, engine
+        self.state = rls_initial_state(prior_variance, trace_stride_for(max(samples, 1)))
+
+    def __iter__(self) -> Iterator[tuple[Block, np.ndarray]]:
+        """(block, bias): bias of shape (m, p) Theta_n (ONLINE), or shape (p,) Theta_N for all its samples (OFFLINE) [rad]."""
+        if self.mode is RlsMode.ONLINE:
+            for block in self._blocks():
+                yield block, self._estimate(block)
+            return
+        for block in self._blocks():
+            self._estimate(block)
+        for block in self._blocks():
+            yield block, self.state.theta
+
+    def _estimate(self, block: Block) -> np.ndarray:
+        """Advance the state over the block's samples; Theta after each of them, shape (m, p) [rad]."""
+        history = [np.empty((0, self.state.unknowns))]
+        for H, z in self._regressors(block):
+            self.state, theta = rls_update(self.state, H, z, self.forgetting_factor, self.engine)
+            history.append(theta)
+        return np.concatenate(history)
+
+    @property
+    def kernel(self) -> RlsKernel | None:
+        """The kernel computing the recursion in this process (None: the FILTERPY loop)."""
+        return selected_kernel().kernel if self.engine is RlsEngine.FAST else None
+
+    def diagnostics(
+        self, labels: Sequence[str] | None = None, convergence_tolerance: float | np.ndarray = CONVERGENCE_TOLERANCE_RAD
+    ) -> RlsDiagnostics:
+        """Convergence, excitation and wind-up of the samples estimated so far (see :func:`rls_diagnostics`)."""
+        return rls_diagnostics(self.state, self.forgetting_factor, self.engine, convergence_tolerance, labels)
 
 
-# --- whole-array convenience and the correction mode ------------------------------------
+# --- whole arrays -----------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
@@ -825,18 +483,15 @@ class RlsResult:
 
     Attributes
     ----------
-    theta_history : ndarray, shape (n, p)
-        Theta after each sample (Theta_1 ... Theta_N) [rad].
-    theta_final : ndarray, shape (p,)
-        Theta_N [rad].
-    covariance_final : ndarray, shape (p, p)
-        P_N [rad^2].
+    bias : ndarray, shape (n, p)
+        The bias correcting each sample: Theta_n (ONLINE), Theta_N (OFFLINE) [rad].
+    state : RlsState
+        After the last sample: ``state.theta`` is Theta_N, ``state.covariance()`` P_N.
     diagnostics : RlsDiagnostics
     """
 
-    theta_history: np.ndarray
-    theta_final: np.ndarray
-    covariance_final: np.ndarray
+    bias: np.ndarray
+    state: RlsState
     diagnostics: RlsDiagnostics
 
 
@@ -846,11 +501,12 @@ def rls_bias(
     forgetting_factor: float,
     prior_variance: np.ndarray,
     engine: RlsEngine = RlsEngine.FAST,
+    mode: RlsMode = RlsMode.ONLINE,
     chunk_size: int = DEFAULT_CHUNK_SAMPLES,
     convergence_tolerance: float | np.ndarray = CONVERGENCE_TOLERANCE_RAD,
     labels: Sequence[str] | None = None,
 ) -> RlsResult:
-    """Joint-angle biases of every system from a whole log (Eq. 32-34).
+    """Joint-angle biases of every system from a whole log (Eq. 32-35): :class:`RlsStream` over slices of the arrays.
 
     Parameters
     ----------
@@ -864,8 +520,10 @@ def rls_bias(
         Diagonal of P_0 [rad^2] (Eq. 36).
     engine : RlsEngine
         FAST or FILTERPY.
+    mode : RlsMode
+        Which bias corrects sample n.
     chunk_size : int
-        Samples per :func:`rls_update` call.
+        Samples per block.
     convergence_tolerance : float or ndarray, shape (p,)
         Settling band of each unknown [rad].
     labels : sequence of str, length p, optional
@@ -882,47 +540,9 @@ def rls_bias(
     samples = H.shape[0] if H.ndim else 0
     if samples == 0:
         raise NumericalError("no samples: RLS needs at least one")
-    state = rls_initial_state(prior_variance, trace_stride_for(samples))
-    history = []
-    for chunk in tiles(samples, chunk_size):
-        state, theta = rls_update(state, H[chunk], z[chunk], forgetting_factor, engine)
-        history.append(theta)
-    return RlsResult(
-        theta_history=np.concatenate(history),
-        theta_final=state.theta,
-        covariance_final=state.covariance(),
-        diagnostics=rls_diagnostics(state, forgetting_factor, engine, convergence_tolerance, labels),
+    stream = RlsStream(
+        lambda: tiles(samples, chunk_size), lambda part: [(H[part], z[part])],
+        forgetting_factor, prior_variance, mode, engine, samples,
     )
-
-
-def apply_mode(theta_history: np.ndarray, mode: RlsMode, theta_final: np.ndarray | None = None) -> np.ndarray:
-    """The bias that corrects each sample (Eq. 35).
-
-    Parameters
-    ----------
-    theta_history : ndarray, shape (n, p)
-        Theta after each sample [rad].
-    mode : RlsMode
-        ONLINE: sample n uses Theta_n (the paper). OFFLINE: every sample uses Theta_N.
-    theta_final : ndarray, shape (p,), optional
-        Theta_N when ``theta_history`` is one chunk of a longer log; default
-        its last row.
-
-    Returns
-    -------
-    ndarray, shape (n, p)
-        Bias per sample [rad]; for OFFLINE a read-only broadcast view.
-    """
-    theta_history = np.asarray(theta_history, dtype=float)
-    if theta_history.ndim != 2:
-        raise NumericalError(f"expected a Theta history of shape (n, p), got {theta_history.shape}")
-    if mode is RlsMode.ONLINE:
-        return theta_history
-    if theta_final is None:
-        if theta_history.shape[0] == 0:
-            raise NumericalError("offline mode needs the final Theta: the history is empty")
-        theta_final = theta_history[-1]
-    theta_final = np.asarray(theta_final, dtype=float)
-    if theta_final.shape != theta_history.shape[1:]:
-        raise NumericalError(f"final Theta of shape {theta_final.shape} for a history of shape {theta_history.shape}")
-    return np.broadcast_to(theta_final, theta_history.shape)
+    bias = np.concatenate([np.broadcast_to(theta, (H[part].shape[0], H.shape[2])) for part, theta in stream])
+    return RlsResult(bias=bias, state=stream.state, diagnostics=stream.diagnostics(labels, convergence_tolerance))

@@ -265,4 +265,4 @@ def selected_kernel() -> KernelChoice:
     except ImportError as error:
         if wanted == RlsKernel.COMPILED:
             raise ConfigError(f"the compiled kernel is not installed ({error})", where=KERNEL_VARIABLE) from None
-        return KernelChoice(RlsKernel.NUMPY, numpy_recursion, "the compiled kernel is not installed (no C compiler at install time?)")
+        return KernelChoice(RlsKernel.NUMPY, numpy_recursion, "the compiled kernel is not installed; no C compiler at install time?")
