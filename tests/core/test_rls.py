@@ -81,23 +81,23 @@ def excited():
     return synthetic(3000)
 
 
-def literal_rls(H, z, lam, p0):
+def literal_rls(H, z, forgetting_factor, p0):
     """The issue's recursion transcribed literally (covariance form, explicit inverse)."""
     theta = np.zeros(H.shape[2])
     P = np.diag(p0)
     history, variances = [], []
     for Hn, zn in zip(H, z):
-        K = P @ Hn.T @ np.linalg.inv(lam * np.eye(Hn.shape[0]) + Hn @ P @ Hn.T)  # K_n
+        K = P @ Hn.T @ np.linalg.inv(forgetting_factor * np.eye(Hn.shape[0]) + Hn @ P @ Hn.T)  # K_n
         theta = theta + K @ (zn - Hn @ theta)  # Theta_n
-        P = (P - K @ Hn @ P) / lam  # P_n
+        P = (P - K @ Hn @ P) / forgetting_factor  # P_n
         history.append(theta)
         variances.append(np.diag(P))
     return np.array(history), P, np.array(variances)
 
 
-def weighted_information(H, lam):
+def weighted_information(H, forgetting_factor):
     """S_N = sum_t lambda^(N-t) H_t^T H_t, directly."""
-    weights = lam ** np.arange(H.shape[0] - 1, -1, -1.0)
+    weights = forgetting_factor ** np.arange(H.shape[0] - 1, -1, -1.0)
     return np.einsum("t,tri,trj->ij", weights, H, H)
 
 
@@ -136,13 +136,13 @@ def test_regressors_linearise_the_position_differences():
 # --- engines ---------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("lam", [1.0, 0.999])
-def test_filterpy_engine_is_the_literal_recursion(excited, lam):
+@pytest.mark.parametrize("forgetting_factor", [1.0, 0.999])
+def test_filterpy_engine_is_the_literal_recursion(excited, forgetting_factor):
     _, H, z = excited
     H, z = H[:1500], z[:1500]
     p0 = np.full(9, P0)
-    expected, P, variances = literal_rls(H, z, lam, p0)
-    result = rls.rls_bias(H, z, lam, p0, engine=rls.RlsEngine.FILTERPY)
+    expected, P, variances = literal_rls(H, z, forgetting_factor, p0)
+    result = rls.rls_bias(H, z, forgetting_factor, p0, engine=rls.RlsEngine.FILTERPY)
     np.testing.assert_allclose(result.bias, expected, rtol=0, atol=1e-12)  # [rad]
     np.testing.assert_allclose(result.state.covariance(), P, rtol=1e-8, atol=1e-14)  # [rad^2]
     count = np.arange(1, 1501)  # diag(P) is probed every GROWTH_PROBE_STRIDE samples, at trace block ends and at the end
@@ -157,13 +157,13 @@ def test_filterpy_engine_is_the_literal_recursion(excited, lam):
 
 
 @pytest.mark.parametrize("kernel", KERNELS, ids=str)
-@pytest.mark.parametrize("lam", LAMBDAS)
-def test_fast_engine_matches_filterpy(excited, lam, kernel):
+@pytest.mark.parametrize("forgetting_factor", LAMBDAS)
+def test_fast_engine_matches_filterpy(excited, forgetting_factor, kernel):
     _, H, z = excited
     p0 = np.full(9, P0)
     with forced_kernel(kernel):
-        fast = rls.rls_bias(H, z, lam, p0, engine=rls.RlsEngine.FAST)
-    reference = rls.rls_bias(H, z, lam, p0, engine=rls.RlsEngine.FILTERPY)
+        fast = rls.rls_bias(H, z, forgetting_factor, p0, engine=rls.RlsEngine.FAST)
+    reference = rls.rls_bias(H, z, forgetting_factor, p0, engine=rls.RlsEngine.FILTERPY)
     assert np.abs(fast.bias - reference.bias).max() <= AGREEMENT_RAD
     np.testing.assert_allclose(fast.state.covariance(), reference.state.covariance(), rtol=1e-8, atol=1e-14)
     assert fast.diagnostics.peak_variance_growth == pytest.approx(reference.diagnostics.peak_variance_growth, rel=1e-8)
@@ -173,10 +173,10 @@ def test_fast_engine_matches_filterpy(excited, lam, kernel):
 def test_information_form_quantities(excited):
     # P_N^-1 = sum lambda^(N-t) H^T H + lambda^N P_0^-1 and Theta_N = P_N sum lambda^(N-t) H^T z
     _, H, z = excited
-    lam, n = 0.9999, H.shape[0]
-    result = rls.rls_bias(H, z, lam, np.full(9, P0))
-    information = weighted_information(H, lam) + lam**n / P0 * np.eye(9)
-    vector = np.einsum("t,tri,tr->i", lam ** np.arange(n - 1, -1, -1.0), H, z)
+    forgetting_factor, n = 0.9999, H.shape[0]
+    result = rls.rls_bias(H, z, forgetting_factor, np.full(9, P0))
+    information = weighted_information(H, forgetting_factor) + forgetting_factor**n / P0 * np.eye(9)
+    vector = np.einsum("t,tri,tr->i", forgetting_factor ** np.arange(n - 1, -1, -1.0), H, z)
     np.testing.assert_allclose(np.linalg.inv(result.state.covariance()), information, rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(result.state.theta, np.linalg.solve(information, vector), rtol=0, atol=1e-11)
 
@@ -203,28 +203,28 @@ def test_empty_chunk_changes_nothing(excited):
 
 
 @settings(max_examples=15, deadline=None)
-@given(cuts=st.lists(st.integers(1, 1199), min_size=1, max_size=5), lam=st.sampled_from(LAMBDAS))
-def test_any_chunking_gives_the_same_history(excited, cuts, lam):
+@given(cuts=st.lists(st.integers(1, 1199), min_size=1, max_size=5), forgetting_factor=st.sampled_from(LAMBDAS))
+def test_any_chunking_gives_the_same_history(excited, cuts, forgetting_factor):
     _, H, z = excited
     H, z = H[:1200], z[:1200]
     p0 = np.full(9, P0)
-    _, whole = rls.rls_update(rls_state.rls_initial_state(p0), H, z, lam)
+    _, whole = rls.rls_update(rls_state.rls_initial_state(p0), H, z, forgetting_factor)
     state, pieces = rls_state.rls_initial_state(p0), []
     for start, stop in zip([0] + sorted(cuts), sorted(cuts) + [1200]):
-        state, piece = rls.rls_update(state, H[start:stop], z[start:stop], lam)
+        state, piece = rls.rls_update(state, H[start:stop], z[start:stop], forgetting_factor)
         pieces.append(piece)
     np.testing.assert_allclose(np.concatenate(pieces), whole, rtol=0, atol=1e-13)
 
 
 @settings(max_examples=15, deadline=None)
-@given(a=st.floats(-10, 10), b=st.floats(-10, 10), lam=st.sampled_from(LAMBDAS), engine=st.sampled_from(tuple(rls.RlsEngine)))
-def test_estimate_is_linear_in_the_position_differences(excited, a, b, lam, engine):
+@given(a=st.floats(-10, 10), b=st.floats(-10, 10), forgetting_factor=st.sampled_from(LAMBDAS), engine=st.sampled_from(tuple(rls.RlsEngine)))
+def test_estimate_is_linear_in_the_position_differences(excited, a, b, forgetting_factor, engine):
     # Theta_0 = 0 and a fixed H: Theta(a z1 + b z2) = a Theta(z1) + b Theta(z2)
     _, H, z = excited
     H, z1 = H[:300], z[:300]
     z2 = np.random.default_rng(2).normal(scale=1e-3, size=z1.shape)
     p0 = np.full(9, P0)
-    theta = [rls.rls_bias(H, zz, lam, p0, engine=engine).bias for zz in (z1, z2, a * z1 + b * z2)]
+    theta = [rls.rls_bias(H, zz, forgetting_factor, p0, engine=engine).bias for zz in (z1, z2, a * z1 + b * z2)]
     np.testing.assert_allclose(theta[2], a * theta[0] + b * theta[1], rtol=0, atol=1e-11 * (1 + abs(a) + abs(b)))
 
 
@@ -370,14 +370,14 @@ def windup():
 @pytest.mark.parametrize("implementation", IMPLEMENTATIONS, ids=IMPLEMENTATION_IDS)
 def test_windup_is_bounded_and_warned(windup, implementation):
     # lambda^n erases the prior in the 5 directions the still posture does not excite
-    lam = WINDUP_LAMBDA
+    forgetting_factor = WINDUP_LAMBDA
     H, z, results = windup
     result = results[implementation]
     diagnostics = result.diagnostics
     assert diagnostics.windup and diagnostics.peak_variance_growth > rls_diagnostics.WINDUP_GROWTH
     assert any("covariance wind-up" in w for w in diagnostics.warnings)
     # the floor: first sample j with lambda^(j+1) < 1 / COVARIANCE_CAP
-    assert diagnostics.prior_floor_sample == math.floor(math.log(1 / rls_state.COVARIANCE_CAP) / math.log(lam))
+    assert diagnostics.prior_floor_sample == math.floor(math.log(1 / rls_state.COVARIANCE_CAP) / math.log(forgetting_factor))
     assert np.all(np.isfinite(result.bias)) and np.all(np.isfinite(result.state.covariance()))
     scaled = result.state.covariance() / np.sqrt(np.outer(np.full(9, P0), np.full(9, P0)))
     assert np.linalg.eigvalsh(scaled).max() <= rls_state.COVARIANCE_CAP * (1 + 1e-6)
