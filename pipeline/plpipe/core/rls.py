@@ -24,7 +24,8 @@ gives P/lambda and its update the gain above, the same recursion.
 
 (A_0 = P_0^-1, b_0 = 0), by the compiled kernel (``_rls_kernel.c``: the sums
 sample by sample, then a Cholesky solve per sample vectorised over the
-samples of a block) or its numpy fallback (:mod:`plpipe.core.rls_kernel`). It agrees with FILTERPY to ~1e-13 rad on
+samples of a block) or its numpy fallback, the same numbers to 1e-12
+(:mod:`plpipe.core.rls_kernel`). It agrees with FILTERPY to ~1e-13 rad on
 well-excited logs: forming H^T H squares the condition number, which stays
 far from costing 1e-10 rad there. Both engines carry the same
 information-form state (S_n, b_n, Theta_n) from one chunk to the next

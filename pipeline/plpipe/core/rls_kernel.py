@@ -11,7 +11,7 @@ one signature (:data:`Recursion`):
 - ``COMPILED``: ``_rls_kernel.c``, built at install time when a C compiler
   is there (the extension is optional), imported on first use;
 - ``NUMPY``: :func:`numpy_recursion` below, whole-array numpy with no loop
-  over samples, about twice as slow; the same numbers to 1e-12.
+  over samples, about 2.5 times as slow; the same numbers to 1e-12.
 
 Which one runs is decided once per process: the environment variable
 ``PLPIPE_RLS_KERNEL`` = ``compiled`` (required: an error if it is not
