@@ -165,7 +165,7 @@ def pairs_without(ctx: StageContext, left_out: str) -> list[PairDisagreement]:
     sigmas = iter_chunks(ctx.processed / positions.OUTPUT, [f"{n}_{k}" for n in names for k in COVARIANCE_KEYS], bias.BLOCK_ROWS)
     window = ctx.config.check
     sums = _empty_pairs(names)
-    for (_, corrected), interval, sigma in zip(bias.corrected_blocks(reduced), laser, sigmas, strict=True):
+    for corrected, interval, sigma in zip(bias.corrected_blocks(reduced, bias.rls_stream(reduced)), laser, sigmas, strict=True):
         mask = check_window(corrected["t"], interval["yr_lo"], interval["yr_hi"], window.t_start, window.t_end)
         sums = add_pairs(sums, _positions(names, corrected, mask, "_corr"), _covariances(names, sigma, mask))
     return disagreements(sums, window.max_disagreement_m)
@@ -220,7 +220,6 @@ def compute(ctx: StageContext) -> dict[str, Any]:
     consistency, inconsistent = _consistency(ctx, sums)
     coverage = _coverage(ctx, sums)
     outcome = decide(inconsistent, coverage_reasons(coverage, check.min_coverage), outside_reasons(systems, limits))
-    rls = ctx.rls
     return {
         "experiment": ctx.config.name,
         "samples": sums.samples,
@@ -234,7 +233,7 @@ def compute(ctx: StageContext) -> dict[str, Any]:
         "warnings": [RLS_PREFIX + w for w in rls_warnings(ctx)] + coverage_warnings(coverage, check.min_coverage),
         "consistency": consistency,
         "coverage": coverage,
-        "rls": {"lambda": rls.forgetting_factor, "mode": rls.mode, "engine": rls.engine},
+        "rls": bias.recorded_rls(ctx),
         "resolution": _resolution_at_mean_pose(ctx, sums.pose / sums.samples),
         "provenance": upstream_provenance(ctx.processed / bias.OUTPUT),
     }
