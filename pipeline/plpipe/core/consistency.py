@@ -31,7 +31,6 @@ from dataclasses import dataclass
 from itertools import combinations
 
 import numpy as np
-from plpipe.core.fusion import inverse_symmetric_2x2
 
 DEGREES_OF_FREEDOM = 2  # [1] a planar position difference
 
@@ -104,13 +103,16 @@ class PairSums:
         sxx, sxy, syy : ndarray, shape (m,)
             Entries of ``Sigma_a + Sigma_b`` [m^2], positive definite.
         """
-        ixx, ixy, iyy = inverse_symmetric_2x2(sxx, sxy, syy)
-        nis = ixx * dx * dx + 2.0 * ixy * dx * dy + iyy * dy * dy
+        dx2, dy2 = dx * dx, dy * dy
+        nis = syy * dx2  # d^T S^-1 d = (syy dx^2 - 2 sxy dx dy + sxx dy^2) / det S
+        nis -= 2.0 * sxy * dx * dy
+        nis += sxx * dy2
+        nis /= sxx * syy - sxy * sxy
         return PairSums(
             self.samples + int(dx.size),
-            self.sum_dx2 + float(np.dot(dx, dx)),
-            self.sum_dy2 + float(np.dot(dy, dy)),
-            self.sum_nis + float(np.sum(nis)),
+            self.sum_dx2 + float(dx2.sum()),
+            self.sum_dy2 + float(dy2.sum()),
+            self.sum_nis + float(nis.sum()),
         )
 
     def disagreement(self, a: str, b: str, tolerance_m: float) -> PairDisagreement:

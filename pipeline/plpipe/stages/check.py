@@ -73,12 +73,12 @@ def _blocks(ctx: StageContext) -> Iterator[dict[str, np.ndarray]]:
         yield {name: values for part in parts for name, values in part.items()}
 
 
-def _positions(names: list[str], block: dict[str, np.ndarray], mask: np.ndarray, suffix: str = "") -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def _positions(names: list[str], block: dict[str, np.ndarray], mask: np.ndarray | slice, suffix: str = "") -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """(x, y) of every chain over the masked samples (``suffix="_corr"``: after bias removal)."""
     return {n: (block[f"{n}_x{suffix}"][mask], block[f"{n}_y{suffix}"][mask]) for n in names}
 
 
-def _covariances(names: list[str], block: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, tuple[np.ndarray, ...]]:
+def _covariances(names: list[str], block: dict[str, np.ndarray], mask: np.ndarray | slice) -> dict[str, tuple[np.ndarray, ...]]:
     """Sigma_i entries (sxx, sxy, syy) of every chain over the masked samples."""
     return {n: tuple(block[f"{n}_{key}"][mask] for key in COVARIANCE_KEYS) for n in names}
 
@@ -115,9 +115,10 @@ class _Accumulator:
         mask = check_window(t, block["yr_lo"], block["yr_hi"], *self.window)
         if not mask.any():
             return
+        mask = slice(None) if mask.all() else mask  # the usual whole block: views, not copies
         self.span = [self.span[0] if self.span else float(t[mask][0]), float(t[mask][-1])]
         lo, hi = block["yr_lo"][mask], block["yr_hi"][mask]
-        self.samples += int(np.count_nonzero(mask))
+        self.samples += int(lo.size)
         self.sum_lo += float(lo.sum())
         self.sum_hi += float(hi.sum())
         ref = self.reference
