@@ -83,6 +83,11 @@ def _covariances(names: list[str], block: dict[str, np.ndarray], mask: np.ndarra
     return {n: tuple(block[f"{n}_{key}"][mask] for key in COVARIANCE_KEYS) for n in names}
 
 
+def _selection(mask: np.ndarray) -> np.ndarray | slice:
+    """``mask``, or every sample as a slice when it selects the whole block (views, not copies: the usual case)."""
+    return slice(None) if mask.all() else mask
+
+
 def _empty_pairs(names: list[str]) -> dict[tuple[str, str], PairSums]:
     return {pair: PairSums() for pair in chain_pairs(names)}
 
@@ -115,7 +120,7 @@ class _Accumulator:
         mask = check_window(t, block["yr_lo"], block["yr_hi"], *self.window)
         if not mask.any():
             return
-        mask = slice(None) if mask.all() else mask  # the usual whole block: views, not copies
+        mask = _selection(mask)
         self.span = [self.span[0] if self.span else float(t[mask][0]), float(t[mask][-1])]
         lo, hi = block["yr_lo"][mask], block["yr_hi"][mask]
         self.samples += int(lo.size)
@@ -167,7 +172,7 @@ def pairs_without(ctx: StageContext, left_out: str) -> list[PairDisagreement]:
     window = ctx.config.check
     sums = _empty_pairs(names)
     for corrected, interval, sigma in zip(bias.corrected_blocks(reduced, bias.rls_stream(reduced)), laser, sigmas, strict=True):
-        mask = check_window(corrected["t"], interval["yr_lo"], interval["yr_hi"], window.t_start, window.t_end)
+        mask = _selection(check_window(corrected["t"], interval["yr_lo"], interval["yr_hi"], window.t_start, window.t_end))
         sums = add_pairs(sums, _positions(names, corrected, mask, "_corr"), _covariances(names, sigma, mask))
     return disagreements(sums, window.max_disagreement_m)
 
