@@ -97,8 +97,8 @@ def test_exit_status_rule(experiments, unusable, gate_failed, expected):
 )
 def test_run_and_batch_give_the_same_exit_status(tmp_path, simulated, good, bad, expected):
     folders = lab(tmp_path, simulated, good, bad)
-    ran = invoke("run", *folders, *outputs(tmp_path / "run"))
-    batched = invoke("batch", tmp_path / "raw", "--jobs", "1", *outputs(tmp_path / "batch"))
+    ran = invoke("run", *folders, *outputs(tmp_path))
+    batched = invoke("batch", tmp_path / "raw", "--jobs", "1", *outputs(tmp_path))  # the good ones are up to date now
     assert (ran.exit_code, batched.exit_code) == (expected, expected), ran.output + batched.output
     for result in (ran, batched):
         assert result.output.count("laser.csv: file not found") == len(bad)
