@@ -21,6 +21,7 @@ from typing import Any
 
 import click
 from plpipe import __version__
+from plpipe.core.rls_settings import RlsEngine, RlsKernel, RlsMode
 from plpipe.errors import PlpipeError
 from plpipe.simulate import defaults as simulation
 
@@ -121,6 +122,23 @@ def simulate(out_dir: Path, seed: int, duration_s: float, rate_hz: float, biases
     click.echo(f"wrote {folder}")
 
 
+def _forgetting_factor(ctx: click.Context, param: click.Parameter, value: float | None) -> float | None:
+    """``--lambda``, checked by the rule of ``[rls] lambda`` (the one check of its range)."""
+    if value is None:
+        return None
+    from plpipe.io.config import check_forgetting_factor
+
+    try:
+        return check_forgetting_factor(value, None, "--lambda")
+    except PlpipeError as error:
+        raise click.BadParameter(error.message, ctx, param) from None
+
+
+def lambda_option(help_text: str) -> Callable[..., Any]:
+    """The ``--lambda`` option (``forgetting_factor`` in the code)."""
+    return click.option("--lambda", "forgetting_factor", type=float, default=None, callback=_forgetting_factor, help=help_text)
+
+
 DIRECTORY = click.Path(file_okay=False, path_type=Path)
 
 
@@ -143,9 +161,9 @@ STAGE_OPTIONS = option_group(
 )
 #: The RLS overrides: taken by the bias stage and every command that brings it up to date.
 RLS_OPTIONS = option_group(
-    click.option("--lambda", "forgetting_factor", type=click.FloatRange(0, 1, min_open=True), default=None, help="RLS forgetting factor, overrides [rls] lambda."),
-    click.option("--mode", type=click.Choice(["online", "offline"]), default=None, help="RLS mode, overrides [rls] mode."),
-    click.option("--engine", type=click.Choice(["fast", "filterpy"]), default=None, help="RLS engine, overrides [rls] engine."),
+    lambda_option("RLS forgetting factor in (0, 1], overrides [rls] lambda."),
+    click.option("--mode", type=click.Choice(RlsMode, case_sensitive=False), default=None, help="RLS mode, overrides [rls] mode."),
+    click.option("--engine", type=click.Choice(RlsEngine, case_sensitive=False), default=None, help="RLS engine, overrides [rls] engine."),
 )
 #: Where the reports go: taken by the report stage, run and batch.
 REPORT_OPTIONS = option_group(
@@ -193,9 +211,21 @@ def run_one(experiment_dir: Path, options: Any, until: str | None = None, verbos
 
     result = run_experiment(experiment_dir, options, until=until, on_stage=on_stage, on_wait=on_wait)
     if "bias" in result.ran and not options.dry_run and verbosity >= 0:  # a dry run wrote no bias.parquet
+        if result.context.rls.engine is RlsEngine.FAST:
+            warn_fallback_kernel()
         for warning in rls_warnings(result.context):
             click.echo(f"warning: {name}: RLS: {warning}", err=True)
     return result
+
+
+@functools.cache
+def warn_fallback_kernel() -> None:
+    """Say once per process when the fast RLS engine runs its numpy kernel (not compiled, or forced)."""
+    from plpipe.core.rls_kernel import selected_kernel
+
+    choice = selected_kernel()
+    if choice.kernel is RlsKernel.NUMPY:
+        click.echo(f"warning: RLS: the fast engine runs its numpy kernel ({choice.reason}): slower, the same numbers", err=True)
 
 
 def rls_warnings(ctx: Any) -> list[str]:
@@ -450,6 +480,8 @@ def batch(raw_root: Path, jobs: int | None, quiet: int, verbose: int, **kwargs: 
     progress = Progress(len(folders), verbosity if not options.dry_run else -1)
     results = run_batch(folders, options, jobs or default_jobs(), on_result=progress)
     progress.close()
+    if not options.dry_run and verbosity >= 0 and options.engine is not RlsEngine.FILTERPY and any("bias" in r["ran"] for r in results):
+        warn_fallback_kernel()
     if options.dry_run:
         for result in results:
             reasons = result.get("reasons", {})
