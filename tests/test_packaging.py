@@ -72,7 +72,7 @@ def test_installed_wheel_runs_the_compiled_rls_engine(wheel, tmp_path):
 def _fresh_source(folder):
     """What a build reads, copied without the repository's build/ (pip builds in the tree, and would reuse its objects)."""
     folder.mkdir()
-    for name in ("pyproject.toml", "README.md"):
+    for name in ("pyproject.toml", "setup.py", "README.md"):
         shutil.copy(ROOT / name, folder / name)
     shutil.copytree(ROOT / "schemas", folder / "schemas")
     shutil.copytree(ROOT / "pipeline", folder / "pipeline", symlinks=True, ignore=shutil.ignore_patterns("__pycache__", "*.so", "*.egg-info"))
