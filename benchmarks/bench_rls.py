@@ -23,7 +23,9 @@ from pathlib import Path
 import numpy as np
 from plpipe.core.kinematics import Chain, encoder_resolution, forward_kinematics, position_jacobian
 from plpipe.core.resolution import chain_joint_angles
-from plpipe.core.rls import RlsEngine, bias_regressors, rls_initial_state, rls_update
+from plpipe.core.rls import bias_regressors, rls_update
+from plpipe.core.rls_settings import RlsEngine
+from plpipe.core.rls_state import rls_initial_state
 from plpipe.io.atomic import atomic_write_text
 
 RESULT_PATH = Path(__file__).parent / "results" / "bench_rls.json"
