@@ -11,6 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from plpipe.core import rls, rls_diagnostics, rls_state
+from plpipe.core.rls_settings import RlsEngine, RlsKernel, RlsMode
 from plpipe.core.kinematics import Chain, encoder_resolution, forward_kinematics, position_jacobian, resolution_covariance
 from plpipe.core.resolution import chain_joint_angles
 from plpipe.errors import ConfigError, NumericalError
@@ -34,7 +35,7 @@ P0 = 0.15  # [rad^2] Eq. 36
 PINNED_P0 = 1e-14  # [rad^2] a reference trusted to ~1e-7 rad pins the common offset
 LOOSE_P0 = 1e2  # [rad^2] a prior that does not shrink the weakest PL direction (Eq. 36's 0.15 does, on 4000 samples)
 LAMBDAS = (1.0, 1.0 - 1e-6, 0.9999, 0.999)
-KERNELS = tuple(rls.RlsKernel)
+KERNELS = tuple(RlsKernel)
 AGREEMENT_RAD = 1e-10  # FAST vs FILTERPY (the issue's requirement)
 
 
@@ -142,7 +143,7 @@ def test_filterpy_engine_is_the_literal_recursion(excited, forgetting_factor):
     H, z = H[:1500], z[:1500]
     p0 = np.full(9, P0)
     expected, P, variances = literal_rls(H, z, forgetting_factor, p0)
-    result = rls.rls_bias(H, z, forgetting_factor, p0, engine=rls.RlsEngine.FILTERPY)
+    result = rls.rls_bias(H, z, forgetting_factor, p0, engine=RlsEngine.FILTERPY)
     np.testing.assert_allclose(result.bias, expected, rtol=0, atol=1e-12)  # [rad]
     np.testing.assert_allclose(result.state.covariance(), P, rtol=1e-8, atol=1e-14)  # [rad^2]
     count = np.arange(1, 1501)  # diag(P) is probed every GROWTH_PROBE_STRIDE samples, at trace block ends and at the end
@@ -162,8 +163,8 @@ def test_fast_engine_matches_filterpy(excited, forgetting_factor, kernel):
     _, H, z = excited
     p0 = np.full(9, P0)
     with forced_kernel(kernel):
-        fast = rls.rls_bias(H, z, forgetting_factor, p0, engine=rls.RlsEngine.FAST)
-    reference = rls.rls_bias(H, z, forgetting_factor, p0, engine=rls.RlsEngine.FILTERPY)
+        fast = rls.rls_bias(H, z, forgetting_factor, p0, engine=RlsEngine.FAST)
+    reference = rls.rls_bias(H, z, forgetting_factor, p0, engine=RlsEngine.FILTERPY)
     assert np.abs(fast.bias - reference.bias).max() <= AGREEMENT_RAD
     np.testing.assert_allclose(fast.state.covariance(), reference.state.covariance(), rtol=1e-8, atol=1e-14)
     assert fast.diagnostics.peak_variance_growth == pytest.approx(reference.diagnostics.peak_variance_growth, rel=1e-8)
@@ -183,7 +184,7 @@ def test_information_form_quantities(excited):
 
 @pytest.mark.parametrize(("engine", "kernel"), IMPLEMENTATIONS, ids=IMPLEMENTATION_IDS)
 def test_chunked_equals_one_piece(engine, kernel):
-    n = 20_000 if engine is rls.RlsEngine.FAST else 2_000  # FAST crosses its internal blocks
+    n = 20_000 if engine is RlsEngine.FAST else 2_000  # FAST crosses its internal blocks
     _, H, z = synthetic(n, seed=3)
     with forced_kernel(kernel):
         whole = rls.rls_bias(H, z, 0.9999, np.full(9, P0), engine=engine, chunk_size=n)
@@ -217,7 +218,7 @@ def test_any_chunking_gives_the_same_history(excited, cuts, forgetting_factor):
 
 
 @settings(max_examples=15, deadline=None)
-@given(a=st.floats(-10, 10), b=st.floats(-10, 10), forgetting_factor=st.sampled_from(LAMBDAS), engine=st.sampled_from(tuple(rls.RlsEngine)))
+@given(a=st.floats(-10, 10), b=st.floats(-10, 10), forgetting_factor=st.sampled_from(LAMBDAS), engine=st.sampled_from(tuple(RlsEngine)))
 def test_estimate_is_linear_in_the_position_differences(excited, a, b, forgetting_factor, engine):
     # Theta_0 = 0 and a fixed H: Theta(a z1 + b z2) = a Theta(z1) + b Theta(z2)
     _, H, z = excited
@@ -242,7 +243,7 @@ def test_order_of_the_other_systems_does_not_matter(excited):
 def test_recovers_injected_biases_and_the_systems_agree():
     angles, H, z = synthetic(4000, seed=5, biases=PL_ONLY_BIASES)
     prior = rls.prior_variances([PINNED_P0, LOOSE_P0, LOOSE_P0], JOINTS)  # pins the common offset to the manipulator
-    result = rls.rls_bias(H, z, PAPER_LAMBDA, prior, mode=rls.RlsMode.OFFLINE, labels=LABELS)
+    result = rls.rls_bias(H, z, PAPER_LAMBDA, prior, mode=RlsMode.OFFLINE, labels=LABELS)
     # Eq. 32 neglects the second order (l |bias|^2 ~ 2e-6 m): divided by |J| ~ 0.5 m/rad and amplified ~30x in
     # the weakest PL direction (information 1e-3 of the largest) it leaves ~4e-6 rad; quantisation adds ~1e-7
     np.testing.assert_allclose(result.state.theta, np.ravel(PL_ONLY_BIASES), rtol=0, atol=1e-5)
@@ -271,8 +272,8 @@ def test_online_mode_converges_to_the_same_agreement():
 def test_offline_mode_corrects_every_sample_with_the_final_estimate(excited, chunk_size):
     _, H, z = excited
     p0 = np.full(9, P0)
-    online = rls.rls_bias(H, z, 0.9999, p0, mode=rls.RlsMode.ONLINE, chunk_size=chunk_size)
-    offline = rls.rls_bias(H, z, 0.9999, p0, mode=rls.RlsMode.OFFLINE, chunk_size=chunk_size)
+    online = rls.rls_bias(H, z, 0.9999, p0, mode=RlsMode.ONLINE, chunk_size=chunk_size)
+    offline = rls.rls_bias(H, z, 0.9999, p0, mode=RlsMode.OFFLINE, chunk_size=chunk_size)
     np.testing.assert_array_equal(offline.bias, np.tile(online.bias[-1], (H.shape[0], 1)))
     np.testing.assert_array_equal(offline.state.theta, online.state.theta)
     assert offline.diagnostics == online.diagnostics  # the same recursion, only the correction differs
@@ -295,12 +296,12 @@ def test_the_driver_hands_back_each_block_with_its_bias(excited):
         return iter(blocks)
 
     whole = rls.rls_bias(H, z, 0.999, np.full(9, P0))
-    for mode, passes in ((rls.RlsMode.ONLINE, 1), (rls.RlsMode.OFFLINE, 2)):
+    for mode, passes in ((RlsMode.ONLINE, 1), (RlsMode.OFFLINE, 2)):
         calls.clear()
-        stream = rls.RlsStream(log, pieces, 0.999, np.full(9, P0), mode, rls.RlsEngine.FAST, H.shape[0])
+        stream = rls.RlsStream(log, pieces, 0.999, np.full(9, P0), mode, RlsEngine.FAST, H.shape[0])
         handed = list(stream)
         assert [block for block, _ in handed] == blocks and len(calls) == passes
-        expected = [whole.bias[block] if mode is rls.RlsMode.ONLINE else whole.state.theta for block in blocks]
+        expected = [whole.bias[block] if mode is RlsMode.ONLINE else whole.state.theta for block in blocks]
         for (_, bias), wanted in zip(handed, expected):
             np.testing.assert_allclose(bias, wanted, rtol=0, atol=1e-13)
         assert stream.state.samples == H.shape[0]
@@ -311,7 +312,7 @@ def test_the_driver_hands_back_each_block_with_its_bias(excited):
 
 def test_the_driver_wants_its_enums():
     with pytest.raises(TypeError, match="RlsMode"):
-        rls.RlsStream(list, list, 1.0, np.ones(2), "offline", rls.RlsEngine.FAST, 10)
+        rls.RlsStream(list, list, 1.0, np.ones(2), "offline", RlsEngine.FAST, 10)
     with pytest.raises(TypeError, match="RlsEngine"):
         rls.rls_bias(np.ones((4, 2, 2)), np.ones((4, 2)), 1.0, np.ones(2), engine="fast")
 
@@ -388,7 +389,7 @@ def test_windup_is_bounded_and_warned(windup, implementation):
 
 @pytest.mark.parametrize("kernel", KERNELS, ids=str)
 def test_windup_engines_agree(windup, kernel):
-    fast, reference = windup[2][rls.RlsEngine.FAST, kernel], windup[2][rls.RlsEngine.FILTERPY, None]
+    fast, reference = windup[2][RlsEngine.FAST, kernel], windup[2][RlsEngine.FILTERPY, None]
     # P reaches 1e6 P0 in 5 directions: the covariance-form reference loses digits there
     np.testing.assert_allclose(fast.bias, reference.bias, rtol=0, atol=1e-8)
     assert fast.diagnostics.peak_variance_growth == pytest.approx(reference.diagnostics.peak_variance_growth, rel=1e-4)
