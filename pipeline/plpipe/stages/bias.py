@@ -74,12 +74,13 @@ def _blocks(ctx: StageContext) -> Iterator[Block]:
 
 def _regressors(ctx: StageContext, block: Block) -> Iterator[tuple[np.ndarray, np.ndarray]]:
     """H and z of Eq. 32 at the measured angles, REGRESSOR_ROWS samples at a time (never a whole block's H)."""
+    _, columns = block
     jacobians, points = [], []
     for system in ctx.config.systems:
-        x, y, _, jacobian = pose_and_jacobian(theta_matrix(system, block[1]), system.links_m, system.base_m, system.base_angle_rad)
+        x, y, _, jacobian = pose_and_jacobian(theta_matrix(system, columns), system.links_m, system.base_m, system.base_angle_rad)
         jacobians.append(jacobian)
         points.append(np.stack([x, y], axis=1))
-    for part in tiles(block[1]["t"].size, REGRESSOR_ROWS):
+    for part in tiles(columns["t"].size, REGRESSOR_ROWS):
         yield bias_regressors([j[part] for j in jacobians], [x[part] for x in points])
 
 
