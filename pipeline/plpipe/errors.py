@@ -9,6 +9,7 @@ or row inside it, so the command line can print one line::
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 
 class PlpipeError(Exception):
@@ -61,3 +62,16 @@ class OutOfReachError(NumericalError):
 
 class LockError(PlpipeError):
     """Another plpipe process holds the experiment's lock."""
+
+
+def plain(value: Any) -> str:
+    """A value as a user reads it: numbers plainly (``0.055``, ``3``, ``nan``), sequences as ``[0.5, nan]``.
+
+    numpy scalars and arrays print as the Python numbers they hold, never as
+    ``np.float64(0.055)`` or ``array([...])``.
+    """
+    if hasattr(value, "tolist"):  # a numpy scalar or array
+        value = value.tolist()
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(plain(v) for v in value) + "]"
+    return repr(value)

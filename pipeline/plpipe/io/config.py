@@ -1,27 +1,41 @@
 """Loading and validating ``experiment.toml`` (the raw-data contract).
 
 The schema in ``schemas/experiment.schema.json`` checks types, ranges and
-unknown keys; the checks here cover what a schema cannot say (lengths that
-must agree, unique names, paths that must stay inside the folder).
+unknown keys; the checks here cover what a schema cannot say (every number
+finite and of a sane magnitude, nesting depth, lengths that must agree,
+unique names, paths that must stay inside the folder).
+
+The file is read once: its bytes are parsed and hashed together, so the
+hash a run records is that of the configuration it used, even if the file
+is edited meanwhile. ``experiment.toml`` must be a regular file in the
+experiment folder, not a symbolic link (a link would let one folder's name
+stand for another folder's logs).
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import math
+import os
+import sys
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from plpipe.core.kinematics import Chain, encoder_resolution
-from plpipe.errors import ConfigError
-from plpipe.io.schemas import validate
+from plpipe.errors import ConfigError, plain
+from plpipe.io.files import regular_file, shown
+from plpipe.io.schemas import key_path, validate
 
 CONFIG_NAME = "experiment.toml"
 DEFAULT_LAMBDA = 0.999999  # forgetting factor of the paper, 1 - 1e-6 (Eq. 36)
 DEFAULT_P0 = 0.15  # prior variance of each joint bias [rad^2] (Eq. 36)
 MM_PER_M = 1000.0
+MAX_NESTING = 16  # [1] levels of tables and arrays in a config (experiment.toml needs 3)
+MAX_MAGNITUDE = 1e12  # [SI unit of the key] largest |number| in a config: beyond any quantity of the set-up
+INT64_BITS = 64  # [bit] integers wider than this are shown by their size, not their digits
 
 
 @dataclass(frozen=True)
@@ -128,6 +142,8 @@ class ExperimentConfig:
     check: CheckConfig
     metadata: dict[str, str] = field(default_factory=dict)
     document: dict[str, Any] = field(default_factory=dict, repr=False)
+    source_sha256: str = ""
+    source_bytes: int = 0
 
     @property
     def folder(self) -> Path:
@@ -148,6 +164,10 @@ class ExperimentConfig:
     def config_hash(self) -> str:
         """SHA-256 of the whole parsed document (comments and layout ignored)."""
         return hashlib.sha256(json.dumps(self.document, sort_keys=True).encode()).hexdigest()
+
+    def input_record(self) -> dict[str, Any]:
+        """The provenance entry of experiment.toml: the bytes that were parsed, not the file as it is now."""
+        return {"path": self.path.name, "sha256": self.source_sha256, "bytes": self.source_bytes}
 
 
 def _inside(folder: Path, relative: str, file: Path, key: str) -> Path:
@@ -198,9 +218,13 @@ def _laser(entry: dict[str, Any], folder: Path, file: Path) -> LaserConfig:
     sensors = tuple(LaserSensor(s["column"], float(s["y_at_zero_m"]), int(s.get("sign", 1))) for s in entry["sensor"])
     if len({s.column for s in sensors}) != len(sensors):
         raise ConfigError("sensor columns must be distinct", file, "laser.sensor")
+    time_column = entry.get("time_column", "t")
+    clash = next((i for i, s in enumerate(sensors) if s.column == time_column), None)
+    if clash is not None:
+        raise ConfigError(f"the laser's time column {time_column!r} cannot also be a sensor column", file, f"laser.sensor[{clash}].column")
     return LaserConfig(
         file=_inside(folder, entry["file"], file, "laser.file"),
-        time_column=entry.get("time_column", "t"),
+        time_column=time_column,
         unit=entry.get("unit", "mm"),
         sensors=sensors,
     )
@@ -210,33 +234,86 @@ def _check(entry: dict[str, Any], file: Path) -> CheckConfig:
     """Build the CheckConfig; the window must not be empty."""
     check = CheckConfig(entry.get("t_start"), entry.get("t_end"))
     if check.t_start is not None and check.t_end is not None and check.t_end <= check.t_start:
-        raise ConfigError(f"t_end ({check.t_end}) must be after t_start ({check.t_start})", file, "check.t_end")
+        raise ConfigError(f"t_end ({plain(check.t_end)}) must be after t_start ({plain(check.t_start)})", file, "check.t_end")
     return check
 
 
-def parse_toml(path: Path) -> dict[str, Any]:
-    """Read a TOML file, turning every failure into a ConfigError."""
+def read_bytes(path: Path) -> bytes:
+    """The bytes of a config file (a regular file: never a FIFO or a folder), or ConfigError."""
+    regular_file(path, ConfigError)
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError("file not found", path) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"cannot read: {exc}", path) from None
+        return path.read_bytes()
+    except OSError as exc:
+        raise ConfigError(f"cannot read: {exc.strerror or exc}", path) from None
+
+
+def parse_toml_bytes(data: bytes, path: Path) -> dict[str, Any]:
+    """Parse the bytes of a TOML file, turning every failure into a ConfigError naming ``path``."""
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"not UTF-8 text: {exc}", path) from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"TOML syntax error: {exc}", path) from None
+    except ValueError:  # an integer literal of more digits than Python converts
+        raise ConfigError(f"TOML syntax error: an integer of more than {sys.get_int_max_str_digits()} digits", path) from None
+    except RecursionError:  # tomllib parses nested arrays and inline tables recursively
+        raise ConfigError(f"nested too deeply (at most {MAX_NESTING} levels of tables and arrays)", path) from None
 
 
-def _plain(value: Any) -> Any:
-    """TOML dates and times as ISO strings, so the document is plain JSON."""
+def parse_toml(path: Path) -> dict[str, Any]:
+    """Read and parse a TOML file, turning every failure into a ConfigError."""
+    return parse_toml_bytes(read_bytes(path), path)
+
+
+def _number(value: int | float, path: Path, parts: list[Any]) -> None:
+    """ConfigError unless a TOML number is finite and at most MAX_MAGNITUDE in magnitude."""
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ConfigError(f"must be a finite number, got {plain(value)}", path, key_path(parts))
+    if abs(value) > MAX_MAGNITUDE:
+        got = plain(value) if isinstance(value, float) or value.bit_length() <= INT64_BITS else f"an integer of {value.bit_length()} bits"
+        raise ConfigError(f"must be at most {MAX_MAGNITUDE:g} in magnitude, got {got}", path, key_path(parts))
+
+
+def plain_document(value: Any, path: Path, parts: list[Any] | None = None) -> Any:
+    """The parsed TOML as plain JSON data, every number checked.
+
+    Dates and times become ISO strings; a NaN, an infinity, a number larger
+    than MAX_MAGNITUDE or nesting deeper than MAX_NESTING is a ConfigError
+    naming its key (``system[1].weight``), before anything else uses it.
+    """
+    parts = parts or []
+    if len(parts) > MAX_NESTING:
+        raise ConfigError(f"nested too deeply (at most {MAX_NESTING} levels of tables and arrays)", path, key_path(parts))
     if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
+        return {k: plain_document(v, path, [*parts, k]) for k, v in value.items()}
     if isinstance(value, list):
-        return [_plain(v) for v in value]
+        return [plain_document(v, path, [*parts, i]) for i, v in enumerate(value)]
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        _number(value, path, parts)
     if hasattr(value, "isoformat"):
         return value.isoformat()
     return value
+
+
+def _config_file(experiment: str | Path) -> Path:
+    """The absolute path of experiment.toml (its folder resolved, the file itself not: links are refused)."""
+    path = Path(experiment)
+    try:
+        if path.is_dir():
+            path = path / CONFIG_NAME
+        folder = path.parent.resolve()
+    except (OSError, ValueError) as exc:  # a NUL character or a name the OS refuses
+        regular_file(path, ConfigError)
+        raise ConfigError(f"cannot read: {exc}", shown(path)) from None
+    if not folder.is_dir():
+        raise ConfigError("experiment folder not found", folder)
+    path = folder / path.name
+    if path.is_symlink():
+        raise ConfigError(f"is a symbolic link (to {os.readlink(path)}); plpipe reads only a real {CONFIG_NAME} in the experiment folder", path)
+    return path
 
 
 def load_config(experiment: str | Path) -> ExperimentConfig:
@@ -256,13 +333,9 @@ def load_config(experiment: str | Path) -> ExperimentConfig:
     ConfigError
         With the file and key of the first problem found.
     """
-    path = Path(experiment)
-    if path.is_dir():
-        path = path / CONFIG_NAME
-    path = path.resolve()
-    if not path.parent.is_dir():
-        raise ConfigError("experiment folder not found", path.parent)
-    document = _plain(parse_toml(path))
+    path = _config_file(experiment)
+    source = read_bytes(path)
+    document = plain_document(parse_toml_bytes(source, path), path)
     validate(document, "experiment", path)
     folder = path.parent
     systems = tuple(_system(entry, i, folder, path) for i, entry in enumerate(document["system"]))
@@ -284,4 +357,6 @@ def load_config(experiment: str | Path) -> ExperimentConfig:
         check=_check(document.get("check", {}), path),
         metadata={k: str(v) for k, v in document.get("experiment", {}).items()},
         document=document,
+        source_sha256=hashlib.sha256(source).hexdigest(),
+        source_bytes=len(source),
     )
