@@ -154,7 +154,7 @@ def test_each_file_is_hashed_once_per_version(experiment, tmp_path, monkeypatch)
     ran(experiment, tmp_path, until=None)
     assert len(hashed) == len(set(hashed)), "ingest.parquet is read by four stages, a raw log by the cache and the provenance"
     assert any(h.endswith("ingest.parquet") for h in hashed)
-    assert any(h.endswith("experiment.toml") for h in hashed)
+    assert not any(h.endswith("experiment.toml") for h in hashed), "the config is hashed from the bytes parsed, never re-read"
 
 
 def test_records_are_json_with_hashes(experiment, tmp_path):

@@ -29,8 +29,8 @@ def unwrap_counts(logged: np.ndarray, counter_bits: int) -> np.ndarray:
     counts = np.asarray(logged).astype(np.int64)
     if counter_bits == 0:
         return counts
-    low_bits = (np.int64(1) << counter_bits) - 1  # x mod 2^B = x & (2^B - 1) in two's complement
-    half = np.int64(1) << (counter_bits - 1)
+    low_bits = np.int64((1 << counter_bits) - 1)  # x mod 2^B = x & (2^B - 1) in two's complement (Python ints: B = 63 fits)
+    half = np.int64(1 << (counter_bits - 1))  # whole-array int64 sums wrap mod 2^64, which the mask then takes mod 2^B
     out = np.empty_like(counts)
     out[:1] = ((counts[:1] + half) & low_bits) - half  # two's complement of the first value
     steps = np.subtract(counts[1:], counts[:-1], out=out[1:])  # steps between samples

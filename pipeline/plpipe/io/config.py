@@ -24,7 +24,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from plpipe.core.kinematics import Chain, encoder_resolution
+import numpy as np
+from plpipe.core.kinematics import TWO_PI, Chain, encoder_resolution
 from plpipe.errors import ConfigError, plain
 from plpipe.io.files import regular_file, shown
 from plpipe.io.schemas import key_path, validate
@@ -35,6 +36,7 @@ DEFAULT_P0 = 0.15  # prior variance of each joint bias [rad^2] (Eq. 36)
 MM_PER_M = 1000.0
 MAX_NESTING = 16  # [1] levels of tables and arrays in a config (experiment.toml needs 3)
 MAX_MAGNITUDE = 1e12  # [SI unit of the key] largest |number| in a config: beyond any quantity of the set-up
+MIN_PRIOR_VARIANCE_RAD2 = 1e-30  # [rad^2] smallest p0 / rls_p0: a 1e-15 rad deviation, far below any encoder's resolution
 INT64_BITS = 64  # [bit] integers wider than this are shown by their size, not their digits
 
 
@@ -172,9 +174,14 @@ class ExperimentConfig:
 
 def _inside(folder: Path, relative: str, file: Path, key: str) -> Path:
     """Resolve ``relative`` in ``folder``; refuse paths that leave it."""
+    if "\0" in relative:
+        raise ConfigError("the file name contains a NUL character", file, key)
     if Path(relative).is_absolute():
         raise ConfigError(f"must be a path relative to the experiment folder, got {relative!r}", file, key)
-    resolved = (folder / relative).resolve()
+    try:
+        resolved = (folder / relative).resolve()
+    except OSError as exc:  # a name the OS refuses (too long) or a loop of links
+        raise ConfigError(f"cannot resolve {relative!r}: {exc.strerror or exc}", file, key) from None
     if not resolved.is_relative_to(folder.resolve()):
         raise ConfigError(f"path {relative!r} leaves the experiment folder", file, key)
     return resolved
@@ -192,7 +199,7 @@ def _system(entry: dict[str, Any], index: int, folder: Path, file: Path) -> Syst
         raise ConfigError("column names must be distinct", file, f"{key}.columns")
     if entry.get("time_column", "t") in entry["columns"]:
         raise ConfigError("the time column cannot also be a joint column", file, f"{key}.columns")
-    return SystemConfig(
+    system = SystemConfig(
         name=entry["name"],
         file=_inside(folder, entry["file"], file, f"{key}.file"),
         time_column=entry.get("time_column", "t"),
@@ -211,6 +218,21 @@ def _system(entry: dict[str, Any], index: int, folder: Path, file: Path) -> Syst
         elbow=int(entry.get("elbow", -1)),
         rls_p0=None if "rls_p0" not in entry else float(entry["rls_p0"]),
     )
+    if not np.all(np.asarray(system.resolution_rad) <= TWO_PI):
+        raise ConfigError(
+            f"encoder resolution 2 pi / (pulses_per_rev x quadrature x gear_ratio) = {plain(system.resolution_rad)} rad "
+            "per count is more than a turn: their product must be at least 1", file, f"{key}.pulses_per_rev",
+        )
+    if system.rls_p0 is not None:
+        _prior_variance(system.rls_p0, file, f"{key}.rls_p0")
+    return system
+
+
+def _prior_variance(value: float, file: Path, key: str) -> float:
+    """A prior variance of the joint biases, or ConfigError when it is too small to invert safely."""
+    if value < MIN_PRIOR_VARIANCE_RAD2:
+        raise ConfigError(f"must be at least {MIN_PRIOR_VARIANCE_RAD2:g} rad^2, got {plain(value)}", file, key)
+    return value
 
 
 def _laser(entry: dict[str, Any], folder: Path, file: Path) -> LaserConfig:
@@ -350,7 +372,7 @@ def load_config(experiment: str | Path) -> ExperimentConfig:
         laser=_laser(document["laser"], folder, path),
         rls=RlsConfig(
             forgetting_factor=float(rls.get("lambda", DEFAULT_LAMBDA)),
-            p0=float(rls.get("p0", DEFAULT_P0)),
+            p0=_prior_variance(float(rls.get("p0", DEFAULT_P0)), path, "rls.p0"),
             mode=rls.get("mode", "online"),
             engine=rls.get("engine", "fast"),
         ),

@@ -2,10 +2,15 @@
 
 Every problem is reported as an :class:`~plpipe.errors.InputError` naming the
 file and the column and line (CSV, 1 = header) or row (Parquet, 1 = first).
+Only regular files are opened (a FIFO would block forever). CSV header names
+are taken without the blanks around them (``t, m1,m2`` names ``m1``); a
+column asked for that the file holds twice is an error, as is a value beyond
+MAX_LOG_MAGNITUDE or a count that float64 cannot hold exactly.
 """
 
 from __future__ import annotations
 
+import csv
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -13,14 +18,17 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.csv as pa_csv
 import pyarrow.parquet as pq
-from plpipe.errors import InputError
+from plpipe.errors import InputError, plain
 from plpipe.io.arrow_numpy import column_values
+from plpipe.io.files import regular_file
 
 if TYPE_CHECKING:
     import pandas as pd
 
 CSV_SUFFIXES = (".csv",)
 PARQUET_SUFFIXES = (".parquet", ".pq")
+MAX_LOG_MAGNITUDE = 1e150  # [unit of the column] beyond this the square of a value overflows float64
+MAX_EXACT_COUNT = 2**53 - 1  # [count] float64 holds every integer up to this exactly, and none that rounds to it
 
 
 def _position(path: Path, index: int) -> str:
@@ -28,28 +36,41 @@ def _position(path: Path, index: int) -> str:
     return f"line {index + 2}" if path.suffix.lower() in CSV_SUFFIXES else f"row {index + 1}"
 
 
-def _read_csv_fast(path: Path, columns: list[str]) -> dict[str, np.ndarray] | None:
+def _csv_header(path: Path) -> list[str]:
+    """The names of a CSV's header line, without the blanks around them."""
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as handle:
+            names = next(csv.reader(handle), None)
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise InputError(f"cannot read CSV header: {exc}", path) from None
+    if not names:
+        raise InputError("file is empty", path)
+    return [name.strip() for name in names]
+
+
+def _read_csv_fast(path: Path, columns: list[str], header: list[str]) -> dict[str, np.ndarray] | None:
     """The columns of a well-formed CSV as float64 with pyarrow's (multithreaded) reader.
 
-    None when the file is anything but plain: a missing column, a row of the
-    wrong length, a value that is not a finite number, no data rows. The
+    None when the file is anything but plain: a row of the wrong length, a
+    value that is not a number within MAX_LOG_MAGNITUDE, no data rows. The
     pandas path then reads the file, or names the problem, exactly as
     without this shortcut.
     """
+    read = pa_csv.ReadOptions(column_names=header, skip_rows=1)  # the stripped names
     convert = pa_csv.ConvertOptions(include_columns=columns, column_types={name: pa.float64() for name in columns})
     try:
-        table = pa_csv.read_csv(path, convert_options=convert)
+        table = pa_csv.read_csv(path, read_options=read, convert_options=convert)
     except (pa.ArrowException, OSError):
         return None
     return _finite_values(table, columns)
 
 
 def _finite_values(table: pa.Table, columns: list[str]) -> dict[str, np.ndarray] | None:
-    """The columns as float64 (through their buffers: no pandas), or None without rows or with a null or non-finite value."""
+    """The columns as float64 (through their buffers: no pandas), or None without rows, with a null or a value out of range."""
     if table.num_rows == 0 or any(table.column(name).null_count for name in columns):
         return None
     values = {name: column_values(table.column(name)) for name in columns}
-    return values if all(np.isfinite(column).all() for column in values.values()) else None
+    return values if all((np.abs(column) <= MAX_LOG_MAGNITUDE).all() for column in values.values()) else None  # NaN fails too
 
 
 def _read_csv(path: Path, columns: list[str], as_text: bool = False) -> pd.DataFrame:
@@ -64,9 +85,10 @@ def _read_csv(path: Path, columns: list[str], as_text: bool = False) -> pd.DataF
     _require_columns(path, columns, [str(c).strip() for c in header])
     try:
         if as_text:
-            return pd.read_csv(path, dtype=str, keep_default_na=False, engine="c")[columns]
+            return pd.read_csv(path, dtype=str, keep_default_na=False, engine="c").rename(columns=str.strip)[columns]
         # every column is parsed (not usecols) so a row with extra fields is an error, not a shift
-        return pd.read_csv(path, dtype=np.float64, engine="c", float_precision="round_trip")[columns]  # as the fast path rounds
+        frame = pd.read_csv(path, dtype=np.float64, engine="c", float_precision="round_trip")  # as the fast path rounds
+        return frame.rename(columns=str.strip)[columns]
     except (OSError, UnicodeDecodeError, pd.errors.ParserError) as exc:
         raise InputError(f"cannot read CSV: {' '.join(str(exc).split())}", path) from None
     except ValueError:  # a cell that is not a float: re-read as text to name it
@@ -86,7 +108,7 @@ def _read_parquet_fast(path: Path, columns: list[str]) -> dict[str, np.ndarray] 
     try:
         handle = pq.ParquetFile(path)  # not pq.read_table: its dataset layer imports pandas
         schema = handle.schema_arrow
-        if not all(name in schema.names and _plain_number(schema.field(name).type) for name in columns):
+        if not all(schema.names.count(name) == 1 and _plain_number(schema.field(name).type) for name in columns):
             return None
         table = handle.read(columns=columns)
     except (pa.ArrowException, OSError):
@@ -110,9 +132,13 @@ def _read_parquet(path: Path, columns: list[str]) -> pd.DataFrame:
 
 
 def _require_columns(path: Path, wanted: list[str], present: list[str]) -> None:
+    """InputError naming the first wanted column that the file lacks, or holds more than once."""
     missing = [c for c in wanted if c not in present]
     if missing:
         raise InputError(f"column not found (the file has: {', '.join(map(str, present))})", path, missing[0])
+    twice = [c for c in wanted if present.count(c) > 1]
+    if twice:
+        raise InputError(f"the file has {present.count(twice[0])} columns of this name: which one is meant is ambiguous", path, twice[0])
 
 
 def _numeric(path: Path, name: str, values: pd.Series) -> np.ndarray:
@@ -134,7 +160,13 @@ def _numeric(path: Path, name: str, values: pd.Series) -> np.ndarray:
             raise InputError(f"column is not numeric ({values.dtype})", path, name) from None
     bad = np.flatnonzero(~np.isfinite(number))
     if bad.size:
-        raise InputError(f"value is not finite ({number[bad[0]]})", path, f"{_position(path, int(bad[0]))}, column {name}")
+        raise InputError(f"value is not finite ({plain(number[bad[0]])})", path, f"{_position(path, int(bad[0]))}, column {name}")
+    bad = np.flatnonzero(np.abs(number) > MAX_LOG_MAGNITUDE)
+    if bad.size:
+        raise InputError(
+            f"value {plain(number[bad[0]])} is out of range (at most {MAX_LOG_MAGNITUDE:g} in magnitude)",
+            path, f"{_position(path, int(bad[0]))}, column {name}",
+        )
     return number
 
 
@@ -162,10 +194,11 @@ def read_columns(path: str | Path, columns: list[str]) -> dict[str, np.ndarray]:
     """
     path = Path(path)
     suffix = path.suffix.lower()
-    if not path.is_file():
-        raise InputError("file not found", path)
+    regular_file(path)
     if suffix in CSV_SUFFIXES:
-        fast = _read_csv_fast(path, columns)
+        header = _csv_header(path)
+        _require_columns(path, columns, header)
+        fast = _read_csv_fast(path, columns, header)
         if fast is not None:
             return fast
         frame = _read_csv(path, columns)
@@ -190,14 +223,26 @@ def check_increasing(path: str | Path, name: str, t: np.ndarray) -> None:
     if bad.size:
         i = int(bad[0]) + 1
         raise InputError(
-            f"time is not strictly increasing ({t[i]!r} after {t[i - 1]!r})", path, f"{_position(path, i)}, column {name}"
+            f"time is not strictly increasing ({plain(t[i])} after {plain(t[i - 1])})", path, f"{_position(path, i)}, column {name}"
         )
 
 
 def check_integral(path: str | Path, name: str, counts: np.ndarray) -> None:
-    """Raise InputError at the first encoder count that is not a whole number."""
+    """Raise InputError at the first encoder count that is not a whole number held exactly by float64.
+
+    A count beyond MAX_EXACT_COUNT (2^53 - 1) in magnitude may be another
+    integer rounded (a uint64 of 2^64 - 1, a logged 1e29): it is refused, not
+    processed as if it were real.
+    """
     path = Path(path)
     bad = np.flatnonzero(counts != np.round(counts))
     if bad.size:
         i = int(bad[0])
-        raise InputError(f"encoder count is not an integer ({counts[i]!r})", path, f"{_position(path, i)}, column {name}")
+        raise InputError(f"encoder count is not an integer ({plain(counts[i])})", path, f"{_position(path, i)}, column {name}")
+    bad = np.flatnonzero(np.abs(counts) > MAX_EXACT_COUNT)
+    if bad.size:
+        i = int(bad[0])
+        raise InputError(
+            f"encoder count {plain(counts[i])} is outside the exact integer range of float64 (|count| <= 2^53 - 1)",
+            path, f"{_position(path, i)}, column {name}",
+        )

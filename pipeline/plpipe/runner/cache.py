@@ -20,12 +20,14 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from plpipe import __version__
 from plpipe.io.atomic import atomic_write_text
+from plpipe.io.files import regular_file
 from plpipe.io.provenance import file_sha256
 
 RECORD_DIR = ".stages"
@@ -53,11 +55,15 @@ def _stat(path: Path) -> tuple[int, int] | None:
 
 
 def stamp(path: Path, known: dict[str, Any] | None = None) -> FileStamp | None:
-    """Stamp a file, reusing the known hash while size and mtime are unchanged (None if missing)."""
-    stat = _stat(path)
-    if stat is None:
+    """Stamp a file, reusing the known hash while size and mtime are unchanged (None if missing).
+
+    Anything but a regular file (a FIFO, a folder, a device) is an InputError
+    before the file is opened: hashing a FIFO would wait forever.
+    """
+    if not os.path.exists(path):  # also False for a name the OS refuses: reading the input then names the problem
         return None
-    size, mtime_ns = stat
+    status = regular_file(path)
+    size, mtime_ns = status.st_size, status.st_mtime_ns
     if known is not None and known.get("size") == size and known.get("mtime_ns") == mtime_ns:
         return FileStamp(str(path), size, mtime_ns, known["sha256"])
     return FileStamp(str(path), size, mtime_ns, file_sha256(path))  # several stages read one table: hashed once

@@ -165,7 +165,7 @@ def _blocks(ctx: StageContext, sources: _Sources) -> Iterator[dict[str, np.ndarr
 def run(ctx: StageContext) -> Path:
     """Ingest the raw logs and write ingest.parquet; return its path."""
     sources = _sources(ctx)
-    records = [input_record(f, ctx.config.folder) for f in [ctx.config.path, *inputs(ctx)]]
+    records = [ctx.config.input_record(), *(input_record(f, ctx.config.folder) for f in inputs(ctx))]  # the config as parsed
     meta = {"provenance": provenance(ctx.config.config_hash, records), "samples": int(sources.timeline.size)}
     target = ctx.processed / OUTPUT
     write_chunks(target, _blocks(ctx, sources), NAME, meta)
