@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import functools
 import json
+import math
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -20,6 +21,20 @@ from plpipe.errors import PlpipeError
 EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
+
+
+class FiniteFloatRange(click.FloatRange):
+    """click's FloatRange that also refuses NaN (it fails no comparison, so no range excludes it)."""
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        number = super().convert(value, param, ctx)
+        if not math.isfinite(number):
+            self.fail(f"{value} is not a finite number", param, ctx)
+        return number
+
+
+FORGETTING_FACTOR = FiniteFloatRange(0, 1, min_open=True)
+POSITIVE = FiniteFloatRange(min=0, min_open=True)
 
 
 def _fail(message: str) -> None:
@@ -66,8 +81,8 @@ def emit_json(document: Any) -> None:
 @main.command()
 @click.argument("out_dir", type=click.Path(file_okay=False, path_type=Path))
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the random errors and noise.")
-@click.option("--duration", "duration_s", type=click.FloatRange(min=0, min_open=True), default=None, help="Length of the log [s].")
-@click.option("--rate", "rate_hz", type=click.FloatRange(min=0, min_open=True), default=None, help="Sampling rate of the reference encoders [Hz].")
+@click.option("--duration", "duration_s", type=POSITIVE, default=None, help="Length of the log [s].")
+@click.option("--rate", "rate_hz", type=POSITIVE, default=None, help="Sampling rate of the reference encoders [Hz].")
 @handle_errors
 def simulate(out_dir: Path, seed: int, duration_s: float | None, rate_hz: float | None) -> None:
     """Write a simulated experiment folder of the paper's set-up (plus truth.parquet).
@@ -89,7 +104,7 @@ def experiment_options(command: Callable[..., Any]) -> Callable[..., Any]:
     decorators = [
         click.option("--processed", "processed_root", type=path, default=Path("processed"), show_default=True, help="Root of the processed tables."),
         click.option("--reports", "reports_root", type=path, default=Path("reports"), show_default=True, help="Root of the reports."),
-        click.option("--lambda", "forgetting_factor", type=click.FloatRange(0, 1, min_open=True), default=None, help="RLS forgetting factor, overrides [rls] lambda."),
+        click.option("--lambda", "forgetting_factor", type=FORGETTING_FACTOR, default=None, help="RLS forgetting factor, overrides [rls] lambda."),
         click.option("--mode", type=click.Choice(["online", "offline"]), default=None, help="RLS mode, overrides [rls] mode."),
         click.option("--engine", type=click.Choice(["fast", "filterpy"]), default=None, help="RLS engine, overrides [rls] engine."),
         click.option("--force", is_flag=True, help="Rerun stages even when their inputs are unchanged."),
@@ -223,6 +238,8 @@ def parse_pose(value: str) -> tuple[float, float, float]:
     """Parse ``X,Y,PHI`` (m, m, rad)."""
     try:
         x, y, phi = (float(part) for part in value.split(","))
+        if not all(map(math.isfinite, (x, y, phi))):
+            raise ValueError(value)
     except ValueError:
         raise click.BadParameter(f"expected X,Y,PHI in m, m, rad (e.g. 0.444,0.050,-1.571), got {value!r}") from None
     return x, y, phi
@@ -253,9 +270,7 @@ def resolution(experiment_dir: Path, pose: str, as_json: bool) -> None:
     try:
         analysis = resolution_at_pose([s.chain for s in config.systems], x, y, phi)
     except PlpipeError as error:  # say which file and option the pose came from
-        if error.file is not None:
-            raise
-        raise type(error)(error.message, config.path, f"--at {pose}") from error
+        raise error.located(config.path, f"--at {pose}")
     if as_json:
         emit_json(analysis.to_dict())
     else:
@@ -329,7 +344,7 @@ class Progress:
 @click.option("--jobs", "-j", type=click.IntRange(min=1), default=None, help="Parallel processes [default: number of cores].")
 @click.option("--processed", "processed_root", type=click.Path(file_okay=False, path_type=Path), default=Path("processed"), show_default=True, help="Root of the processed tables.")
 @click.option("--reports", "reports_root", type=click.Path(file_okay=False, path_type=Path), default=Path("reports"), show_default=True, help="Root of the reports.")
-@click.option("--lambda", "forgetting_factor", type=click.FloatRange(0, 1, min_open=True), default=None, help="RLS forgetting factor for every experiment.")
+@click.option("--lambda", "forgetting_factor", type=FORGETTING_FACTOR, default=None, help="RLS forgetting factor for every experiment.")
 @click.option("--force", is_flag=True, help="Rerun every stage of every experiment.")
 @click.option("--dry-run", is_flag=True, help="Only print which stages of which experiments would run, and why.")
 @click.option("-q", "--quiet", count=True, help="Only failures (-qq: nothing but the exit status).")

@@ -43,6 +43,18 @@ class PlpipeError(Exception):
             prefix = f"{self.where}: "
         return prefix + self.message
 
+    def located(self, file: str | Path, where: str | None = None) -> PlpipeError:
+        """This error if it names a file; else the same error in ``file`` (at ``where``, or where it was).
+
+        The pure-numpy core knows no files: the io and stage boundary names
+        the file (and key) its errors are about.
+        """
+        if self.file is not None:
+            return self
+        error = type(self)(self.message, file, where or self.where)
+        error.__cause__ = self
+        return error
+
 
 class ConfigError(PlpipeError):
     """experiment.toml (or a design config) is malformed or inconsistent."""

@@ -15,7 +15,7 @@ All returned joint angles are wrapped to (-pi, pi].
 from __future__ import annotations
 
 import numpy as np
-from plpipe.errors import ConfigError, InputError, OutOfReachError
+from plpipe.errors import ConfigError, InputError, OutOfReachError, plain
 
 SUPPORTED_LINK_COUNTS = (2, 3)  # chain lengths k with a closed-form solution
 REACH_TOLERANCE = 1e-12  # [1] slack on the reach annulus, relative to l1 + l2
@@ -51,7 +51,7 @@ def _check_chain(link_lengths: np.ndarray, elbow: int) -> None:
     if not np.all(np.isfinite(link_lengths)) or np.any(link_lengths <= 0.0):
         raise ConfigError(f"link lengths must be finite and positive, got {link_lengths.tolist()}", where="links_m")
     if elbow not in ELBOW_BRANCHES:
-        raise ConfigError(f"elbow must be +1 or -1, got {elbow!r}", where="elbow")
+        raise ConfigError(f"elbow must be +1 or -1, got {plain(elbow)}", where="elbow")
 
 
 def _check_finite(x: np.ndarray, y: np.ndarray, phi: np.ndarray) -> None:

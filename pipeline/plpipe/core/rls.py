@@ -66,7 +66,7 @@ from typing import Any
 import numpy as np
 from plpipe.core import _rls_kernel
 from plpipe.core.tiles import tiles
-from plpipe.errors import ConfigError, NumericalError
+from plpipe.errors import ConfigError, NumericalError, plain
 
 COVARIANCE_CAP = 1e6  # [1] P never exceeds this multiple of P_0 (floor on the prior's weight)
 WINDUP_GROWTH = 10.0  # [1] variance over prior variance above which wind-up is flagged
@@ -116,7 +116,7 @@ def check_forgetting_factor(forgetting_factor: float) -> float:
     except (TypeError, ValueError):
         lam = math.nan
     if not (math.isfinite(lam) and 0.0 < lam <= 1.0):
-        raise ConfigError(f"forgetting factor must be in (0, 1], got {forgetting_factor!r}", where="forgetting_factor")
+        raise ConfigError(f"forgetting factor must be in (0, 1], got {plain(forgetting_factor)}", where="forgetting_factor")
     return lam
 
 
@@ -127,7 +127,7 @@ def _positive_vector(values: Any, where: str) -> np.ndarray:
     except (TypeError, ValueError):
         array = np.empty(0)
     if array.ndim != 1 or array.size == 0 or not np.all(np.isfinite(array)) or np.any(array <= 0.0):
-        raise ConfigError(f"must be finite and positive numbers, got {values!r}", where=where)
+        raise ConfigError(f"must be finite and positive numbers, got {plain(values)}", where=where)
     return array
 
 
@@ -135,7 +135,7 @@ def _joint_counts(joint_counts: Sequence[int]) -> np.ndarray:
     """Joint counts k_i as positive ints, or ConfigError."""
     counts = np.asarray(joint_counts)
     if counts.ndim != 1 or counts.size == 0 or counts.dtype.kind not in "iu" or np.any(counts <= 0):
-        raise ConfigError(f"joint counts must be positive integers, got {list(joint_counts)!r}", where="joint_counts")
+        raise ConfigError(f"joint counts must be positive integers, got {plain(list(joint_counts))}", where="joint_counts")
     return counts
 
 
@@ -393,7 +393,7 @@ def rls_initial_state(prior_variance: np.ndarray, trace_stride: int = 1000) -> R
     """
     p0 = _positive_vector(prior_variance, "prior_variance")
     if isinstance(trace_stride, bool) or not isinstance(trace_stride, (int, np.integer)) or trace_stride < 1:
-        raise ConfigError(f"trace stride must be a positive integer, got {trace_stride!r}", where="trace_stride")
+        raise ConfigError(f"trace stride must be a positive integer, got {plain(trace_stride)}", where="trace_stride")
     zeros = np.zeros(p0.size)
     return RlsState(
         _frozen(p0), _frozen(np.zeros((p0.size, p0.size))), _frozen(zeros), _frozen(zeros), _empty_trace(int(trace_stride), p0.size)
@@ -914,7 +914,7 @@ def rls_bias(
     RlsResult
     """
     if isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1:
-        raise ConfigError(f"chunk size must be a positive integer, got {chunk_size!r}", where="chunk_size")
+        raise ConfigError(f"chunk size must be a positive integer, got {plain(chunk_size)}", where="chunk_size")
     H = np.asarray(H, dtype=float)
     z = np.asarray(z, dtype=float)
     samples = H.shape[0] if H.ndim else 0

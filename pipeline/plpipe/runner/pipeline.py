@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
 
+from plpipe.errors import PlpipeError
 from plpipe.io.config import load_config
 from plpipe.io.experiment import RunOptions, StageContext
 from plpipe.runner import cache
@@ -92,11 +93,14 @@ def run_experiment(
     names = stage_names()
     last = names.index(until) if until is not None else len(names) - 1
     result = ExperimentRun(ctx)
-    if options.dry_run:
-        return _run_stages(ctx, STAGES[: last + 1], result, on_stage)
-    with experiment_lock(ctx.processed, wait=wait, on_wait=on_wait):
-        remove_stale_temporaries(ctx)
-        return _run_stages(ctx, STAGES[: last + 1], result, on_stage)
+    try:
+        if options.dry_run:
+            return _run_stages(ctx, STAGES[: last + 1], result, on_stage)
+        with experiment_lock(ctx.processed, wait=wait, on_wait=on_wait):
+            remove_stale_temporaries(ctx)
+            return _run_stages(ctx, STAGES[: last + 1], result, on_stage)
+    except PlpipeError as error:  # an error of the core names no file: it is about this experiment
+        raise error.located(ctx.config.folder)
 
 
 def remove_stale_temporaries(ctx: StageContext) -> None:
