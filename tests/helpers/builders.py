@@ -13,8 +13,14 @@ import pandas as pd
 TWO_LINK = [0.4, 0.3]
 
 
+class TomlText(str):
+    """A value written into experiment.toml exactly as given (any TOML literal, or something that is none)."""
+
+
 def toml_value(value: Any) -> str:
     """A TOML literal for the simple values experiment.toml holds."""
+    if isinstance(value, TomlText):
+        return str(value)
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, str):
