@@ -189,6 +189,8 @@ def edit_csv(path: Path, edit: tuple) -> None:
     """Apply one edit to a CSV: a cell, a header name, a line deleted, duplicated or inserted, the file truncated."""
     kind, line, column, text = edit
     lines = path.read_text(encoding="utf-8").splitlines()
+    if not lines:  # truncated to nothing already
+        return
     line = min(line, len(lines) - 1)
     if kind in ("cell", "header"):
         fields = lines[line].split(",")
@@ -225,10 +227,22 @@ ARROW_TYPES = [
 EXTREMES = st.sampled_from([None, 0, -1, 2**53, 2**63 - 1, -(2**63), 2**64 - 1, 1e300, float("nan"), float("inf")])
 
 
+CAST_SOURCES = (np.float64, np.int64, np.int32)  # Arrow casts timestamps from int64 only, dates from int32 only
+
+
+def _cast(values: np.ndarray, kind: pa.DataType) -> pa.Array | None:
+    try:
+        return pa.array(values).cast(kind, safe=False)
+    except pa.ArrowNotImplementedError:
+        return None
+
+
 def arrow_column(values: np.ndarray, kind: pa.DataType, extreme) -> pa.Array:
     """``values`` as Arrow type ``kind`` (unsafe casts), with row 3 replaced by ``extreme`` where that type holds it."""
-    array = pa.array(values).cast(kind, safe=False) if kind != pa.null() else pa.nulls(len(values))
-    if extreme is None or kind == pa.null():
+    if kind == pa.null():
+        return pa.nulls(len(values))
+    array = next(cast for cast in (_cast(values.astype(dtype), kind) for dtype in CAST_SOURCES) if cast is not None)
+    if extreme is None:
         return array
     items = array.to_pylist()
     try:

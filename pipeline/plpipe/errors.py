@@ -41,7 +41,7 @@ class PlpipeError(Exception):
             prefix += ": "
         elif self.where:
             prefix = f"{self.where}: "
-        return prefix + self.message
+        return one_line(prefix + self.message)
 
     def located(self, file: str | Path, where: str | None = None) -> PlpipeError:
         """This error if it names a file; else the same error in ``file`` (at ``where``, or where it was).
@@ -87,3 +87,13 @@ def plain(value: Any) -> str:
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(plain(v) for v in value) + "]"
     return repr(value)
+
+
+def one_line(text: str) -> str:
+    """``text`` with every character that is not printable escaped (``\\x0c``, ``\\n``, ``\\x00``), so it stays one line.
+
+    File names, CSV headers and cells quoted in messages come from the
+    user's files; a form feed or a NUL in them must not break the
+    one-line ``error:`` contract (``str.splitlines`` splits at more than ``\\n``).
+    """
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)

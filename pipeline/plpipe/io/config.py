@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 from plpipe.core.kinematics import TWO_PI, Chain, encoder_resolution
 from plpipe.errors import ConfigError, plain
-from plpipe.io.files import regular_file, shown
+from plpipe.io.files import regular_file
 from plpipe.io.schemas import key_path, validate
 
 CONFIG_NAME = "experiment.toml"
@@ -329,7 +329,7 @@ def _config_file(experiment: str | Path) -> Path:
         folder = path.parent.resolve()
     except (OSError, ValueError) as exc:  # a NUL character or a name the OS refuses
         regular_file(path, ConfigError)
-        raise ConfigError(f"cannot read: {exc}", shown(path)) from None
+        raise ConfigError(f"cannot read: {exc}", path) from None
     if not folder.is_dir():
         raise ConfigError("experiment folder not found", folder)
     path = folder / path.name

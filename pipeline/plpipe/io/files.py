@@ -24,11 +24,6 @@ KINDS = (  # (test on st_mode, what the path is instead of a regular file)
 )
 
 
-def shown(path: str | Path) -> str:
-    """The path as an error line shows it (a NUL character as ``\\0``, so the line stays printable)."""
-    return os.fspath(path).replace("\0", "\\0")
-
-
 def _refusal(exc: OSError) -> str:
     """What the OS refused, in words."""
     if isinstance(exc, FileNotFoundError):
@@ -64,12 +59,12 @@ def regular_file(path: str | Path, error: type[PlpipeError] = InputError, where:
         missing file, or a directory, FIFO, socket or device.
     """
     if "\0" in os.fspath(path):
-        raise error("the file name contains a NUL character", shown(path), where)
+        raise error("the file name contains a NUL character", path, where)
     try:
         status = os.stat(path)
     except OSError as exc:
-        raise error(_refusal(exc), shown(path), where) from None
+        raise error(_refusal(exc), path, where) from None
     if not stat.S_ISREG(status.st_mode):
         kind = next((name for test, name in KINDS if test(status.st_mode)), None)
-        raise error(f"is {kind}, not a regular file" if kind else "is not a regular file", shown(path), where)
+        raise error(f"is {kind}, not a regular file" if kind else "is not a regular file", path, where)
     return status
