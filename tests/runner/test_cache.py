@@ -162,3 +162,15 @@ def test_records_are_json_with_hashes(experiment, tmp_path):
     record = json.loads((tmp_path / "processed" / "exp" / ".stages" / "ingest.json").read_text())
     assert record["stage"] == "ingest" and len(record["inputs"]) == 3
     assert all(len(entry["sha256"]) == 64 for entry in record["inputs"])
+
+
+def test_input_hasher_refuses_a_fifo_without_opening_it(tmp_path):
+    import os
+
+    from plpipe.errors import InputError
+    from plpipe.runner.cache import stamp
+
+    os.mkfifo(tmp_path / "log.csv")
+    with pytest.raises(InputError, match="named pipe"):
+        stamp(tmp_path / "log.csv", {"size": 0, "mtime_ns": 0, "sha256": "x"})
+    assert stamp(tmp_path / "missing.csv") is None
