@@ -75,3 +75,29 @@ def test_real_subprocess_and_debug_traceback(tmp_path):
 def test_help_has_an_example(command):
     result = invoke(command, "--help")
     assert result.exit_code == 0 and "Example:" in result.output
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["simulate", "{tmp}/sim", "--duration", "nan"],
+        ["simulate", "{tmp}/sim", "--rate", "nan"],
+        ["run", "{exp}", "--lambda", "nan"],
+        ["resolution", "{exp}", "--at", "0.4,nan,0"],
+        ["resolution", "{exp}", "--at", "0.4,inf,0"],
+    ],
+)
+def test_non_finite_options_are_usage_errors(tmp_path, args):
+    folder = write_experiment(tmp_path / "exp")
+    result = invoke(*[a.format(tmp=tmp_path, exp=folder) for a in args])
+    assert result.exit_code == 2 and "Traceback" not in result.output
+    assert not (tmp_path / "sim").exists()
+
+
+def test_error_line_with_a_form_feed_in_a_header_stays_one_line(tmp_path):
+    folder = write_experiment(tmp_path / "exp")
+    text = (folder / "laser.csv").read_text()
+    (folder / "laser.csv").write_text(text.replace("L1", "L\x0c1", 1))
+    result = invoke("ingest", folder, "--processed", tmp_path / "p")
+    assert result.exit_code == 2
+    assert len(result.stderr.splitlines()) == 1 and "L\\x0c1" in result.stderr
