@@ -28,6 +28,7 @@ import numpy as np
 from plpipe.core.kinematics import TWO_PI, Chain, encoder_resolution
 from plpipe.errors import ConfigError, plain
 from plpipe.io.files import regular_file
+from plpipe.io.placeholders import require_filled_in
 from plpipe.io.schemas import key_path, validate
 
 CONFIG_NAME = "experiment.toml"
@@ -358,6 +359,7 @@ def load_config(experiment: str | Path) -> ExperimentConfig:
     path = _config_file(experiment)
     source = read_bytes(path)
     document = plain_document(parse_toml_bytes(source, path), path)
+    require_filled_in(document, path)  # a template of plpipe init: name what is left before the schema complains
     validate(document, "experiment", path)
     folder = path.parent
     systems = tuple(_system(entry, i, folder, path) for i, entry in enumerate(document["system"]))
