@@ -58,7 +58,7 @@ BAD = [
     ("rls.lamda", 0.9, "rls.lamda", "unknown key 'lamda'"),
     ("rls.lambda", 1.5, "rls.lambda", "1.5"),
     ("rls.lambda", 0.0, "rls.lambda", "0.0"),
-    ("rls.lambda", math.nan, "rls.lambda", "nan is not a finite number"),
+    ("rls.lambda", math.nan, "rls.lambda", "must be a finite number, got nan"),
     ("rls.engine", "numba", "rls.engine", "numba"),
     ("rls.mode", "batch", "rls.mode", "batch"),
     ("system.0.name", "mle", "system[0].name", "reserved"),
