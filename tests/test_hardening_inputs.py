@@ -173,7 +173,7 @@ def test_any_toml_value_is_run_or_one_error_line(key, value):
 
 CELLS = st.one_of(
     st.text(alphabet='0123456789.-+eEinfaINFNA ,"x\t', max_size=8),
-    st.sampled_from(["1e300", "1e29", "9007199254740993", "-9007199254740992", "nan", "-inf", "", " 5", "1e308", "0x10"]),
+    st.sampled_from(["1e300", "1e29", "9007199254740993", "-9007199254740992", "nan", "-inf", "", " 5", "1e308", "0x10", "1e149", "-1e150"]),
 )
 CSV_EDITS = st.one_of(
     st.tuples(st.just("cell"), st.integers(0, 60), st.integers(0, 5), CELLS),
