@@ -83,6 +83,7 @@ def test_help_has_an_example(command):
         ["simulate", "{tmp}/sim", "--duration", "nan"],
         ["simulate", "{tmp}/sim", "--rate", "nan"],
         ["run", "{exp}", "--lambda", "nan"],
+        ["run", "{exp}", "--lambda", "inf"],
         ["resolution", "{exp}", "--at", "0.4,nan,0"],
         ["resolution", "{exp}", "--at", "0.4,inf,0"],
     ],

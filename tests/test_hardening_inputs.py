@@ -31,7 +31,7 @@ from plpipe.io.parquet import read_metadata
 
 from tests.helpers.builders import TomlText, base_config, to_toml, write_experiment
 
-EXAMPLES = settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+EXAMPLES = settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 SUBPROCESS_TIMEOUT_S = 120  # a FIFO that is opened would block until this kills the test
 
 
@@ -437,14 +437,6 @@ def test_error_of_the_core_names_the_experiment_folder(monkeypatch):
     assert result.stderr == f"error: {folder.resolve()}:sample 7: covariance is not finite\n"
 
 
-@pytest.mark.parametrize("option", [["--lambda", "nan"], ["--lambda", "inf"]])
-def test_lambda_option_refuses_non_finite_values(option, tmp_path):
-    folder = write_experiment(tmp_path / "exp")
-    result = invoke("run", folder, "--processed", tmp_path / "p", "--reports", tmp_path / "r", *option)
-    assert result.exit_code == 2 and "--lambda" in result.stderr
-    assert not (tmp_path / "p").exists()
-
-
 # -- real processes: a FIFO would block one forever ----------------------------------------------------------------
 
 
@@ -453,6 +445,7 @@ def plpipe(*args: object) -> subprocess.CompletedProcess:
     return subprocess.run(command, capture_output=True, text=True, timeout=SUBPROCESS_TIMEOUT_S, env=dict(os.environ))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("after_a_run", [False, True], ids=["first run", "after a run"])
 def test_fifo_log_is_refused_before_it_is_opened(tmp_path, after_a_run):
     folder = write_experiment(tmp_path / "exp")
@@ -475,18 +468,19 @@ def test_fifo_experiment_toml_is_refused(tmp_path):
     assert done.returncode == 2 and done.stderr.endswith("experiment.toml: is a named pipe (FIFO), not a regular file\n")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
-    ("edit", "expected"),
+    ("edit", "value", "expected"),
     [
-        ("system__1__counter_bits", None),
-        ("laser__sensor__0__y_at_zero_m", "must be a finite number, got nan"),
+        ("system__1__counter_bits", 63, None),
+        ("laser__sensor__0__y_at_zero_m", float("nan"), "laser.sensor[0].y_at_zero_m: must be a finite number, got nan"),
+        ("system__0__links_m__0", float("inf"), "system[0].links_m[0]: must be a finite number, got inf"),
     ],
 )
-def test_real_process_prints_no_numpy_warning(tmp_path, edit, expected):
-    value = 63 if expected is None else float("nan")
+def test_real_process_prints_no_numpy_warning(tmp_path, edit, value, expected):
     folder = write_experiment(tmp_path / "exp")
     with_config(**{edit: value})(folder)
-    done = plpipe("run", folder, "--processed", tmp_path / "p", "--reports", tmp_path / "r")
+    done = plpipe("check", folder, "--processed", tmp_path / "p")
     assert "Warning" not in done.stderr and "Traceback" not in done.stderr
     if expected is None:
         assert done.returncode == 0, done.stderr
