@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import functools
 import json
+import math
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -28,6 +29,20 @@ from plpipe.simulate import defaults as simulation
 EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
+
+
+class FiniteFloatRange(click.FloatRange):
+    """click's FloatRange that also refuses NaN (it fails no comparison, so no range excludes it)."""
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        number = super().convert(value, param, ctx)
+        if not math.isfinite(number):
+            self.fail(f"{value} is not a finite number", param, ctx)
+        return number
+
+
+POSITIVE = FiniteFloatRange(min=0, min_open=True)
+NON_NEGATIVE = FiniteFloatRange(min=0)
 
 
 def _fail(message: str) -> None:
@@ -97,13 +112,13 @@ def emit_json(document: Any) -> None:
 @main.command()
 @click.argument("out_dir", type=click.Path(file_okay=False, path_type=Path))
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the random errors, noise and homing biases.")
-@click.option("--duration", "duration_s", type=click.FloatRange(min=0, min_open=True), default=simulation.DEFAULT_DURATION_S, show_default=True, help="Length of the log [s].")
-@click.option("--rate", "rate_hz", type=click.FloatRange(min=0, min_open=True), default=simulation.DEFAULT_RATE_HZ, show_default=True, help="Sampling rate of the reference encoders [Hz].")
+@click.option("--duration", "duration_s", type=POSITIVE, default=simulation.DEFAULT_DURATION_S, show_default=True, help="Length of the log [s].")
+@click.option("--rate", "rate_hz", type=POSITIVE, default=simulation.DEFAULT_RATE_HZ, show_default=True, help="Sampling rate of the reference encoders [Hz].")
 @click.option(
     "--biases", type=click.Choice([b.value for b in simulation.Biases]), default=simulation.Biases.DRAWN.value, show_default=True,
     help="Homing biases drawn from the seed, each system's of the size of the demo's (seed 0 keeps the demo's own), or the demo's for every seed.",
 )
-@click.option("--bias-scale", type=click.FloatRange(min=0), default=simulation.DEFAULT_BIAS_SCALE, show_default=True, help="Factor on every injected homing bias (0: none).")
+@click.option("--bias-scale", type=NON_NEGATIVE, default=simulation.DEFAULT_BIAS_SCALE, show_default=True, help="Factor on every injected homing bias (0: none).")
 @handle_errors
 def simulate(out_dir: Path, seed: int, duration_s: float, rate_hz: float, biases: str, bias_scale: float) -> None:
     """Write a simulated experiment folder of the paper's set-up (plus truth.parquet).
@@ -346,6 +361,8 @@ def parse_pose(value: str) -> tuple[float, float, float]:
     """Parse ``X,Y,PHI`` (m, m, rad)."""
     try:
         x, y, phi = (float(part) for part in value.split(","))
+        if not all(map(math.isfinite, (x, y, phi))):
+            raise ValueError(value)
     except ValueError:
         raise click.BadParameter(f"expected X,Y,PHI in m, m, rad (e.g. 0.444,0.050,-1.571), got {value!r}") from None
     return x, y, phi
@@ -376,9 +393,7 @@ def resolution(experiment_dir: Path, pose: str, as_json: bool) -> None:
     try:
         analysis = resolution_at_pose([s.chain for s in config.systems], x, y, phi)
     except PlpipeError as error:  # say which file and option the pose came from
-        if error.file is not None:
-            raise
-        raise type(error)(error.message, config.path, f"--at {pose}") from error
+        raise error.located(config.path, f"--at {pose}")
     if as_json:
         emit_json(analysis.to_dict())
     else:

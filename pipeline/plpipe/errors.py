@@ -9,6 +9,7 @@ or row inside it, so the command line can print one line::
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 
 class PlpipeError(Exception):
@@ -40,7 +41,19 @@ class PlpipeError(Exception):
             prefix += ": "
         elif self.where:
             prefix = f"{self.where}: "
-        return prefix + self.message
+        return one_line(prefix + self.message)
+
+    def located(self, file: str | Path, where: str | None = None) -> PlpipeError:
+        """This error if it names a file; else the same error in ``file`` (at ``where``, or where it was).
+
+        The pure-numpy core knows no files: the io and stage boundary names
+        the file (and key) its errors are about.
+        """
+        if self.file is not None:
+            return self
+        error = type(self)(self.message, file, where or self.where)
+        error.__cause__ = self
+        return error
 
 
 class ConfigError(PlpipeError):
@@ -61,3 +74,26 @@ class OutOfReachError(NumericalError):
 
 class LockError(PlpipeError):
     """Another plpipe process holds the experiment's lock."""
+
+
+def plain(value: Any) -> str:
+    """A value as a user reads it: numbers plainly (``0.055``, ``3``, ``nan``), sequences as ``[0.5, nan]``.
+
+    numpy scalars and arrays print as the Python numbers they hold, never as
+    ``np.float64(0.055)`` or ``array([...])``.
+    """
+    if hasattr(value, "tolist"):  # a numpy scalar or array
+        value = value.tolist()
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(plain(v) for v in value) + "]"
+    return repr(value)
+
+
+def one_line(text: str) -> str:
+    """``text`` with every character that is not printable escaped (``\\x0c``, ``\\n``, ``\\x00``), so it stays one line.
+
+    File names, CSV headers and cells quoted in messages come from the
+    user's files; a form feed or a NUL in them must not break the
+    one-line ``error:`` contract (``str.splitlines`` splits at more than ``\\n``).
+    """
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
