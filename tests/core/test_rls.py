@@ -485,3 +485,12 @@ def test_bad_engine_and_settings():
     with pytest.raises(NumericalError, match="no samples"):
         rls.rls_bias(H[:0], z[:0], 1.0, np.full(9, P0))
 
+
+
+def test_final_variance_is_the_diagonal_of_the_literal_covariance(excited):
+    _, H, z = excited
+    lam = PAPER_LAMBDA
+    diagnostics = rls.rls_bias(H, z, lam, np.full(9, P0), engine="filterpy").diagnostics
+    _, covariance, _ = literal_rls(H, z, lam, np.full(9, P0))
+    np.testing.assert_allclose(diagnostics.final_variance, np.diag(covariance), rtol=1e-6)
+    assert max(diagnostics.final_variance) < P0  # excited data: every variance shrank below its prior

@@ -35,11 +35,11 @@ def test_y_over_time_uses_paper_colours_envelopes_and_dashed_means(weaving):
     figure = figures.y_over_time(t, y, laser, means, (0.04835, 0.04895), (1.0, 9.0), "before")
     ax = figure.axes[0]
     lines = {line.get_label(): line for line in data_lines(ax)}
-    assert list(lines) == ["Manipulator", "PL1", "PL2", "MLE"]
-    for label, colour in [("Manipulator", "black"), ("PL1", "tab:red"), ("PL2", "tab:blue"), ("MLE", "tab:purple")]:
+    assert list(lines) == ["manipulator", "pl1", "pl2", "MLE"]  # names as written, no capitalisation
+    for label, colour in [("manipulator", "black"), ("pl1", "tab:red"), ("pl2", "tab:blue"), ("MLE", "tab:purple")]:
         assert to_rgba(lines[label].get_color()) == to_rgba(colour)
         assert len(lines[label].get_xdata()) <= 2 * figures.DISPLAY_BUCKETS
-    assert np.min(lines["PL1"].get_ydata()) == pytest.approx(47.0, abs=MM_TOL)  # the spike survived
+    assert np.min(lines["pl1"].get_ydata()) == pytest.approx(47.0, abs=MM_TOL)  # the spike survived
     dashed = [line for line in ax.get_lines() if line.get_linestyle() == "--"]
     levels = sorted(line.get_ydata()[0] for line in dashed)
     expected = sorted([v * 1e3 for v in means.values()] + [48.35, 48.95])
@@ -51,8 +51,8 @@ def test_y_over_time_uses_paper_colours_envelopes_and_dashed_means(weaving):
 def test_bias_convergence_has_one_panel_per_system_in_mrad():
     t = np.linspace(0.0, 1.0, 50)
     biases = {"manipulator": {"Δθ1": 1e-3 * t, "Δθ2": -2e-3 * t}, "pl1": {"Δθ1": 5e-4 * t}}
-    figure = figures.bias_convergence(t, biases)
-    assert [ax.get_title() for ax in figure.axes] == ["Manipulator", "PL1"]
+    figure = figures.bias_convergence(t, biases, labels={"pl1": "PL 1 (left)"})
+    assert [ax.get_title() for ax in figure.axes] == ["manipulator", "PL 1 (left)"]
     np.testing.assert_allclose(figure.axes[0].get_lines()[1].get_ydata(), -2.0 * t, atol=1e-12)
 
 
@@ -69,11 +69,27 @@ def test_path_ellipses_are_magnified_by_the_reported_scale():
     outlines = [line for line in ax_path.get_lines() if len(line.get_xdata()) == 73]
     assert len(outlines) == 2 * figures.ELLIPSES_PER_PATH
     first = outlines[0]
-    centre_x, centre_y = x[0] * 1e3, 50.0
-    assert np.max(first.get_ydata()) - centre_y == pytest.approx(scale * 1e-2, rel=2e-3)  # 20 x 10 um in mm
+    centre_x = 0.5 * (np.max(first.get_xdata()) + np.min(first.get_xdata()))
+    assert np.max(first.get_ydata()) - 50.0 == pytest.approx(scale * 1e-2, rel=2e-3)  # 20 x 10 um in mm
     assert np.max(first.get_xdata()) - centre_x == pytest.approx(scale * 6e-3, rel=2e-3)
     true_size = ax_mean.get_lines()[0]
     assert np.max(true_size.get_ydata()) == pytest.approx(10.0, rel=2e-3)  # [um], unmagnified
+
+
+def test_a_long_weave_is_drawn_over_two_periods_with_ellipses_spread_along_x():
+    rate, seconds = 250.0, 20.0
+    t = np.arange(int(rate * seconds)) / rate
+    x = 0.444 + 0.020 * np.sin(2 * np.pi * t)  # Eq. 29: 20 periods; evenly spaced times all fall at x = 444 mm
+    y = 0.050 + 0.002 * np.sin(2 * np.pi * 0.35 * t)
+    paths = {"manipulator": (x, y), "mle": (x, y - 1e-3)}
+    cov = {name: (np.full(t.size, 4e-11), np.zeros(t.size), np.full(t.size, 1e-10)) for name in paths}
+    figure, _ = figures.path_with_ellipses(t, paths, cov, {})
+    ax_path = figure.axes[0]
+    path_line = next(line for line in ax_path.get_lines() if line.get_label() == "manipulator")
+    assert len(path_line.get_xdata()) == pytest.approx(2 * rate, abs=2)  # two periods of 1 s
+    outlines = [line for line in ax_path.get_lines() if len(line.get_xdata()) == 73][: figures.ELLIPSES_PER_PATH]
+    centres = sorted(0.5 * (np.max(o.get_xdata()) + np.min(o.get_xdata())) for o in outlines)
+    np.testing.assert_allclose(centres, np.linspace(428.0, 460.0, 5), atol=0.2)  # [mm] inset 10 % of 40 mm
 
 
 def test_truth_errors_figure_has_before_and_after_panels():

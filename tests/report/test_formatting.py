@@ -111,12 +111,13 @@ def test_scientific_parts_give_three_significant_digits(value, mantissa, exponen
 
 
 @pytest.mark.parametrize(
-    ("name", "shown"),
-    [("manipulator", "Manipulator"), ("pl1", "PL1"), ("pl12", "PL12"), ("mle", "MLE"), ("arm", "Arm"),
-     ("link_2", "Link_2"), ("camera7", "Camera7")],
+    ("name", "labels", "shown"),
+    [("manipulator", None, "manipulator"), ("pl_left", None, "pl_left"), ("PL1", {}, "PL1"), ("mle", None, "MLE"),
+     ("pl1", {"pl1": "PL 1 (left)"}, "PL 1 (left)"), ("pl2", {"pl1": "PL 1"}, "pl2"), ("mle", {"mle": "Fused"}, "Fused"),
+     ("pl1", {"pl1": ""}, "pl1")],
 )
-def test_display_names_follow_the_paper(name, shown):
-    assert display_name(name) == shown
+def test_display_names_are_the_label_or_the_name_as_written(name, labels, shown):
+    assert display_name(name, labels) == shown
 
 
 def test_series_get_the_paper_colours_and_others_distinct_ones():

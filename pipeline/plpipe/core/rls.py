@@ -658,6 +658,8 @@ class RlsDiagnostics:
         Name of each unknown.
     prior_variance : tuple of float, length p
         Diagonal of P_0 [rad^2].
+    final_variance : tuple of float, length p
+        Diagonal of P_N after the last sample [rad^2].
     information_eigenvalues : tuple of float, length p
         Eigenvalues of S_N (lambda-weighted sum of H^T H, no prior), ascending [1/rad^2].
     condition_number, condition_number_with_prior : float
@@ -700,6 +702,7 @@ class RlsDiagnostics:
     samples: int
     labels: tuple[str, ...]
     prior_variance: tuple[float, ...]
+    final_variance: tuple[float, ...]
     information_eigenvalues: tuple[float, ...]
     condition_number: float
     condition_number_with_prior: float
@@ -821,7 +824,8 @@ def rls_diagnostics(
     eigenvalues, weak = _weak_directions(state)
     scale = np.sqrt(state.prior_variance)
     with_prior = state.information_with_prior()
-    final_growth = np.diag(state.covariance()) / state.prior_variance  # the last sample counts as a probe
+    final_variance = np.diag(state.covariance())
+    final_growth = final_variance / state.prior_variance  # the last sample counts as a probe
     trace_growth = state.trace.growth.copy()
     trace_growth[-1] = max(trace_growth[-1], final_growth.max())
     if final_growth.max() > state.peak_growth:
@@ -834,6 +838,7 @@ def rls_diagnostics(
         "samples": state.samples,
         "labels": labels,
         "prior_variance": tuple(state.prior_variance.tolist()),
+        "final_variance": tuple(final_variance.tolist()),
         "information_eigenvalues": tuple(eigenvalues.tolist()),
         "condition_number": _condition(eigenvalues),
         "condition_number_with_prior": _condition(np.linalg.eigvalsh(with_prior)),

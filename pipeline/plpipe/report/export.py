@@ -14,6 +14,7 @@ from typing import Any
 
 from plpipe.errors import InputError
 from plpipe.report.formatting import TableFormat, format_table
+from plpipe.report.latex_layout import Layout, means_latex, resolution_latex
 from plpipe.report.tables import RESOLUTION_SCIENTIFIC, Table, means_table, resolution_table
 
 CHECK_FILE = "check.json"
@@ -31,6 +32,15 @@ BUILDERS: dict[TableKind, Callable[[Sequence[Mapping[str, Any]]], Table]] = {
     TableKind.RESOLUTION: resolution_table,
 }
 SCIENTIFIC: dict[TableKind, tuple[str, ...]] = {TableKind.MEANS: (), TableKind.RESOLUTION: RESOLUTION_SCIENTIFIC}
+PAPER_LATEX: dict[TableKind, Callable[[Table, int], str]] = {
+    TableKind.MEANS: means_latex,
+    TableKind.RESOLUTION: resolution_latex,
+}
+
+
+def default_layout(fmt: TableFormat) -> Layout:
+    """The paper's layout for LaTeX, one row per experiment and system for CSV and Markdown."""
+    return Layout.PAPER if fmt is TableFormat.LATEX else Layout.LONG
 
 
 def check_files(processed_dir: Path) -> list[Path]:
@@ -72,9 +82,13 @@ def load_checks(processed_dirs: Sequence[Path]) -> list[dict[str, Any]]:
 
 
 def export_table(
-    checks: Sequence[Mapping[str, Any]], kind: TableKind, fmt: TableFormat, decimals: int = 2
+    checks: Sequence[Mapping[str, Any]],
+    kind: TableKind,
+    fmt: TableFormat,
+    decimals: int = 2,
+    layout: Layout | None = None,
 ) -> str:
-    """Text of ``plpipe export --table KIND --format FMT --decimals N``.
+    """Text of ``plpipe export --table KIND --format FMT --decimals N --layout L``.
 
     Parameters
     ----------
@@ -87,7 +101,18 @@ def export_table(
         CSV keeps full precision; LaTeX and Markdown round to ``decimals``.
     decimals : int
         Decimals of LaTeX and Markdown floats (2 as in the paper).
+    layout : Layout, optional
+        ``paper`` (LaTeX only: Table III / Table II as the paper prints them,
+        see :mod:`plpipe.report.latex_layout`) or ``long`` (one row per
+        experiment and system, the column names of the contract); default
+        :func:`default_layout`.
     """
     if decimals < 0:
         raise InputError(f"decimals must be >= 0, got {decimals}", where="--decimals")
-    return format_table(BUILDERS[kind](checks), fmt, decimals, scientific=SCIENTIFIC[kind])
+    layout = default_layout(fmt) if layout is None else layout
+    table = BUILDERS[kind](checks)
+    if layout is Layout.LONG:
+        return format_table(table, fmt, decimals, scientific=SCIENTIFIC[kind])
+    if fmt is not TableFormat.LATEX:
+        raise InputError(f"the paper layout is LaTeX only (use --layout long for {fmt.value})", where="--layout")
+    return PAPER_LATEX[kind](table, decimals)

@@ -7,7 +7,8 @@ in [mm] (errors in [um]), joint-angle biases in [mrad].
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import matplotlib
 import numpy as np
@@ -17,57 +18,74 @@ from matplotlib.figure import Figure
 from plpipe.report.decimate import band_envelope, envelope_indices, minmax_envelope, time_buckets
 from plpipe.report.ellipses import display_scale, ellipse_outline, largest_semi_axis
 from plpipe.report.numbers import MM_PER_M
+from plpipe.report.figure_style import REPORT_STYLE, FigureStyle, LegendPlace
+from plpipe.report.path_view import cycle_span, spread_poses
 from plpipe.report.style import LASER_COLOUR, display_name, series_colours
 from plpipe.report.ticks import plain_log_labels
 from plpipe.report.truth import UM_PER_M
 
 DISPLAY_BUCKETS = 1000  # time buckets per plotted series (about the plot width in pixels)
-FIGURE_WIDTH_IN = 10.0  # [in]
 MRAD_PER_RAD = 1e3  # [mrad/rad]
 ELLIPSES_PER_PATH = 5  # resolution ellipses drawn along each path
 ELLIPSE_SHARE = 0.1  # magnified semi-axis as a share of the tighter path span [1]
-LINE_WIDTH = 0.8  # [pt]
-MEAN_LINE_WIDTH = 1.2  # [pt]
+LASER_LABEL = "laser range Yr"
+# Panel heights as shares of the style's full panel height [1]
+Y_PANEL, STACKED_PANEL, PATH_PANEL, TRUTH_PANEL = 1.0, 0.4, 1.12, 0.6
 
 XY = tuple[np.ndarray, np.ndarray]
 Covariance = tuple[np.ndarray, np.ndarray, np.ndarray]  # sxx, sxy, syy [m^2]
+Labels = Mapping[str, str]  # display label of a series name (see style.display_name)
 
 
-# Fixed margins [in]: constrained layout measured every label and cost ~40 % of a report's time.
-MARGIN_LEFT_IN = 0.85  # y tick labels and axis label
-MARGIN_RIGHT_IN = 1.55  # the legends sit outside the axes, on the right
-MARGIN_BOTTOM_IN = 0.55  # x tick labels and axis label
-MARGIN_TOP_IN = 0.35  # a panel title
-GAP_ROWS_IN = 0.6  # between stacked panels: the lower one's title, the upper one's tick labels
-GAP_COLUMNS_IN = 0.95  # between side-by-side panels: the right one's y labels
+def new_figure(
+    style: FigureStyle, panel_share: float, legend: Sequence[str] = (), columns: int = 1, rows: int = 1,
+    **subplot_options: Any,
+) -> tuple[Figure, np.ndarray]:
+    """A figure of the style's width with its own Agg canvas and a grid of axes (always 2-D), fixed margins.
 
+    Parameters
+    ----------
+    style : FigureStyle
+        Width, margins and legend placement.
+    panel_share : float
+        Height of each panel as a share of ``style.panel_height_in`` [1].
+    legend : sequence of str
+        Labels the figure's legend will hold (room is made above the panels
+        for a legend on top).
+    columns, rows : int
+        Grid of panels.
 
-# Titles sit at the top of their axes (no tick labels up there): matplotlib's automatic title placement
-# would lay out every tick label of the axes once more at every save to check for a clash.
-AXES_STYLE = {"axes.titley": 1.0}
-
-
-def new_figure(height_in: float, columns: int = 1, rows: int = 1, **subplot_options) -> tuple[Figure, np.ndarray]:
-    """A figure with its own Agg canvas and a grid of axes (always a 2-D array), fixed margins."""
-    figure = Figure(figsize=(FIGURE_WIDTH_IN, height_in))
+    Constrained layout is not used: measuring every label cost about 40 % of
+    a report's time.
+    """
+    top_in = style.margin_top_in + style.legend_height_in(legend)
+    panel_h = style.panel_height_in * panel_share
+    height_in = top_in + style.margin_bottom_in + rows * panel_h + (rows - 1) * style.gap_rows_in
+    figure = Figure(figsize=(style.width_in, height_in), dpi=style.dpi)
     FigureCanvasAgg(figure)
-    with matplotlib.rc_context(AXES_STYLE):
+    with matplotlib.rc_context(style.rc()):
         axes = figure.subplots(rows, columns, squeeze=False, **subplot_options)
-    panel_w = (FIGURE_WIDTH_IN - MARGIN_LEFT_IN - MARGIN_RIGHT_IN - (columns - 1) * GAP_COLUMNS_IN) / columns
-    panel_h = (height_in - MARGIN_BOTTOM_IN - MARGIN_TOP_IN - (rows - 1) * GAP_ROWS_IN) / rows
+    panel_w = (style.width_in - style.margin_left_in - style.margin_right_in - (columns - 1) * style.gap_columns_in)
     figure.subplots_adjust(
-        left=MARGIN_LEFT_IN / FIGURE_WIDTH_IN,
-        right=1.0 - MARGIN_RIGHT_IN / FIGURE_WIDTH_IN,
-        bottom=MARGIN_BOTTOM_IN / height_in,
-        top=1.0 - MARGIN_TOP_IN / height_in,
-        wspace=GAP_COLUMNS_IN / panel_w,  # matplotlib counts gaps in mean panel sizes
-        hspace=GAP_ROWS_IN / panel_h,
+        left=style.margin_left_in / style.width_in,
+        right=1.0 - style.margin_right_in / style.width_in,
+        bottom=style.margin_bottom_in / height_in,
+        top=1.0 - top_in / height_in,
+        wspace=style.gap_columns_in / (panel_w / columns),  # matplotlib counts gaps in mean panel sizes
+        hspace=style.gap_rows_in / panel_h,
     )
     return figure, axes
 
 
-def _legend_outside(ax: Axes) -> None:
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False, fontsize="small")
+def _legend(ax: Axes, style: FigureStyle, first: bool = True) -> None:
+    """Name the series of ``ax``: beside every axes (report), or once above the panels (journal)."""
+    if style.legend is LegendPlace.RIGHT:
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False, fontsize="small")
+    elif first:
+        handles, labels = ax.get_legend_handles_labels()
+        ax.figure.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 1.0), frameon=False,
+                         ncols=style.legend_columns(labels), borderaxespad=0.1, columnspacing=1.0,
+                         handlelength=1.6)
 
 
 def _shade_outside_window(ax: Axes, t: np.ndarray, window: tuple[float, float]) -> None:
@@ -87,6 +105,8 @@ def y_over_time(
     true_range: tuple[float, float],
     window: tuple[float, float],
     title: str,
+    style: FigureStyle = REPORT_STYLE,
+    labels: Labels | None = None,
 ) -> Figure:
     """Fig. 9 / Fig. 10 analogue: y of every estimate, the laser range as a band, dashed means.
 
@@ -106,29 +126,39 @@ def y_over_time(
         Check window [s]; the time outside it is greyed.
     title : str
         Axes title.
+    style : FigureStyle
+        Size, type and legend placement (the report's by default).
+    labels : mapping of str to str, optional
+        Display label of each series name (default: the name, ``MLE``).
     """
-    figure, axes = new_figure(4.2)
+    names = {name: display_name(name, labels) for name in y}
+    figure, axes = new_figure(style, Y_PANEL, legend=[LASER_LABEL, *names.values()])
     ax = axes[0, 0]
     colours = series_colours(list(y))
     axis = time_buckets(t, DISPLAY_BUCKETS)
     laser_t, laser_lo, laser_hi = laser
     t_band, lower, upper = band_envelope(time_buckets(laser_t, DISPLAY_BUCKETS), laser_lo, laser_hi)
     ax.fill_between(t_band, lower * MM_PER_M, upper * MM_PER_M, color=LASER_COLOUR, alpha=0.3, linewidth=0,
-                    label="laser range Yr")
+                    label=LASER_LABEL)
     for bound in true_range:
-        ax.axhline(bound * MM_PER_M, color=LASER_COLOUR, linestyle="--", linewidth=MEAN_LINE_WIDTH)
+        ax.axhline(bound * MM_PER_M, color=LASER_COLOUR, linestyle="--", linewidth=style.mean_line_width_pt)
     for name, values in y.items():
         t_shown, y_shown = minmax_envelope(axis, values)
-        ax.plot(t_shown, y_shown * MM_PER_M, color=colours[name], linewidth=LINE_WIDTH, label=display_name(name))
-        ax.axhline(means[name] * MM_PER_M, color=colours[name], linestyle="--", linewidth=MEAN_LINE_WIDTH)
+        ax.plot(t_shown, y_shown * MM_PER_M, color=colours[name], linewidth=style.line_width_pt, label=names[name])
+        ax.axhline(means[name] * MM_PER_M, color=colours[name], linestyle="--", linewidth=style.mean_line_width_pt)
     _shade_outside_window(ax, t, window)
     ax.set(xlabel="t [s]", ylabel="y [mm]", title=title)
     ax.margins(x=0)
-    _legend_outside(ax)
+    _legend(ax, style)
     return figure
 
 
-def bias_convergence(t: np.ndarray, biases: Mapping[str, Mapping[str, np.ndarray]]) -> Figure:
+def bias_convergence(
+    t: np.ndarray,
+    biases: Mapping[str, Mapping[str, np.ndarray]],
+    style: FigureStyle = REPORT_STYLE,
+    labels: Labels | None = None,
+) -> Figure:
     """Joint-angle bias estimates over time (RLS, Eq. 34-35), one panel per system.
 
     Parameters
@@ -137,21 +167,28 @@ def bias_convergence(t: np.ndarray, biases: Mapping[str, Mapping[str, np.ndarray
         Sample times [s].
     biases : mapping of system to mapping of joint label to ndarray, shape (n,)
         Bias estimate of every joint [rad].
+    style : FigureStyle
+        Size, type and legend placement.
+    labels : mapping of str to str, optional
+        Display label of each system (the panel titles).
     """
-    figure, axes = new_figure(1.0 + 1.9 * len(biases), rows=len(biases), sharex=True)
+    joints = max((list(j) for j in biases.values()), key=len, default=[])
+    figure, axes = new_figure(style, STACKED_PANEL, legend=joints, rows=len(biases), sharex=True)
     axis = time_buckets(t, DISPLAY_BUCKETS)
-    for ax, (system, joints) in zip(axes[:, 0], biases.items()):
-        for label, values in joints.items():
+    for row, (ax, (system, estimates)) in enumerate(zip(axes[:, 0], biases.items())):
+        for label, values in estimates.items():
             t_shown, b_shown = minmax_envelope(axis, values)
-            ax.plot(t_shown, b_shown * MRAD_PER_RAD, linewidth=LINE_WIDTH, label=label)
-        ax.set(ylabel="bias [mrad]", title=display_name(system))
+            ax.plot(t_shown, b_shown * MRAD_PER_RAD, linewidth=style.line_width_pt, label=label)
+        ax.set(ylabel="bias [mrad]", title=display_name(system, labels))
         ax.margins(x=0)
-        _legend_outside(ax)
+        _legend(ax, style, first=row == 0)
     axes[-1, 0].set_xlabel("t [s]")
     return figure
 
 
-def rls_diagnostics(t: np.ndarray, traces: Mapping[str, np.ndarray], eigenvalues: np.ndarray | None) -> Figure:
+def rls_diagnostics(
+    t: np.ndarray, traces: Mapping[str, np.ndarray], eigenvalues: np.ndarray | None, style: FigureStyle = REPORT_STYLE
+) -> Figure:
     """RLS excitation and wind-up diagnostics: traces over time and the information eigenvalues.
 
     Parameters
@@ -163,20 +200,23 @@ def rls_diagnostics(t: np.ndarray, traces: Mapping[str, np.ndarray], eigenvalues
     eigenvalues : ndarray, shape (k,), or None
         Eigenvalues of the information matrix of the bias unknowns, ascending
         (small = weakly excited direction); only the positive ones are drawn.
+    style : FigureStyle
+        Size and type.
     """
     panels = len(traces) + (eigenvalues is not None)
-    figure, axes = new_figure(1.0 + 1.9 * panels, rows=panels)
+    figure, axes = new_figure(style, STACKED_PANEL, rows=panels)
     axis = time_buckets(t, DISPLAY_BUCKETS)
     for ax, (name, values) in zip(axes[:, 0], traces.items()):
         t_shown, v_shown = minmax_envelope(axis, values)
-        ax.plot(t_shown, v_shown, color="0.2", linewidth=LINE_WIDTH)
+        ax.plot(t_shown, v_shown, color="0.2", linewidth=style.line_width_pt)
         ax.set(xlabel="t [s]", ylabel=name.removeprefix("trace_").replace("_", " "))
         ax.margins(x=0)
     if eigenvalues is not None:
         ax = axes[-1, 0]
         index = np.arange(1, eigenvalues.size + 1)
         positive = eigenvalues > 0
-        ax.semilogy(index[positive], eigenvalues[positive], marker="o", color="tab:purple", linewidth=LINE_WIDTH)
+        ax.semilogy(index[positive], eigenvalues[positive], marker="o", markersize=3 * style.line_width_pt + 2,
+                    color="tab:purple", linewidth=style.line_width_pt)
         plain_log_labels(ax.yaxis)
         ax.set(xlabel="eigenvalue number (ascending)", ylabel="information eigenvalue", xticks=index)
     return figure
@@ -193,25 +233,42 @@ def _plot_span(paths: Mapping[str, XY]) -> float:
     return min(positive) if positive else 0.0
 
 
+def path_span(t: np.ndarray, paths: Mapping[str, XY]) -> slice:
+    """Samples the path figure draws: PATH_CYCLES periods of the reference's x (see path_view)."""
+    reference_x = next(iter(paths.values()))[0]
+    return cycle_span(reference_x) if t.size else slice(0, 0)
+
+
 def path_with_ellipses(
     t: np.ndarray,
     paths: Mapping[str, XY],
     covariances: Mapping[str, Covariance],
     mean_pose_sigma: Mapping[str, np.ndarray],
+    style: FigureStyle = REPORT_STYLE,
+    labels: Labels | None = None,
 ) -> tuple[Figure, float]:
     """x-y path of every estimate with magnified resolution ellipses, and the ellipses at the mean pose.
+
+    The path is drawn over :func:`path_span` (a few periods of a repeated
+    motion, the whole log otherwise), min/max-decimated, with ELLIPSES_PER_PATH
+    ellipses at poses spread over its x extent (:func:`path_view.spread_poses`
+    on the reference path; the same samples for every estimate).
 
     Parameters
     ----------
     t : ndarray, shape (n,)
         Sample times [s].
     paths : mapping of str to (x, y), ndarrays of shape (n,)
-        Path of every system and the MLE [m].
+        Path of every system and the MLE, the reference first [m].
     covariances : mapping of str to (sxx, sxy, syy), ndarrays of shape (n,)
         Resolution covariance along each path (Eq. 5, 12) [m^2].
     mean_pose_sigma : mapping of str to ndarray, shape (2, 2)
         Sigma of every estimate at the mean pose [m^2], drawn true size in
         [um]; may be empty (no analysis at the mean pose).
+    style : FigureStyle
+        Size, type and legend placement.
+    labels : mapping of str to str, optional
+        Display label of each series name.
 
     Returns
     -------
@@ -221,36 +278,48 @@ def path_with_ellipses(
         ten, the largest that keeps the biggest semi-axis within 10 % of the
         tighter plot extent, at least 1.
     """
-    figure, axes = new_figure(4.6, columns=2, width_ratios=(2.2, 1.0))
+    names = {name: display_name(name, labels) for name in paths}
+    figure, axes = new_figure(style, PATH_PANEL, legend=list(names.values()), columns=2, width_ratios=(2.2, 1.0))
     ax_path, ax_mean = axes[0]
     colours = series_colours(list(paths))
-    samples = np.unique(np.linspace(0, t.size - 1, ELLIPSES_PER_PATH).astype(int))
-    semi_axis = max(largest_semi_axis(*(c[samples] for c in covariances[name])) for name in paths)
-    span = _plot_span(paths)
-    scale = max(display_scale(semi_axis, span, ELLIPSE_SHARE), 1.0) if span > 0 else 1.0  # never shrink
-    axis = time_buckets(t, DISPLAY_BUCKETS)
-    for name, (x, y) in paths.items():
-        shown = np.union1d(envelope_indices(axis, x), envelope_indices(axis, y))
-        ax_path.plot(x[shown] * MM_PER_M, y[shown] * MM_PER_M, color=colours[name], linewidth=LINE_WIDTH,
-                     label=display_name(name))
-        dx, dy = ellipse_outline(*(c[samples] for c in covariances[name]), scale=scale)
+    span = path_span(t, paths)
+    shown_paths = {name: (x[span], y[span]) for name, (x, y) in paths.items()}
+    samples = spread_poses(next(iter(shown_paths.values()))[0], ELLIPSES_PER_PATH)
+    spans = {name: tuple(c[span][samples] for c in covariances[name]) for name in paths}
+    semi_axis = max(largest_semi_axis(*spans[name]) for name in paths) if samples.size else 0.0
+    extent = _plot_span(shown_paths)
+    scale = max(display_scale(semi_axis, extent, ELLIPSE_SHARE), 1.0) if extent > 0 and semi_axis > 0 else 1.0
+    axis = time_buckets(t[span], DISPLAY_BUCKETS)
+    for name, (x, y) in shown_paths.items():
+        kept = np.union1d(envelope_indices(axis, x), envelope_indices(axis, y))
+        ax_path.plot(x[kept] * MM_PER_M, y[kept] * MM_PER_M, color=colours[name], linewidth=style.line_width_pt,
+                     label=names[name])
+        dx, dy = ellipse_outline(*spans[name], scale=scale)
         ax_path.plot(((x[samples, None] + dx) * MM_PER_M).T, ((y[samples, None] + dy) * MM_PER_M).T,
-                     color=colours[name], linewidth=LINE_WIDTH)
+                     color=colours[name], linewidth=style.line_width_pt)
     ax_path.set(xlabel="x [mm]", ylabel="y [mm]", title=f"path, ellipses magnified x{scale:g}")
     for name, sigma in mean_pose_sigma.items():
         dx, dy = ellipse_outline(sigma[0, 0], sigma[0, 1], sigma[1, 1])
-        ax_mean.plot(dx * UM_PER_M, dy * UM_PER_M, color=colours.get(name, "tab:gray"), label=display_name(name))
+        ax_mean.plot(dx * UM_PER_M, dy * UM_PER_M, color=colours.get(name, "tab:gray"),
+                     linewidth=style.mean_line_width_pt, label=display_name(name, labels))
     ax_mean.set(xlabel="Δx [µm]", ylabel="Δy [µm]", title="at the mean pose, true size", aspect="equal")
-    if mean_pose_sigma:
-        _legend_outside(ax_mean)
-    else:
+    if not mean_pose_sigma:
         ax_mean.text(0.5, 0.5, "no resolution analysis\nat the mean pose", ha="center", va="center",
                      transform=ax_mean.transAxes, color="0.4")
+    if style.legend is LegendPlace.TOP:
+        _legend(ax_path, style)  # the figure's legend: the same series in both panels
+    elif mean_pose_sigma:
+        _legend(ax_mean, style)
     return figure, scale
 
 
 def truth_errors(
-    t: np.ndarray, before: Mapping[str, np.ndarray], after: Mapping[str, np.ndarray], true_y: np.ndarray
+    t: np.ndarray,
+    before: Mapping[str, np.ndarray],
+    after: Mapping[str, np.ndarray],
+    true_y: np.ndarray,
+    style: FigureStyle = REPORT_STYLE,
+    labels: Labels | None = None,
 ) -> Figure:
     """y error against the simulator's truth, before and after bias removal.
 
@@ -262,17 +331,24 @@ def truth_errors(
         y of every system and the MLE before and after bias removal [m].
     true_y : ndarray, shape (n,)
         True y at the same samples [m].
+    style : FigureStyle
+        Size, type and legend placement.
+    labels : mapping of str to str, optional
+        Display label of each series name.
     """
-    figure, axes = new_figure(5.4, rows=2, sharex=True)
+    names = {name: display_name(name, labels) for name in before}
+    figure, axes = new_figure(style, TRUTH_PANEL, legend=list(names.values()), rows=2, sharex=True)
     colours = series_colours(list(before))
     axis = time_buckets(t, DISPLAY_BUCKETS)
-    for ax, estimates, title in zip(axes[:, 0], (before, after), ("before bias removal", "after bias removal")):
+    panels = zip(axes[:, 0], (before, after), ("before bias removal", "after bias removal"))
+    for row, (ax, estimates, title) in enumerate(panels):
         for name, values in estimates.items():
             t_shown, e_shown = minmax_envelope(axis, values - true_y)  # one error series in memory at a time
-            ax.plot(t_shown, e_shown * UM_PER_M, color=colours[name], linewidth=LINE_WIDTH, label=display_name(name))
+            ax.plot(t_shown, e_shown * UM_PER_M, color=colours[name], linewidth=style.line_width_pt,
+                    label=names[name])
         ax.axhline(0.0, color="0.4", linewidth=0.6)
         ax.set(ylabel="y − y_true [µm]", title=title)
         ax.margins(x=0)
-        _legend_outside(ax)
+        _legend(ax, style, first=row == 0)
     axes[-1, 0].set_xlabel("t [s]")
     return figure

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 MLE = "mle"  # name of the fused estimate in every table and DataFrame
+MLE_LABEL = "MLE"  # how the fused estimate is shown
 PAPER_COLOURS = {
     "manipulator": "black",
     "pl1": "tab:red",
@@ -24,14 +25,13 @@ def series_colours(names: Sequence[str]) -> dict[str, str]:
     return colours
 
 
-def display_name(system: str) -> str:
-    """Name of a system as the paper prints it: ``pl1`` -> ``PL1``, ``mle`` -> ``MLE``.
+def display_name(system: str, labels: Mapping[str, str] | None = None) -> str:
+    """Name of a series as the report and the exported tables show it.
 
-    ``mle`` and names of up to three letters followed by digits are
-    upper-cased; other names get a capital first letter (``manipulator`` ->
-    ``Manipulator``).
+    A system's display ``label`` from experiment.toml when it has one, else
+    its name exactly as written there (no capitalisation: ``pl_left`` stays
+    ``pl_left``); the fused estimate ``mle`` is ``MLE``.
     """
-    letters = system.rstrip("0123456789")
-    if system == MLE or (letters != system and letters.isalpha() and len(letters) <= 3):
-        return system.upper()
-    return system[:1].upper() + system[1:]
+    if labels and labels.get(system):
+        return labels[system]
+    return MLE_LABEL if system == MLE else system
