@@ -69,6 +69,6 @@ def test_path_caption_states_the_magnification(make_inputs):
 def test_fig9_caption_names_colours_window_and_decimation(make_inputs):
     inputs = make_inputs(samples=3000)
     spec = figure_builders(inputs, None)[0]()
-    assert "Manipulator black, PL1 red, PL2 blue, MLE purple" in spec.caption
+    assert "manipulator black, pl1 red, pl2 blue, MLE purple" in spec.caption
     assert "t = 1.50 to 29.99 s" in spec.caption
     assert "The 3000 samples are drawn as a min/max envelope of 1000 time buckets" in spec.caption

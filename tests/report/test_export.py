@@ -9,6 +9,7 @@ import pytest
 from plpipe.errors import InputError
 from plpipe.report.export import TableKind, export_table, load_checks
 from plpipe.report.formatting import TableFormat
+from plpipe.report.latex_layout import Layout
 
 from tests.helpers.report_fixtures import check_dict
 
@@ -44,7 +45,7 @@ MEANS_CSV = (
     "e1,manipulator,50.0,48.7,48.349999999999994,48.95,false,true\n"
     "e1,mle,48.4,48.7,48.349999999999994,48.95,true,true\n"
 )
-MEANS_LATEX = (
+MEANS_LATEX_LONG = (
     "\\begin{tabular}{llrrrrcc}\n"
     "\\toprule\n"
     "experiment & system & mean\\_y\\_before\\_mm & mean\\_y\\_after\\_mm & true\\_lo\\_mm & true\\_hi\\_mm & "
@@ -75,17 +76,19 @@ RESOLUTION_LATEX_ROW = "e1 & mle & $3.43 \\times 10^{-3}$ & $5.66 \\times 10^{-3
     ("kind", "fmt", "decimals", "expected"),
     [
         (TableKind.MEANS, TableFormat.CSV, 2, MEANS_CSV),
-        (TableKind.MEANS, TableFormat.LATEX, 2, MEANS_LATEX),
+        (TableKind.MEANS, TableFormat.LATEX, 2, MEANS_LATEX_LONG),
         (TableKind.MEANS, TableFormat.MARKDOWN, 1, MEANS_MARKDOWN_1),
         (TableKind.RESOLUTION, TableFormat.MARKDOWN, 2, RESOLUTION_MARKDOWN),
     ],
 )
-def test_exact_table_text(kind, fmt, decimals, expected):
-    assert export_table([tiny_check("e1")], kind, fmt, decimals) == expected
+def test_exact_table_text_in_the_long_layout(kind, fmt, decimals, expected):
+    assert export_table([tiny_check("e1")], kind, fmt, decimals, Layout.LONG) == expected
+    if fmt is not TableFormat.LATEX:
+        assert export_table([tiny_check("e1")], kind, fmt, decimals) == expected  # long is their default
 
 
 def test_resolution_latex_prints_table_ii_notation():
-    text = export_table([tiny_check("e1")], TableKind.RESOLUTION, TableFormat.LATEX, decimals=3)
+    text = export_table([tiny_check("e1")], TableKind.RESOLUTION, TableFormat.LATEX, decimals=3, layout=Layout.LONG)
     assert "e1 & manipulator & $6.010 \\times 10^{-3}$ & $9.830 \\times 10^{-3}$ & 1.000 & 1.000 \\\\\n" in text
     assert text.endswith(RESOLUTION_LATEX_ROW.replace("3.43", "3.430").replace("5.66", "5.660")
                          + "\\bottomrule\n\\end{tabular}\n")

@@ -30,11 +30,15 @@ TABLE_III_MD = (
     "| demo-weaving | pl2 | 48.61 | 48.70 | 48.35 | 48.95 | yes | yes |\n"
     "| demo-weaving | mle | 49.03 | 48.70 | 48.35 | 48.95 | no | yes |\n"
 )
-TABLE_II_TEX_ROWS = (
-    "demo-weaving & manipulator & $6.01 \\times 10^{-3}$ & $9.83 \\times 10^{-3}$ & 1.00 & 1.00 \\\\\n"
-    "demo-weaving & pl1 & $4.10 \\times 10^{-3}$ & $7.20 \\times 10^{-3}$ & 0.68 & 0.73 \\\\\n"
-    "demo-weaving & pl2 & $4.60 \\times 10^{-3}$ & $8.10 \\times 10^{-3}$ & 0.77 & 0.82 \\\\\n"
-    "demo-weaving & mle & $3.43 \\times 10^{-3}$ & $5.66 \\times 10^{-3}$ & 0.57 & 0.58 \\\\\n"
+TABLE_II_TEX = (  # the paper's layout: directions as rows, systems as columns
+    "% plpipe: Table II, end-effector resolution at the mean pose (demo-weaving).\n"
+    "% Needs \\usepackage{booktabs} in the preamble.\n"
+    "\\begin{tabular}{lrrrr}\n\\toprule\n"
+    "Resolution & manipulator & pl1 & pl2 & MLE \\\\\n\\midrule\n"
+    "$x$ direction [mm] & $6.01 \\times 10^{-3}$ & $4.10 \\times 10^{-3}$ & $4.60 \\times 10^{-3}$ & $3.43 \\times 10^{-3}$ \\\\\n"
+    "$y$ direction [mm] & $9.83 \\times 10^{-3}$ & $7.20 \\times 10^{-3}$ & $8.10 \\times 10^{-3}$ & $5.66 \\times 10^{-3}$ \\\\\n"
+    "\\midrule\n$R_x$ & 1.000 & 0.682 & 0.765 & 0.571 \\\\\n$R_y$ & 1.000 & 0.732 & 0.824 & 0.576 \\\\\n"
+    "\\bottomrule\n\\end{tabular}\n"
 )
 
 
@@ -80,7 +84,7 @@ def test_verdict_comes_first_and_says_passed(rendered):
     verdict = tree.by_id("verdict")
     assert verdict.attrs["class"] == "verdict passed" and verdict.attrs["data-passed"] == "true"
     assert "PASSED" in verdict.text() and "48.35 – 48.95 mm" in verdict.text()
-    assert "Manipulator, MLE outside" in verdict.text()  # before removal, as Table III
+    assert "manipulator, MLE outside" in verdict.text()  # before removal, as Table III
     sections = [e.attrs["id"] for e in tree.find_all("section")]
     assert sections[0] == "verdict"
     assert html.index('id="provenance"') > html.index('id="rls"') > html.index('id="figures"')
@@ -90,19 +94,19 @@ def test_table_iii_prints_the_paper_numbers(rendered):
     _, _, html = rendered
     rows = parse(html).by_id("table-iii").rows()
     body = {row[0]: row[1:] for row in rows[2:]}
-    assert body["Manipulator"][:2] == ["50.00", "outside"] and body["Manipulator"][4:6] == ["48.70", "inside"]
-    assert body["PL1"][:2] == ["48.40", "inside"] and body["PL2"][:2] == ["48.61", "inside"]
+    assert body["manipulator"][:2] == ["50.00", "outside"] and body["manipulator"][4:6] == ["48.70", "inside"]
+    assert body["pl1"][:2] == ["48.40", "inside"] and body["pl2"][:2] == ["48.61", "inside"]
     assert body["MLE"][:2] == ["49.03", "outside"] and body["MLE"][4] == "48.70"
-    assert body["Manipulator"][2:4] == ["25.0", "1.050"]  # share inside [%], RMS outside [mm]
+    assert body["manipulator"][2:4] == ["25.0", "1.050"]  # share inside [%], RMS outside [mm]
     assert body["True value range"] == ["48.35 ~ 48.95", "48.35 ~ 48.95"]
-    assert list(body) == ["Manipulator", "PL1", "PL2", "MLE", "True value range"]
+    assert list(body) == ["manipulator", "pl1", "pl2", "MLE", "True value range"]
 
 
 def test_table_ii_prints_three_significant_digits_and_ratios(rendered):
     _, _, html = rendered
     table = parse(html).by_id("table-ii")
     rows = {row[0]: row[1:] for row in table.rows()[1:]}
-    assert rows["Manipulator"] == ["6.01 × 10 -3", "9.83 × 10 -3", "1.000", "1.000"]
+    assert rows["manipulator"] == ["6.01 × 10 -3", "9.83 × 10 -3", "1.000", "1.000"]
     assert rows["MLE"] == ["3.43 × 10 -3", "5.66 × 10 -3", "0.571", "0.576"]  # Table II, Eq. 27-28
     assert "x = 444.00 mm, y = 48.70 mm" in table.text()
 
@@ -133,7 +137,7 @@ def test_table_files_hold_the_exact_paper_tables(rendered):
     tables = out_dir / "tables"
     assert (tables / "table3_means.md").read_text(encoding="utf-8") == TABLE_III_MD
     tex = (tables / "table2_resolution.tex").read_text(encoding="utf-8")
-    assert tex.startswith("\\begin{tabular}{llrrrr}\n\\toprule\n") and TABLE_II_TEX_ROWS in tex
+    assert tex == TABLE_II_TEX
     csv = pd.read_csv(tables / "table3_means.csv", float_precision="round_trip")
     assert csv["mean_y_before_mm"].tolist() == [0.05 * 1e3, 0.0484 * 1e3, 0.04861 * 1e3, 0.04903 * 1e3]
     truth = pd.read_csv(tables / "truth_errors.csv", float_precision="round_trip").set_index("system")
@@ -144,8 +148,8 @@ def test_table_files_hold_the_exact_paper_tables(rendered):
 def test_truth_section_shows_the_errors(rendered):
     _, _, html = rendered
     rows = {row[0]: row[1:] for row in parse(html).by_id("truth").rows()[2:]}
-    assert list(rows) == ["Manipulator", "PL1", "PL2", "MLE"]
-    assert rows["Manipulator"][1] == "1300.0" and rows["PL1"][1] == "-300.0"  # mean e_y before [um]
+    assert list(rows) == ["manipulator", "pl1", "pl2", "MLE"]
+    assert rows["manipulator"][1] == "1300.0" and rows["pl1"][1] == "-300.0"  # mean e_y before [um]
 
 
 def test_provenance_is_at_the_bottom_with_full_precision_lambda(rendered):
@@ -157,20 +161,20 @@ def test_provenance_is_at_the_bottom_with_full_precision_lambda(rendered):
     assert ["raw/demo/log.csv", "ab" * 32, "123456"] in provenance.rows()
 
 
-def test_rls_diagnostics_are_all_shown(rendered):
-    _, _, html = rendered
+def test_rls_diagnostics_are_a_table_per_unknown_with_warnings_as_sentences(rendered):
+    inputs, _, html = rendered
     tree = parse(html)
-    assert "weak excitation along pl1_bias3 & pl2_bias3" in tree.by_id("rls-warnings").text()
-    entries = dict(tree.by_id("rls-entries").rows())
-    assert entries["condition_number"] == "60000" and entries["windup"] == "no" and entries["updates"] == "1234"
-    assert entries["information_eigenvalues"] == "0.02, 0.5, 45, 120, 300, 640, 1400, 2600, 6500"
-    assert entries["excitation.min_singular_value"] == "0.0031"
-    assert entries["trace_samples"].endswith("(24 values)")
-    per_label = tree.by_id("rls-per-label").rows()
-    assert per_label[0] == ["unknown", "prior_variance", "settled_after"]
-    assert per_label[9] == ["pl2_bias3", "1e-10", "0"]
-    weak = [row for row in tree.by_id("rls").rows() if row and row[0] == "0.02"]
-    assert weak and "pl1_bias3: 0.71" in weak[0][1] and "pl2_bias3: -0.7" in weak[0][1]
+    assert "Weak excitation along pl1_bias3 & pl2_bias3." in tree.by_id("rls-warnings").text()
+    rows = tree.by_id("rls-unknowns").rows()
+    assert rows[0] == ["Unknown", "Final bias [mrad]", "Settled after [s]", "Prior variance [rad 2 ]",
+                       "Final variance [rad 2 ]"]
+    seconds = format(inputs.t[400] - inputs.t[0], ".2f")
+    final = format(inputs.bias["manipulator_bias1"][-1] * 1e3, ".4f")  # [mrad]: 1e-4 rad settling to 99.3 %
+    assert final == "0.0993" and rows[1] == ["manipulator Δθ1", final, seconds, "0.15", "n/a"]  # no final variance
+    assert rows[9] == ["pl2 Δθ3", "0.0000", "0.00", "1e-10", "n/a"]
+    section = tree.by_id("rls").text()
+    assert "Weak excitation along pl1_bias3 & pl2_bias3." in tree.by_id("rls-warning-list").text()
+    assert "trace_theta" not in section and "settled_after" not in section  # no dump of snake_case keys
 
 
 @pytest.mark.parametrize(
@@ -178,7 +182,8 @@ def test_rls_diagnostics_are_all_shown(rendered):
     [
         ({}, "The RLS stage reported no diagnostics."),
         ({"windup": True, "warnings": "one <b>plain</b> string"}, "Wind-up flagged by the RLS stage"),
-        ({"odd": [[1, 2], None, {"a": None}], "empty": []}, "odd [1, 2], n/a, a: n/a empty none"),
+        ({"odd": [[1, 2], None, {"a": None}], "labels": "x"}, "The RLS stage reported no diagnostics."),
+        ({"forgetting_factor": 0.5, "warnings": []}, "The bias stage raised no warning."),
     ],
 )
 def test_any_diagnostics_render(make_inputs, diagnostics, expected):
@@ -191,7 +196,7 @@ def test_failed_check_names_the_estimates_outside(make_inputs):
     html = page_html(make_inputs(samples=60, passed=False), [], None)
     verdict = parse(html).by_id("verdict")
     assert verdict.attrs["class"] == "verdict failed" and "FAILED" in verdict.text()
-    assert "After bias removal, PL1 lies outside the true range" in verdict.text()
+    assert "After bias removal, pl1 lies outside the true range" in verdict.text()
 
 
 def test_outputs_of_an_earlier_run_with_truth_are_removed(make_inputs, tmp_path):

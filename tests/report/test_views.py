@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from plpipe.report.views import diagnostics_view, provenance_view, resolution_note, value_text, verdict
+from plpipe.report.views import metadata_view, provenance_view, resolution_note, value_text, verdict
 
 from tests.helpers.report_fixtures import check_dict
 
@@ -29,33 +29,8 @@ def test_long_lists_show_head_tail_and_length():
 
 
 def test_verdict_lists_outside_estimates_before_and_after():
-    failed = verdict(check_dict("e", 10, (0.0, 1.0), passed=False))
-    assert failed == {"passed": False, "outside_before": ["Manipulator", "MLE"], "outside_after": ["PL1"], "count": 4}
-
-
-def test_diagnostics_are_sorted_into_warnings_entries_and_records():
-    view = diagnostics_view(
-        {"warnings": ["w1", "w2"], "windup": True, "lambda": 0.5, "eig": [1.0, 2.0],
-         "weak": [{"eigenvalue": 1e-3, "components": {"a": 1.0}}, {"eigenvalue": 2e-3, "note": "x"}],
-         "nested": {"deep": {"value": 3}}}
-    )
-    assert view["warnings"] == ["w1", "w2"] and view["windup"] is True
-    assert view["entries"] == [("windup", "yes"), ("lambda", "0.5"), ("eig", "1, 2"), ("nested.deep.value", "3")]
-    assert view["per_label"] is None
-    assert view["records"] == [{"key": "weak", "columns": ["eigenvalue", "components", "note"],
-                                "rows": [["0.001", "a: 1", "n/a"], ["0.002", "n/a", "x"]]}]
-
-
-def test_lists_with_one_value_per_unknown_become_a_table():
-    view = diagnostics_view(
-        {"labels": ["pl1_bias1", "pl1_bias2"], "prior_variance": [0.15, 1e-10], "settled_after": [10, 0],
-         "information_eigenvalues": [1e-3, 5.0], "trace": [1, 2, 3],
-         "weak_directions": [{"eigenvalue": 1e-3, "components": [0.71, -0.7]}]}
-    )
-    assert view["per_label"] == {"columns": ["unknown", "prior_variance", "settled_after"],
-                                 "rows": [["pl1_bias1", "0.15", "10"], ["pl1_bias2", "1e-10", "0"]]}
-    assert view["entries"] == [("information_eigenvalues", "0.001, 5"), ("trace", "1, 2, 3")]  # sorted, not per unknown
-    assert view["records"][0]["rows"] == [["0.001", "pl1_bias1: 0.71, pl1_bias2: -0.7"]]
+    failed = verdict(check_dict("e", 10, (0.0, 1.0), passed=False), {"pl1": "PL 1"})
+    assert failed == {"passed": False, "outside_before": ["manipulator", "MLE"], "outside_after": ["PL 1"], "count": 4}
 
 
 def test_provenance_lists_known_keys_first_then_the_rest():
@@ -71,3 +46,13 @@ def test_resolution_note_gives_the_pose_or_the_reason():
     assert resolution_note(check) == {"x_mm": "500.00", "y_mm": "n/a", "phi_rad": "n/a", "error": "out of reach"}
     check["resolution"] = None
     assert resolution_note(check) is None
+
+
+@pytest.mark.parametrize(
+    ("metadata", "folder", "title", "declared"),
+    [({"id": "sim-07"}, "sim-07b", "sim-07b", "sim-07"), ({"id": "sim-07"}, "sim-07", "sim-07", ""),
+     ({}, "run-3", "run-3", ""), ({"id": ""}, "run-3", "run-3", "")],
+)
+def test_the_title_is_the_output_folder_and_a_different_id_is_shown_beside_it(metadata, folder, title, declared):
+    view = metadata_view(metadata, folder)
+    assert (view["title"], view["id"]) == (title, declared)

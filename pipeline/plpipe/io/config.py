@@ -45,6 +45,7 @@ class SystemConfig:
     tool_angle_offset_rad: float
     elbow: int
     rls_p0: float | None
+    label: str | None = None  # display name in the report and tables; None: the name as written
 
     @property
     def resolution_rad(self) -> float:
@@ -190,6 +191,7 @@ def _system(entry: dict[str, Any], index: int, folder: Path, file: Path) -> Syst
         tool_angle_offset_rad=float(entry.get("tool_angle_offset_rad", 0.0)),
         elbow=int(entry.get("elbow", -1)),
         rls_p0=None if "rls_p0" not in entry else float(entry["rls_p0"]),
+        label=entry.get("label"),
     )
 
 

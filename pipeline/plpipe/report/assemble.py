@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from functools import partial
 from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
-from plpipe.report import figures
+from plpipe.report import figures, path_view
+from plpipe.report.figure_style import REPORT_STYLE, FigureStyle
 from plpipe.report.inputs import XY, ReportInputs
+from plpipe.report.latex_layout import means_latex, resolution_latex
 from plpipe.report.numbers import format_fixed
 from plpipe.report.style import display_name, series_colours
 from plpipe.report.tables import RESOLUTION_SCIENTIFIC, Table, means_table, resolution_available, resolution_table
@@ -36,11 +38,16 @@ class FigureSpec:
 
 @dataclass(frozen=True)
 class TableSpec:
-    """One report table: file stem, the data and its scientific-notation columns."""
+    """One report table: file stem, the data, its scientific-notation columns and its paper LaTeX layout.
+
+    ``paper_latex(table, decimals)`` gives the ``.tex`` file in the paper's
+    layout (see :mod:`plpipe.report.latex_layout`); None: the long layout.
+    """
 
     name: str
     table: Table
     scientific: tuple[str, ...] = ()
+    paper_latex: Callable[[Table, int], str] | None = None
 
 
 def truth_positions(inputs: ReportInputs) -> XY | None:
@@ -51,10 +58,10 @@ def truth_positions(inputs: ReportInputs) -> XY | None:
     return truth_on_samples(inputs.t, truth_t, truth_x, truth_y)
 
 
-def colour_key(names: tuple[str, ...]) -> str:
-    """``Manipulator black, PL1 red, ...`` for a caption."""
+def colour_key(names: tuple[str, ...], labels: Mapping[str, str] | None = None) -> str:
+    """``manipulator black, pl1 red, ...`` for a caption (display labels where given)."""
     colours = series_colours(list(names))
-    return ", ".join(f"{display_name(n)} {colours[n].removeprefix('tab:')}" for n in names)
+    return ", ".join(f"{display_name(n, labels)} {colours[n].removeprefix('tab:')}" for n in names)
 
 
 def _decimation_note(samples: int) -> str:
@@ -64,7 +71,7 @@ def _decimation_note(samples: int) -> str:
             "(every extreme kept).")
 
 
-def _y_figure(inputs: ReportInputs, when: str) -> FigureSpec:
+def _y_figure(inputs: ReportInputs, style: FigureStyle, when: str) -> FigureSpec:
     """Fig. 9 (``when="before"``) or Fig. 10 (``"after"``) analogue."""
     check = inputs.check
     positions = inputs.xy_before() if when == "before" else inputs.xy_after()
@@ -74,10 +81,10 @@ def _y_figure(inputs: ReportInputs, when: str) -> FigureSpec:
     paper = f"Fig. {number}"
     figure = figures.y_over_time(
         inputs.t, {n: xy[1] for n, xy in positions.items()}, inputs.laser(), means,
-        tuple(float(v) for v in check["true_range_m"]), window, f"{action} bias removal",
+        tuple(float(v) for v in check["true_range_m"]), window, f"{action} bias removal", style, inputs.labels,
     )
     caption = (
-        f"End-effector y over time {action} bias removal (cf. the paper's {paper}): {colour_key(inputs.estimates)}. "
+        f"End-effector y over time {action} bias removal (cf. the paper's {paper}): {colour_key(inputs.estimates, inputs.labels)}. "
         "Green band: laser range of existence of the true y, min(L1, L2) <= Yr <= max(L1, L2) (Eq. 31); "
         "green dashed lines: the true range [mean(yr_lo), mean(yr_hi)]; other dashed lines: the mean of each "
         f"estimate over the check window t = {format_fixed(window[0], 2)} to {format_fixed(window[1], 2)} s "
@@ -86,7 +93,7 @@ def _y_figure(inputs: ReportInputs, when: str) -> FigureSpec:
     return FigureSpec(f"fig{number}_y_{when}", f"y {action} bias removal ({paper})", caption, figure)
 
 
-def _bias_figure(inputs: ReportInputs) -> FigureSpec | None:
+def _bias_figure(inputs: ReportInputs, style: FigureStyle) -> FigureSpec | None:
     columns = inputs.bias_columns()
     if not columns:
         return None
@@ -96,7 +103,7 @@ def _bias_figure(inputs: ReportInputs) -> FigureSpec | None:
         for system, names in columns.items()
     }
     final = "; ".join(
-        f"{display_name(s)}: " + ", ".join(f"{value_text(v[-1] * figures.MRAD_PER_RAD)}" for v in joints.values())
+        f"{display_name(s, inputs.labels)}: " + ", ".join(f"{value_text(v[-1] * figures.MRAD_PER_RAD)}" for v in joints.values())
         for s, joints in biases.items()
     )
     provenance = inputs.provenance
@@ -106,7 +113,7 @@ def _bias_figure(inputs: ReportInputs) -> FigureSpec | None:
         f"mode {value_text(provenance.get('mode'))}. Final values [mrad]: {final}. "
         f"{_decimation_note(t.size)}"
     )
-    return FigureSpec("bias_convergence", "Bias estimates (convergence)", caption, figures.bias_convergence(t, biases))
+    return FigureSpec("bias_convergence", "Bias estimates (convergence)", caption, figures.bias_convergence(t, biases, style, inputs.labels))
 
 
 def numeric_vector(value: Any) -> np.ndarray | None:
@@ -119,7 +126,7 @@ def numeric_vector(value: Any) -> np.ndarray | None:
     return array if np.all(np.isfinite(array)) else None
 
 
-def _rls_figure(inputs: ReportInputs) -> FigureSpec | None:
+def _rls_figure(inputs: ReportInputs, style: FigureStyle) -> FigureSpec | None:
     """Scalar RLS traces over time and the information eigenvalues, when the diagnostics hold them."""
     diagnostics = inputs.rls_diagnostics
     samples_key = f"{TRACE_PREFIX}samples"
@@ -142,20 +149,27 @@ def _rls_figure(inputs: ReportInputs) -> FigureSpec | None:
         f"RLS diagnostics of the bias stage: {' and '.join(parts)}. Wind-up flagged: "
         f"{value_text(diagnostics.get('windup'))}; warnings: {len(diagnostics.get('warnings') or [])}."
     )
-    figure = figures.rls_diagnostics(t, traces, eigenvalues)
+    figure = figures.rls_diagnostics(t, traces, eigenvalues, style)
     return FigureSpec("rls_diagnostics", "RLS excitation and wind-up", caption, figure)
 
 
-def _path_figure(inputs: ReportInputs) -> FigureSpec:
+def _path_figure(inputs: ReportInputs, style: FigureStyle) -> FigureSpec:
     sigma = {}
     if resolution_available(inputs.check):
         resolution = inputs.check["resolution"]
         sigma = {name: np.asarray(entry["sigma_m2"], dtype=float) for name, entry in resolution["systems"].items()}
         sigma["mle"] = np.asarray(resolution["mle"]["sigma_m2"], dtype=float)
-    figure, scale = figures.path_with_ellipses(inputs.t, inputs.xy_before(), inputs.covariances(), sigma)
+    paths = inputs.xy_before()
+    figure, scale = figures.path_with_ellipses(inputs.t, paths, inputs.covariances(), sigma, style, inputs.labels)
+    span = figures.path_span(inputs.t, paths)
+    shown = inputs.t[span]
+    drawn = ("the whole log" if shown.size == inputs.t.size else
+             f"t = {format_fixed(shown[0], 2)} to {format_fixed(shown[-1], 2)} s, {path_view.PATH_CYCLES} periods of "
+             "the motion from the middle of the log (the other periods repeat them)")
     caption = (
-        f"Left: x-y path of every estimate before bias removal ({colour_key(inputs.estimates)}) with the resolution "
-        f"ellipses of Eq. 5 and 12 at {figures.ELLIPSES_PER_PATH} poses along each path, magnified {scale:g} times; "
+        f"Left: x-y path of every estimate before bias removal ({colour_key(inputs.estimates, inputs.labels)}) over {drawn}, "
+        f"with the resolution ellipses of Eq. 5 and 12 at {figures.ELLIPSES_PER_PATH} poses spread along it, "
+        f"magnified {scale:g} times; "
         "the axes are not to the same scale. Right: the resolution ellipses at the mean pose, true size in µm "
         "(unit encoder pulse), whose projections on x and y are the resolutions of Table II"
         + ("." if sigma else " (not available: no resolution analysis at the mean pose).")
@@ -163,44 +177,47 @@ def _path_figure(inputs: ReportInputs) -> FigureSpec:
     return FigureSpec("xy_path_ellipses", "Path and resolution ellipses", caption, figure)
 
 
-def _truth_figure(inputs: ReportInputs, truth_xy: XY) -> FigureSpec:
+def _truth_figure(inputs: ReportInputs, style: FigureStyle, truth_xy: XY) -> FigureSpec:
     caption = (
         "Error of y against the simulated truth (truth.parquet) before (top) and after (bottom) bias removal, "
-        f"{colour_key(inputs.estimates)}. {_decimation_note(inputs.t.size)}"
+        f"{colour_key(inputs.estimates, inputs.labels)}. {_decimation_note(inputs.t.size)}"
     )
     before = {n: xy[1] for n, xy in inputs.xy_before().items()}
     after = {n: xy[1] for n, xy in inputs.xy_after().items()}
-    figure = figures.truth_errors(inputs.t, before, after, truth_xy[1])
+    figure = figures.truth_errors(inputs.t, before, after, truth_xy[1], style, inputs.labels)
     return FigureSpec("truth_errors", "Errors against the truth", caption, figure)
 
 
 FigureBuilder = Callable[[], FigureSpec | None]  # builds one figure (None: nothing to draw)
 
 
-def figure_builders(inputs: ReportInputs, truth_xy: XY | None) -> list[FigureBuilder]:
-    """Every figure of the report in page order, as a function building it.
+def figure_builders(
+    inputs: ReportInputs, truth_xy: XY | None, style: FigureStyle = REPORT_STYLE
+) -> list[FigureBuilder]:
+    """Every figure of the report in page order, as a function building it, drawn in ``style``.
 
     Each builder can run in any process holding ``inputs``, one at a time
     (save and drop each figure before the next); the bias and RLS figures
     give None when the inputs hold nothing to draw.
     """
     builders: list[FigureBuilder] = [
-        partial(_y_figure, inputs, "before"),
-        partial(_y_figure, inputs, "after"),
-        partial(_bias_figure, inputs),
-        partial(_rls_figure, inputs),
-        partial(_path_figure, inputs),
+        partial(_y_figure, inputs, style, "before"),
+        partial(_y_figure, inputs, style, "after"),
+        partial(_bias_figure, inputs, style),
+        partial(_rls_figure, inputs, style),
+        partial(_path_figure, inputs, style),
     ]
     if truth_xy is not None:
-        builders.append(partial(_truth_figure, inputs, truth_xy))
+        builders.append(partial(_truth_figure, inputs, style, truth_xy))
     return builders
 
 
 def report_tables(inputs: ReportInputs, truth_xy: XY | None) -> list[TableSpec]:
     """Table III, Table II and, with truth, the errors against it."""
     tables = [
-        TableSpec("table3_means", means_table([inputs.check])),
-        TableSpec("table2_resolution", resolution_table([inputs.check]), RESOLUTION_SCIENTIFIC),
+        TableSpec("table3_means", means_table([inputs.check]), (), partial(means_latex, labels=inputs.labels)),
+        TableSpec("table2_resolution", resolution_table([inputs.check]), RESOLUTION_SCIENTIFIC,
+                  partial(resolution_latex, labels=inputs.labels)),
     ]
     if truth_xy is not None:
         errors = truth_error_table(inputs.experiment, inputs.xy_before(), inputs.xy_after(), truth_xy)

@@ -37,6 +37,7 @@ from plpipe.report.figure_files import save_figure
 from plpipe.report.formatting import TableFormat, format_table
 from plpipe.report.inputs import ReportInputs
 from plpipe.report.numbers import format_fixed
+from plpipe.report.rls_view import rls_view
 from plpipe.report.style import display_name
 from plpipe.report.tables import Table
 
@@ -80,12 +81,16 @@ def draw_figures(builders: Sequence[FigureBuilder], figures_dir: Path) -> list[d
 
 
 def write_tables(tables: Sequence[TableSpec], tables_dir: Path) -> list[Path]:
-    """Every table in every format; returns the written paths."""
+    """Every table in every format (LaTeX in the paper's layout where it has one); returns the written paths."""
     written = []
     for table in tables:
         for fmt, suffix in TABLE_SUFFIX.items():
             path = tables_dir / f"{table.name}{suffix}"
-            atomic_write_text(path, format_table(table.table, fmt, TABLE_DECIMALS, table.scientific))
+            if fmt is TableFormat.LATEX and table.paper_latex is not None:
+                text = table.paper_latex(table.table, TABLE_DECIMALS)
+            else:
+                text = format_table(table.table, fmt, TABLE_DECIMALS, table.scientific)
+            atomic_write_text(path, text)
             written.append(path)
     return written
 
@@ -97,10 +102,10 @@ def remove_stale(directory: Path, names: Sequence[str], kept: set[str], suffixes
             (directory / f"{name}{suffix}").unlink(missing_ok=True)
 
 
-def _truth_rows(table: Table) -> list[dict[str, str]]:
+def _truth_rows(table: Table, labels: Mapping[str, str]) -> list[dict[str, str]]:
     numbers = [c for c in table.columns if c not in ("experiment", "system")]
     return [
-        {"system": display_name(row["system"]), **{c: format_fixed(row[c], TRUTH_DECIMALS) for c in numbers}}
+        {"system": display_name(row["system"], labels), **{c: format_fixed(row[c], TRUTH_DECIMALS) for c in numbers}}
         for row in table.records()
     ]
 
@@ -123,18 +128,19 @@ def page_html(inputs: ReportInputs, figures: Sequence[Mapping[str, Any]], truth:
     truth : Table or None
         The truth-error table (:func:`plpipe.report.truth.truth_error_table`).
     """
+    labels = inputs.labels
     return page_template().render(
         experiment=views.metadata_view(inputs.metadata, inputs.experiment),
         check=inputs.check,
-        verdict=views.verdict(inputs.check),
-        means=views.means_rows(inputs.check),
+        verdict=views.verdict(inputs.check, labels),
+        means=views.means_rows(inputs.check, labels),
         true_range=views.true_range_text(inputs.check),
         window=[format_fixed(float(v), 2) for v in inputs.check["window_s"]],
-        resolution=views.resolution_rows(inputs.check),
+        resolution=views.resolution_rows(inputs.check, labels),
         pose=views.resolution_note(inputs.check),
         figures=figures,
-        diagnostics=views.diagnostics_view(inputs.rls_diagnostics),
-        truth=None if truth is None else _truth_rows(truth),
+        rls=rls_view(inputs.rls_diagnostics, inputs.t, inputs.final_biases(), labels),
+        truth=None if truth is None else _truth_rows(truth, labels),
         provenance=views.provenance_view(inputs.provenance),
         version=plpipe.__version__,
     )

@@ -58,6 +58,9 @@ class ReportInputs:
         ``[experiment]`` of experiment.toml (id, description, date): untrusted text.
     truth : mapping of str to ndarray, shape (m,), or None
         ``t``, ``x``, ``y`` [s, m] of the true end-effector (simulated data only).
+    labels : mapping of str to str
+        Display label of a system (``[[system]] label``); a system without
+        one is shown by its name as written.
 
     All four tables must have the same number of rows, sample for sample; other
     columns (their own ``t``...) are allowed and ignored.
@@ -72,6 +75,7 @@ class ReportInputs:
     rls_diagnostics: Mapping[str, Any] = field(default_factory=dict)
     metadata: Mapping[str, Any] = field(default_factory=dict)
     truth: Columns | None = None
+    labels: Mapping[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for key in CHECK_KEYS:
@@ -139,6 +143,11 @@ class ReportInputs:
     def covariances(self) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
         """``(sxx, sxy, syy)`` of every estimate at every sample (Eq. 5, 12) [m^2]."""
         return {name: tuple(self._column(name, q) for q in COVARIANCE) for name in self.estimates}
+
+    def final_biases(self) -> dict[str, float]:
+        """Bias estimate of every unknown after the last sample, by column name (``pl1_bias2``) [rad]."""
+        columns = [c for names in self.bias_columns().values() for c in names]
+        return {c: float(self.bias[c][-1]) for c in columns} if self.t.size else {}
 
     def bias_columns(self) -> dict[str, list[str]]:
         """``<system>_bias<j>`` columns of every system, by joint number (systems without any left out)."""

@@ -19,7 +19,6 @@ PROVENANCE_KEYS = ("plpipe_version", "config_hash", "lambda", "mode", "engine", 
 MEASURED_DIGITS = 4  # significant digits of a computed float
 EXACT_DIGITS = 8  # a float with at most this many digits is a setting: shown exactly (lambda = 0.999999)
 LIST_HEAD, LIST_TAIL = 8, 2  # items shown of a long list, the rest elided
-LABELS = "labels"  # diagnostics key naming the unknowns; lists as long as it are per unknown
 
 
 def number_text(value: float) -> str:
@@ -61,11 +60,11 @@ def value_text(value: Any) -> str:
     return str(value)
 
 
-def verdict(check: Mapping[str, Any]) -> dict[str, Any]:
+def verdict(check: Mapping[str, Any], labels: Mapping[str, str] | None = None) -> dict[str, Any]:
     """Pass/fail of the truth-interval check and which estimates lie outside, before and after."""
     systems = field(check, "systems", "check")
     outside = {
-        when: [display_name(n) for n, entry in systems.items() if not field(entry, f"inside_{when}", f"systems.{n}")]
+        when: [display_name(n, labels) for n, entry in systems.items() if not field(entry, f"inside_{when}", f"systems.{n}")]
         for when in ("before", "after")
     }
     return {"passed": bool(field(check, "passed", "check")), "outside_before": outside["before"],
@@ -80,14 +79,14 @@ def _rms_text(entry: Mapping[str, Any], key: str) -> str:
     return format_fixed(entry[key] * MM_PER_M, RMS_DECIMALS) if key in entry and not is_missing(entry[key]) else MISSING
 
 
-def means_rows(check: Mapping[str, Any]) -> list[dict[str, Any]]:
+def means_rows(check: Mapping[str, Any], labels: Mapping[str, str] | None = None) -> list[dict[str, Any]]:
     """Table III rows: means in mm with two decimals, inside flags, share inside and RMS outside."""
     rows = []
     for row in means_table([check]).records():
         entry = check["systems"][row["system"]]
         rows.append(
             {
-                "system": display_name(row["system"]),
+                "system": display_name(row["system"], labels),
                 "before": format_fixed(row["mean_y_before_mm"], MEANS_DECIMALS),
                 "after": format_fixed(row["mean_y_after_mm"], MEANS_DECIMALS),
                 "inside_before": row["inside_before"],
@@ -111,11 +110,11 @@ def _scientific_or_none(value: float) -> Scientific | None:
     return None if is_missing(value) else scientific_parts(value, RESOLUTION_DECIMALS)
 
 
-def resolution_rows(check: Mapping[str, Any]) -> list[dict[str, Any]]:
+def resolution_rows(check: Mapping[str, Any], labels: Mapping[str, str] | None = None) -> list[dict[str, Any]]:
     """Table II rows: resolutions as mantissa/exponent pairs in mm (None if unknown), ratios to the reference."""
     return [
         {
-            "system": display_name(row["system"]),
+            "system": display_name(row["system"], labels),
             "x": _scientific_or_none(row["res_x_mm"]),
             "y": _scientific_or_none(row["res_y_mm"]),
             "ratio_x": format_fixed(row["ratio_x"], RATIO_DECIMALS),
@@ -139,76 +138,6 @@ def resolution_note(check: Mapping[str, Any]) -> dict[str, str] | None:
     }
 
 
-def _is_scalar(value: Any) -> bool:
-    return not isinstance(value, (Mapping, list, tuple))
-
-
-def _per_label(labels: Sequence[str], value: Any) -> bool:
-    """A list with one scalar per unknown."""
-    return isinstance(value, (list, tuple)) and len(value) == len(labels) and all(map(_is_scalar, value))
-
-
-def _cell_text(value: Any, labels: Sequence[str]) -> str:
-    """A record cell: a list with one value per unknown is shown as ``label: value``."""
-    if labels and _per_label(labels, value):
-        return ", ".join(f"{label}: {value_text(item)}" for label, item in zip(labels, value))
-    return value_text(value)
-
-
-def _record_table(key: str, records: Sequence[Mapping[str, Any]], labels: Sequence[str]) -> dict[str, Any]:
-    columns = list(dict.fromkeys(column for record in records for column in record))
-    rows = [[_cell_text(record.get(column), labels) for column in columns] for record in records]
-    return {"key": key, "columns": columns, "rows": rows}
-
-
-def _labels(diagnostics: Mapping[str, Any]) -> list[str]:
-    labels = diagnostics.get(LABELS)
-    ok = isinstance(labels, (list, tuple)) and labels and all(isinstance(label, str) for label in labels)
-    return list(labels) if ok else []
-
-
-def diagnostics_view(diagnostics: Mapping[str, Any]) -> dict[str, Any]:
-    """RLS diagnostics sorted for display.
-
-    Returns ``warnings`` (texts), ``windup`` (bool), ``entries`` (key, text)
-    of every scalar and list in order (nested keys dotted, long lists cut),
-    ``per_label`` (a table of the lists with one value per unknown of
-    ``labels``, eigenvalue lists excepted: those are sorted, not per
-    unknown) and ``records`` (a table per list of objects). Unknown keys are
-    shown as well as known ones; nothing is required.
-    """
-    warnings = diagnostics.get("warnings") or []
-    labels = _labels(diagnostics)
-    columns = [
-        key for key, value in diagnostics.items()
-        if labels and key != LABELS and "eigen" not in key and _per_label(labels, value)
-    ]
-    view: dict[str, Any] = {
-        "warnings": [value_text(w) for w in (warnings if isinstance(warnings, (list, tuple)) else [warnings])],
-        "windup": diagnostics.get("windup") is True,
-        "entries": [],
-        "per_label": None,
-        "records": [],
-    }
-    if columns:
-        rows = [[label] + [value_text(diagnostics[c][j]) for c in columns] for j, label in enumerate(labels)]
-        view["per_label"] = {"columns": ["unknown", *columns], "rows": rows}
-
-    def visit(key: str, value: Any) -> None:
-        if isinstance(value, Mapping):
-            for child, item in value.items():
-                visit(f"{key}.{child}", item)
-        elif value and isinstance(value, (list, tuple)) and all(isinstance(item, Mapping) for item in value):
-            view["records"].append(_record_table(key, value, labels))
-        else:
-            view["entries"].append((key, value_text(value)))
-
-    for key, value in diagnostics.items():
-        if key not in ("warnings", LABELS, *columns):
-            visit(str(key), value)
-    return view
-
-
 def provenance_view(provenance: Mapping[str, Any]) -> dict[str, Any]:
     """Provenance: the known keys first, input files as rows, any other key after."""
     inputs = provenance.get("inputs") or []
@@ -220,9 +149,16 @@ def provenance_view(provenance: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def metadata_view(metadata: Mapping[str, Any], experiment: str) -> dict[str, str]:
-    """Title, description and date of the experiment (untrusted text; escaped by the template)."""
+    """Title, description and date of the experiment (untrusted text; escaped by the template).
+
+    The title is the experiment's output name (its folder, ``experiment``);
+    ``id`` is ``[experiment] id`` when that differs from it (a copied
+    folder keeps the id of its original), else empty.
+    """
+    declared = value_text(metadata["id"]) if metadata.get("id") else ""
     return {
-        "id": value_text(metadata.get("id") or experiment),
+        "title": experiment,
+        "id": declared if declared != experiment else "",
         "description": value_text(metadata["description"]) if metadata.get("description") else "",
         "date": value_text(metadata["date"]) if metadata.get("date") else "",
     }

@@ -112,6 +112,7 @@ def _inputs(ctx: StageContext) -> ReportInputs:
         rls_diagnostics=bias_meta.get("diagnostics", {}),
         metadata=ctx.config.metadata,
         truth=_truth(ctx),
+        labels={s.name: s.label for s in ctx.config.systems if s.label},
         **_frames(ctx, int(read_metadata(ctx.processed / ingest.OUTPUT).get("samples", 0))),
     )
 
