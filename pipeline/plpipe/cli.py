@@ -262,34 +262,68 @@ def resolution(experiment_dir: Path, pose: str, as_json: bool) -> None:
         click.echo(format_resolution_table(analysis))
 
 
+TABLE_FORMATS = ("csv", "latex", "markdown")
+FIGURE_FORMATS = ("pdf", "svg", "png")
+
+
 @main.command()
 @click.argument("processed_dirs", nargs=-1, required=True, type=click.Path(file_okay=False, path_type=Path))
-@click.option("--table", "kind", type=click.Choice(["means", "resolution"]), required=True, help="means: Table III; resolution: Table II.")
-@click.option("--format", "fmt", type=click.Choice(["csv", "latex", "markdown"]), default="csv", show_default=True, help="Output format.")
+@click.option("--table", "kind", type=click.Choice(["means", "resolution"]), default=None, help="means: Table III; resolution: Table II.")
+@click.option("--figures", "figures_dir", type=click.Path(file_okay=False, path_type=Path), default=None, help="Redraw the report's figures for a journal into DIR/<experiment>/.")
+@click.option("--format", "fmt", type=click.Choice([*TABLE_FORMATS, *FIGURE_FORMATS]), default=None, help="Table: csv (default), latex, markdown. Figures: pdf (default), svg, png.")
+@click.option("--layout", type=click.Choice(["paper", "long"]), default=None, help="LaTeX tables: paper (default, as the paper prints them) or long (one row per experiment and system, as CSV).")
+@click.option("--width", default="single", show_default=True, help="Figures: single (3.5 in), double (7.16 in) or a width in inches.")
 @click.option("--decimals", type=click.IntRange(min=0), default=2, show_default=True, help="Decimals of LaTeX and Markdown (CSV keeps full precision).")
-@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), default=None, help="Write to FILE instead of stdout.")
+@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), default=None, help="Write the table to FILE instead of stdout.")
 @handle_errors
-def export(processed_dirs: tuple[Path, ...], kind: str, fmt: str, decimals: int, output: Path | None) -> None:
-    """One paper table across experiments, one row per experiment and system (the MLE included).
+def export(processed_dirs: tuple[Path, ...], kind: str | None, figures_dir: Path | None, fmt: str | None,
+           layout: str | None, width: str, decimals: int, output: Path | None) -> None:
+    """A paper table across experiments, or the report's figures at a journal's column width.
 
     Each PROCESSED_DIR is a processed root (every experiment under it) or one
-    experiment's folder.
+    experiment's folder. Give --table or --figures.
 
     \b
     Example:
       plpipe export processed --table means --format latex -o table3.tex
       plpipe export processed/demo-weaving --table resolution --format markdown
+      plpipe export processed --figures paper-figures --width single --format pdf
     """
+    if (kind is None) == (figures_dir is None):
+        raise click.UsageError("give either --table or --figures")
+    if figures_dir is not None:
+        _export_figures(processed_dirs, figures_dir, fmt or "pdf", width)
+        return
     from plpipe.io.atomic import atomic_write_text
     from plpipe.report.export import TableKind, export_table, load_checks
     from plpipe.report.formatting import TableFormat
+    from plpipe.report.latex_layout import Layout
 
-    text = export_table(load_checks(list(processed_dirs)), TableKind(kind), TableFormat(fmt), decimals)
+    if fmt not in (None, *TABLE_FORMATS):
+        raise click.UsageError(f"--format {fmt} is for figures; a table is csv, latex or markdown")
+    text = export_table(load_checks(list(processed_dirs)), TableKind(kind), TableFormat(fmt or "csv"), decimals,
+                        None if layout is None else Layout(layout))
     if output is None:
         click.echo(text, nl=not text.endswith("\n"))
     else:
         atomic_write_text(output, text)
         click.echo(f"wrote {output}", err=True)
+
+
+def _export_figures(processed_dirs: tuple[Path, ...], figures_dir: Path, fmt: str, width: str) -> None:
+    """``export --figures``: every experiment's figures at the journal width, one folder each."""
+    from plpipe.report.export import check_files
+    from plpipe.report.journal import FigureFormat, export_figures, parse_width
+    from plpipe.report.load import inputs_from_processed
+    from plpipe.stages.report import processed_files
+
+    if fmt not in FIGURE_FORMATS:
+        raise click.UsageError(f"--format {fmt} is for tables; figures are pdf, svg or png")
+    style = parse_width(width)
+    for folder in [path.parent for directory in processed_dirs for path in check_files(directory)]:
+        written = export_figures(inputs_from_processed(processed_files(folder)), figures_dir / folder.name, style,
+                                 FigureFormat(fmt))
+        click.echo(f"wrote {len(written)} figures to {figures_dir / folder.name}", err=True)
 
 
 class Progress:

@@ -20,13 +20,12 @@ from plpipe.io.columns import bias_columns
 from plpipe.io.experiment import StageContext
 from plpipe.io.parquet import read_metadata, read_table_columns
 from plpipe.report.inputs import Columns, ReportInputs
+from plpipe.report.load import ProcessedFiles, logged_samples, read_frames
 from plpipe.stages import bias, check, fuse, ingest, positions
 
 NAME = "report"
 OUTPUT = "report.html"
 TRUTH = "truth.parquet"
-COVARIANCE = ("sxx", "sxy", "syy")
-FULL_PRECISION_SAMPLES = 2_000_000  # above this, the report reads single precision (plenty to draw: 3e-8 relative)
 DRAWING_MODULES = (  # imported while the tables are read (~0.4 s); the backends savefig would import at first use
     "plpipe.report.html",
     "matplotlib.backends.backend_svg",
@@ -64,22 +63,9 @@ def templates_hash() -> str:
     return digest.hexdigest()
 
 
-def _frames(ctx: StageContext, samples: int) -> dict[str, Columns]:
-    """Only the columns the report draws; on long logs everything but time in single precision."""
-    names = [s.name for s in ctx.config.systems]
-    folder = ctx.processed
-    biases = bias_columns(ctx.config)
-    wanted = {  # the report's time axis comes from positions: the other tables' rows line up with it
-        ingest.OUTPUT: ["yr_lo", "yr_hi"],
-        positions.OUTPUT: ["t"] + [f"{n}_{q}" for n in names for q in ("x", "y", *COVARIANCE)],
-        fuse.OUTPUT: [f"mle_{q}" for q in ("x", "y", *COVARIANCE)],
-        bias.OUTPUT: [*biases] + [f"{n}_{q}_corr" for n in [*names, "mle"] for q in ("x", "y")],
-    }
-    frames = {}
-    for key, (output, columns) in zip(("ingest", "positions", "fused", "bias"), wanted.items()):
-        single = [c for c in columns if c != "t"] if samples > FULL_PRECISION_SAMPLES else []
-        frames[key] = read_table_columns(folder / output, columns, samples, single)
-    return frames
+def processed_files(folder: Path) -> ProcessedFiles:
+    """The outputs of the earlier stages in one experiment's processed folder."""
+    return ProcessedFiles(*(folder / stage.OUTPUT for stage in (ingest, positions, fuse, bias, check)))
 
 
 def _truth(ctx: StageContext) -> Columns | None:
@@ -98,6 +84,7 @@ def _import_drawing() -> ModuleType:
 
 def _inputs(ctx: StageContext) -> ReportInputs:
     """Read everything the report shows."""
+    files = processed_files(ctx.processed)
     bias_meta = read_metadata(ctx.processed / bias.OUTPUT)
     rls = ctx.rls
     provenance = {
@@ -113,7 +100,7 @@ def _inputs(ctx: StageContext) -> ReportInputs:
         metadata=ctx.config.metadata,
         truth=_truth(ctx),
         labels={s.name: s.label for s in ctx.config.systems if s.label},
-        **_frames(ctx, int(read_metadata(ctx.processed / ingest.OUTPUT).get("samples", 0))),
+        **read_frames(files, [s.name for s in ctx.config.systems], bias_columns(ctx.config), logged_samples(files)),
     )
 
 
