@@ -78,7 +78,7 @@ def test_dom_holds_the_verdict_table_iii_and_inline_figures(page, tmp_path):
     verdict = tree.by_id("verdict")
     assert verdict.attrs["class"] == "verdict passed" and "PASSED" in verdict.text()
     rows = {row[0]: row[1:] for row in tree.by_id("table-iii").rows()[2:]}
-    assert [rows[name][0] for name in ("Manipulator", "PL1", "PL2", "MLE")] == ["50.00", "48.40", "48.61", "49.03"]
+    assert [rows[name][0] for name in ("manipulator", "pl1", "pl2", "MLE")] == ["50.00", "48.40", "48.61", "49.03"]
     assert rows["True value range"] == ["48.35 ~ 48.95", "48.35 ~ 48.95"]
     for name in FIGURE_NAMES:
         figure = tree.by_id(f"fig-{name}")
@@ -97,3 +97,32 @@ def test_missing_chromium_fails_on_ci_and_skips_elsewhere(monkeypatch, tmp_path,
         monkeypatch.setenv("CI", ci)
     with pytest.raises(outcome, match="headless Chromium not found"):
         chromium()
+
+
+PROBE = (  # appended to a copy of the page: the test's own script writes the page's width into the DOM
+    "<script>document.documentElement.setAttribute('data-scroll-width', "
+    "String(document.scrollingElement.scrollWidth));</script>"
+)
+NARROW_PX = 700  # a laptop's half screen (headless Chromium will not open a window much narrower than 500 px)
+
+
+@pytest.mark.parametrize("width", [NARROW_PX, 1400])
+def test_no_horizontal_overflow_at_narrow_widths(page, tmp_path, width):
+    browser, report = page
+    probed = tmp_path / "probed.html"
+    probed.write_text(report.read_text(encoding="utf-8").replace("</body>", PROBE + "</body>"), encoding="utf-8")
+    dom = run_chromium(browser, tmp_path / "profile", f"--window-size={width},2000", "--dump-dom",
+                       probed.as_uri()).stdout
+    scroll_width = parse(dom).find_all("html")[0].attrs["data-scroll-width"]
+    assert int(scroll_width) <= width
+
+
+def test_the_overflow_probe_sees_a_page_that_is_too_wide(page, tmp_path):
+    """The check above can fail: a fixed 2000 px element makes the page scroll sideways."""
+    browser, _ = page
+    wide = tmp_path / "wide.html"
+    wide.write_text(f"<!DOCTYPE html><html><body><div style='width:2000px'>x</div>{PROBE}</body></html>",
+                    encoding="utf-8")
+    dom = run_chromium(browser, tmp_path / "profile", f"--window-size={NARROW_PX},800", "--dump-dom",
+                       wide.as_uri()).stdout
+    assert int(parse(dom).find_all("html")[0].attrs["data-scroll-width"]) > NARROW_PX
