@@ -60,6 +60,9 @@ BAD = [
     ("rls.mode", "batch", "rls.mode", "batch"),
     ("system.0.name", "mle", "system[0].name", "reserved"),
     ("system.0.name", "Manipulator", "system[0].name", "does not match"),
+    ("system.0.label", "", "system[0].label", "should be non-empty"),
+    ("system.0.label", "   ", "system[0].label", "does not match"),
+    ("system.0.label", 3, "system[0].label", "not of type 'string'"),
     ("system.1.name", "manipulator", "system.name", "used twice"),
     ("system.1.home_rad", [0.1], "system[1].home_rad", "has 1 values but links_m has 2"),
     ("system.1.direction", [1, 1, 1], "system[1].direction", "has 3 values"),
@@ -114,3 +117,10 @@ def test_round_trip_of_builder():
     import tomllib
 
     assert tomllib.loads(to_toml(base_config())) == base_config()
+
+
+def test_a_display_label_is_optional_and_kept_as_written(tmp_path):
+    config = base_config()
+    config["system"][1]["label"] = "PL 1 (left) <b>"
+    manipulator, pl1 = load_config(write_experiment(tmp_path / "exp", config)).systems
+    assert manipulator.label is None and pl1.label == "PL 1 (left) <b>"

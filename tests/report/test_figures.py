@@ -124,3 +124,13 @@ def test_inline_svg_drops_the_prolog_and_metadata_and_prefixes_ids():
     assert inline_svg(document, "f9") == (
         '<svg a="1">\n <g id="f9-figure_1" clip-path="url(#f9-p1)"><use xlink:href="#f9-m2" grid="x"/></g>\n</svg>\n'
     )
+
+
+def test_bias_convergence_marks_where_each_estimate_settled():
+    t = np.linspace(0.0, 2.0, 201)
+    biases = {"pl1": {"Δθ1": 1e-3 * (1 - np.exp(-5 * t)), "Δθ2": np.full(t.size, -2e-4)}}
+    figure = figures.bias_convergence(t, biases, settled={"pl1": {"Δθ1": 120}})
+    dots = [line for line in figure.axes[0].get_lines() if line.get_marker() == "o"]
+    assert len(dots) == 1  # Δθ2 has no settling sample: no dot
+    assert dots[0].get_xdata()[0] == t[120]
+    assert dots[0].get_ydata()[0] == pytest.approx(1.0 * (1 - np.exp(-5 * t[120])), rel=1e-12)  # [mrad]

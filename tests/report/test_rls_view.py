@@ -83,3 +83,10 @@ def test_windup_is_said_and_a_lone_warning_string_is_one_sentence():
 )
 def test_unknown_names(label, labels, shown):
     assert unknown_name(label, labels) == shown
+
+
+def test_settled_samples_leave_out_unsettled_and_malformed_entries():
+    from plpipe.report.rls_view import settled_samples
+
+    assert settled_samples(DIAGNOSTICS, 1000) == {"pl1_bias1": 500, "pl2_bias1": 0}  # 1000 = not settled
+    assert settled_samples({"labels": ["a"], "settled_after": ["x"]}, 10) == {}

@@ -13,6 +13,7 @@ from plpipe.report import figures, path_view
 from plpipe.report.figure_style import REPORT_STYLE, FigureStyle
 from plpipe.report.inputs import XY, ReportInputs
 from plpipe.report.latex_layout import means_latex, resolution_latex
+from plpipe.report.rls_view import settled_samples
 from plpipe.report.numbers import format_fixed
 from plpipe.report.style import display_name, series_colours
 from plpipe.report.tables import RESOLUTION_SCIENTIFIC, Table, means_table, resolution_available, resolution_table
@@ -102,6 +103,9 @@ def _bias_figure(inputs: ReportInputs, style: FigureStyle) -> FigureSpec | None:
         system: {f"Δθ{j}": np.asarray(inputs.bias[c], dtype=float) for j, c in enumerate(names, start=1)}
         for system, names in columns.items()
     }
+    settled_at = settled_samples(inputs.rls_diagnostics, t.size)
+    settled = {system: {f"Δθ{j}": settled_at[c] for j, c in enumerate(names, start=1) if c in settled_at}
+               for system, names in columns.items()}
     final = "; ".join(
         f"{display_name(s, inputs.labels)}: " + ", ".join(f"{value_text(v[-1] * figures.MRAD_PER_RAD)}" for v in joints.values())
         for s, joints in biases.items()
@@ -111,9 +115,11 @@ def _bias_figure(inputs: ReportInputs, style: FigureStyle) -> FigureSpec | None:
         "Joint-angle bias estimates of the recursive least squares (Eq. 32-34) over time, used to correct the "
         f"joint angles (Eq. 35); forgetting factor λ = {value_text(provenance.get('lambda'))}, "
         f"mode {value_text(provenance.get('mode'))}. Final values [mrad]: {final}. "
-        f"{_decimation_note(t.size)}"
+        + ("Dots: where each estimate enters the tolerance band around its final value for good (the settling "
+           "times of the RLS diagnostics table). " if any(settled.values()) else "")
+        + _decimation_note(t.size)
     )
-    return FigureSpec("bias_convergence", "Bias estimates (convergence)", caption, figures.bias_convergence(t, biases, style, inputs.labels))
+    return FigureSpec("bias_convergence", "Bias estimates (convergence)", caption, figures.bias_convergence(t, biases, style, inputs.labels, settled))
 
 
 def numeric_vector(value: Any) -> np.ndarray | None:

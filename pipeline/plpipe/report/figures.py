@@ -158,6 +158,7 @@ def bias_convergence(
     biases: Mapping[str, Mapping[str, np.ndarray]],
     style: FigureStyle = REPORT_STYLE,
     labels: Labels | None = None,
+    settled: Mapping[str, Mapping[str, int]] | None = None,
 ) -> Figure:
     """Joint-angle bias estimates over time (RLS, Eq. 34-35), one panel per system.
 
@@ -171,14 +172,22 @@ def bias_convergence(
         Size, type and legend placement.
     labels : mapping of str to str, optional
         Display label of each system (the panel titles).
+    settled : mapping of system to mapping of joint label to int, optional
+        Sample after which each estimate stays in its tolerance band (the
+        RLS diagnostics' ``settled_after``), marked with a dot on its curve.
     """
     joints = max((list(j) for j in biases.values()), key=len, default=[])
     figure, axes = new_figure(style, STACKED_PANEL, legend=joints, rows=len(biases), sharex=True)
     axis = time_buckets(t, DISPLAY_BUCKETS)
     for row, (ax, (system, estimates)) in enumerate(zip(axes[:, 0], biases.items())):
+        marks = (settled or {}).get(system, {})
         for label, values in estimates.items():
             t_shown, b_shown = minmax_envelope(axis, values)
-            ax.plot(t_shown, b_shown * MRAD_PER_RAD, linewidth=style.line_width_pt, label=label)
+            (line,) = ax.plot(t_shown, b_shown * MRAD_PER_RAD, linewidth=style.line_width_pt, label=label)
+            if label in marks:
+                sample = marks[label]
+                ax.plot([t[sample]], [values[sample] * MRAD_PER_RAD], marker="o", linestyle="none",
+                        markersize=2 * style.line_width_pt + 2.5, color=line.get_color())
         ax.set(ylabel="bias [mrad]", title=display_name(system, labels))
         ax.margins(x=0)
         _legend(ax, style, first=row == 0)

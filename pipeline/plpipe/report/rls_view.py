@@ -101,6 +101,13 @@ def _variance_text(value: float | None) -> str:
     return MISSING if value is None else f"{value:.{VARIANCE_DIGITS}g}"
 
 
+def settled_samples(diagnostics: Mapping[str, Any], samples: int) -> dict[str, int]:
+    """Sample after which each unknown stays settled, by label; unknowns not settled (or not stated) left out."""
+    names = _labels(diagnostics)
+    settled = _numbers(diagnostics, "settled_after", len(names))
+    return {name: int(s) for name, s in zip(names, settled) if s is not None and 0 <= s < samples}
+
+
 def _time_text(sample: float, t: np.ndarray) -> str:
     """Time of a sample from the start of the log [s] (the index clipped to the log)."""
     if t.size == 0:
