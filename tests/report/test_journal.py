@@ -104,3 +104,18 @@ def test_cli_exports_every_experiment_of_a_processed_root(tmp_path, demo_process
 def test_cli_refuses_mixed_or_bad_options_with_status_2(tmp_path, demo_processed, arguments, message):
     result = CliRunner().invoke(main, ["export", str(demo_processed), *arguments])
     assert result.exit_code == 2 and message in result.output
+
+
+def test_journal_figures_set_every_text_in_8_pt(inputs):
+    import matplotlib
+    from matplotlib.text import Text
+    from plpipe.report.assemble import figure_builders
+
+    style = parse_width("single")
+    with matplotlib.rc_context(style.rc()):
+        for build in figure_builders(inputs, None, style):
+            figure = build().figure
+            figure.canvas.draw()
+            sizes = {t.get_fontsize() for t in figure.findobj(Text) if t.get_text() and t.get_visible()}
+            assert sizes == {8.0}, (figure, sizes)
+            assert figure.get_size_inches()[0] == SINGLE_COLUMN_IN
