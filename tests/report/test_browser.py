@@ -6,7 +6,6 @@ Without it the test fails when ``CI`` is set and is skipped otherwise.
 
 from __future__ import annotations
 
-import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -18,6 +17,7 @@ from plpipe.report.assemble import FIGURE_NAMES
 from plpipe.report.html import render_report
 
 from tests.helpers.html_tree import parse
+from tests.helpers.tools import required_tool
 
 pytestmark = pytest.mark.browser
 
@@ -31,13 +31,7 @@ PASS_GREEN = (0x1B, 0x7F, 0x3B)  # --pass in report.css: the PASSED badge
 
 def chromium() -> Path:
     """The browser, or fail (CI) / skip (elsewhere) with the reason."""
-    found = CHROMIUM if CHROMIUM.is_file() else (Path(p) if (p := shutil.which("chromium")) else None)
-    if found is None:
-        reason = "headless Chromium not found at /usr/bin/chromium (apt-get install -y chromium)"
-        if os.environ.get("CI"):
-            pytest.fail(reason)
-        pytest.skip(reason)
-    return found
+    return CHROMIUM if CHROMIUM.is_file() else Path(required_tool("chromium", "apt-get install -y chromium"))
 
 
 def run_chromium(browser: Path, profile: Path, *arguments: str) -> subprocess.CompletedProcess:
@@ -95,7 +89,7 @@ def test_missing_chromium_fails_on_ci_and_skips_elsewhere(monkeypatch, tmp_path,
         monkeypatch.delenv("CI", raising=False)
     else:
         monkeypatch.setenv("CI", ci)
-    with pytest.raises(outcome, match="headless Chromium not found"):
+    with pytest.raises(outcome, match="chromium not found"):
         chromium()
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import re
-import shutil
 import subprocess
 from pathlib import Path
 
@@ -16,6 +15,7 @@ from plpipe.report.figure_style import DOUBLE_COLUMN_IN, JOURNAL_DPI, POINTS_PER
 from plpipe.report.journal import FigureFormat, export_figures, parse_width
 
 from tests.helpers.report_fixtures import build_inputs
+from tests.helpers.tools import required_tool
 
 FIGURES = ("fig9_y_before", "fig10_y_after", "bias_convergence", "rls_diagnostics", "xy_path_ellipses", "truth_errors")
 MEDIA_BOX = re.compile(rb"/MediaBox\s*\[\s*0\s+0\s+([\d.]+)\s+([\d.]+)\s*\]")
@@ -49,8 +49,7 @@ def test_a_bad_width_is_an_input_error_on_the_option(text):
 
 @pytest.mark.parametrize("width", ["single", "double"])
 def test_pdf_figures_have_the_width_asked_and_no_type3_font(inputs, tmp_path, width):
-    if shutil.which("pdffonts") is None:
-        pytest.skip("pdffonts (poppler-utils) not installed")
+    required_tool("pdffonts", "apt-get install -y poppler-utils")
     style = parse_width(width)
     written = export_figures(inputs, tmp_path, style, FigureFormat.PDF)
     assert [p.stem for p in written] == list(FIGURES)
@@ -65,8 +64,7 @@ def test_pdf_figures_have_the_width_asked_and_no_type3_font(inputs, tmp_path, wi
 
 def test_the_report_style_would_leave_type3_fonts(inputs, tmp_path):
     """The check above can fail: matplotlib's default PDF fonts are Type 3."""
-    if shutil.which("pdffonts") is None:
-        pytest.skip("pdffonts (poppler-utils) not installed")
+    required_tool("pdffonts", "apt-get install -y poppler-utils")
     from plpipe.report.assemble import figure_builders
 
     spec = figure_builders(inputs, None)[0]()

@@ -6,8 +6,6 @@ them); without it the compile test fails when ``CI`` is set and is skipped other
 
 from __future__ import annotations
 
-import os
-import shutil
 import subprocess
 from pathlib import Path
 
@@ -21,6 +19,7 @@ from plpipe.report.latex_layout import Layout, means_latex
 from plpipe.report.tables import means_table
 
 from tests.helpers.report_fixtures import check_dict
+from tests.helpers.tools import required_tool
 
 TABLE_III = (  # the paper's Table III with its own numbers (fixture check of the paper's values)
     "% plpipe: Table III, mean y before and after bias removal (exp-a).\n"
@@ -74,13 +73,7 @@ def test_the_paper_layout_is_latex_only(fmt):
 
 
 def pdflatex() -> str:
-    found = shutil.which("pdflatex")
-    if found is None:
-        reason = "pdflatex not found (apt-get install -y texlive-latex-base texlive-latex-recommended)"
-        if os.environ.get("CI"):
-            pytest.fail(reason)
-        pytest.skip(reason)
-    return found
+    return required_tool("pdflatex", "apt-get install -y texlive-latex-base texlive-latex-recommended")
 
 
 def compile_latex(body: str, folder: Path) -> subprocess.CompletedProcess:
@@ -110,14 +103,3 @@ def test_the_compile_check_can_fail(tmp_path):
     command = [pdflatex(), "-interaction=nonstopmode", "-halt-on-error", "table.tex"]
     result = subprocess.run(command, cwd=tmp_path, capture_output=True, text=True, timeout=120, check=False)
     assert result.returncode != 0 and "Undefined control sequence" in result.stdout
-
-
-@pytest.mark.parametrize(("ci", "outcome"), [("1", pytest.fail.Exception), (None, pytest.skip.Exception)])
-def test_missing_pdflatex_fails_on_ci_and_skips_elsewhere(monkeypatch, ci, outcome):
-    monkeypatch.setattr(shutil, "which", lambda name: None)
-    if ci is None:
-        monkeypatch.delenv("CI", raising=False)
-    else:
-        monkeypatch.setenv("CI", ci)
-    with pytest.raises(outcome, match="pdflatex not found"):
-        pdflatex()
