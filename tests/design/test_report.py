@@ -74,7 +74,7 @@ def test_page_has_every_section(paper_html):
 
 def test_table_i_analogue_lists_both_designs(paper_report):
     header, rows = table_i_rows(paper_report)
-    assert header == ["η", "Manipulator", "PL1", "PL2", "PL1 (Table I)", "PL2 (Table I)"]
+    assert header == ["η", "Manipulator", "pl1", "pl2", "pl1 (Table I)", "pl2 (Table I)"]  # names as written
     assert [row[0] for row in rows] == ["ℓ1 [mm]", "ℓ2 [mm]", "ℓ3 [mm]", "x0 [mm]", "y0 [mm]", "φ [rad]", "φ − φ_tool [rad]"]
     assert [row[1] for row in rows] == ["335.0", "439.5", "250.0", "0.0", "0.0", "-1.571", "0.000"]  # Table I, manipulator column
     assert [row[4] for row in rows] == ["246.0", "681.0", "223.0", "8.0", "-25.0", "-1.751", "-0.180"]  # Table I, PL1
@@ -153,7 +153,7 @@ def test_weave_figure_plots_the_weave_analysis(paper_report):
     fused = next(line for line in axes[1].get_lines() if line.get_label() == "Fused (MLE), designed")
     np.testing.assert_allclose(fused.get_xdata(), weave.x_m * 1e3, rtol=1e-15)
     np.testing.assert_allclose(fused.get_ydata(), weave.mle[:, 1] * 1e6, rtol=1e-15)
-    table_i = next(line for line in axes[2].get_lines() if line.get_label() == "PL2, Table I")
+    table_i = next(line for line in axes[2].get_lines() if line.get_label() == "pl2, Table I")
     assert table_i.get_linestyle() == "--"
     np.testing.assert_allclose(table_i.get_ydata(), paper_report.weaves["comparison"].singular_values_m[1], rtol=1e-15)
     assert [ax.get_ylim()[0] for ax in axes] == [0.0, 0.0, 0.0]
