@@ -47,10 +47,9 @@ def test_a_bad_width_is_an_input_error_on_the_option(text):
     assert caught.value.where == "--width"
 
 
-@pytest.mark.parametrize("width", ["single", "double"])
-def test_pdf_figures_have_the_width_asked_and_no_type3_font(inputs, tmp_path, width):
+def test_pdf_figures_have_the_width_asked_and_no_type3_font(inputs, tmp_path):
     required_tool("pdffonts", "apt-get install -y poppler-utils")
-    style = parse_width(width)
+    style = parse_width("single")  # the double width is checked on the SVG
     written = export_figures(inputs, tmp_path, style, FigureFormat.PDF)
     assert [p.stem for p in written] == list(FIGURES)
     for path in written:
