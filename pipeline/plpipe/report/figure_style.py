@@ -126,6 +126,6 @@ def journal_style(width_in: float) -> FigureStyle:
     return FigureStyle(
         width_in=width_in, panel_height_in=min(0.62 * width_in, 2.6), font_pt=JOURNAL_FONT_PT,
         line_width_pt=0.6, mean_line_width_pt=0.8, margin_left_in=0.62, margin_right_in=0.18,
-        margin_bottom_in=0.36, margin_top_in=0.2, gap_rows_in=0.42, gap_columns_in=0.5,
+        margin_bottom_in=0.42, margin_top_in=0.2, gap_rows_in=0.42, gap_columns_in=0.62,
         legend=LegendPlace.TOP, dpi=JOURNAL_DPI,
     )

@@ -311,7 +311,7 @@ def path_with_ellipses(
         dx, dy = ellipse_outline(sigma[0, 0], sigma[0, 1], sigma[1, 1])
         ax_mean.plot(dx * UM_PER_M, dy * UM_PER_M, color=colours.get(name, "tab:gray"),
                      linewidth=style.mean_line_width_pt, label=display_name(name, labels))
-    ax_mean.set(xlabel="Δx [µm]", ylabel="Δy [µm]", title="mean pose, true size", aspect="equal")
+    ax_mean.set(xlabel="Δx [µm]", ylabel="Δy [µm]", title="mean pose", aspect="equal")
     if not mean_pose_sigma:
         ax_mean.text(0.5, 0.5, "no resolution analysis\nat the mean pose", ha="center", va="center",
                      transform=ax_mean.transAxes, color="0.4")
