@@ -47,7 +47,7 @@ def test_rls_figure_draws_scalar_traces_and_eigenvalues(make_inputs):
     np.testing.assert_array_equal(line.get_xdata(), inputs.t[diagnostics["trace_samples"]])
     np.testing.assert_array_equal(line.get_ydata(), diagnostics["trace_variance_growth"])
     np.testing.assert_array_equal(eigen_axes.get_lines()[0].get_ydata(), diagnostics["information_eigenvalues"])
-    assert "trace_variance_growth at 24 traced samples" in spec.caption  # trace_theta is 2-D: bias figure shows it
+    assert "the variance growth at 24 traced samples" in spec.caption  # trace_theta is 2-D: bias figure shows it
     assert "Wind-up flagged: no; warnings: 1." in spec.caption
 
 

@@ -147,7 +147,8 @@ def _rls_figure(inputs: ReportInputs, style: FigureStyle) -> FigureSpec | None:
     if not traces and eigenvalues is None:
         return None
     t = inputs.t[samples.astype(int)] if traces else inputs.t[:0]
-    parts = [f"{', '.join(traces)} at {samples.size} traced samples over time"] if traces else []
+    traced = ", ".join(name.removeprefix(TRACE_PREFIX).replace("_", " ") for name in traces)
+    parts = [f"the {traced} at {samples.size} traced samples over time"] if traces else []
     if eigenvalues is not None:
         parts.append("the eigenvalues of the information matrix of the bias unknowns (ascending; a small one is a "
                      "weakly excited direction of Eq. 33)")
