@@ -3,6 +3,11 @@
 Every long series goes through the min/max envelope first, so a figure costs
 about the same for a 10-second and for a 10-hour log. Positions are plotted
 in [mm] (errors in [um]), joint-angle biases in [mrad].
+
+One function per figure; each takes a :class:`FigureStyle` (the report's by
+default, or a journal column's for ``plpipe export --figures``) and the
+display labels of the series. Draw and save a journal-style figure under
+``matplotlib.rc_context(style.rc())``: type sizes are read while drawing.
 """
 
 from __future__ import annotations
