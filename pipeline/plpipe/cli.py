@@ -384,6 +384,8 @@ def export(processed_dirs: tuple[Path, ...], kind: str | None, figures_dir: Path
     """
     if (kind is None) == (figures_dir is None):
         raise click.UsageError("give either --table or --figures")
+    _refuse_given(("layout", "decimals", "output") if figures_dir is not None else ("width",),
+                  "--figures" if figures_dir is not None else "--table")
     if figures_dir is not None:
         _export_figures(processed_dirs, figures_dir, fmt or "pdf", width)
         return
@@ -401,6 +403,15 @@ def export(processed_dirs: tuple[Path, ...], kind: str | None, figures_dir: Path
     else:
         atomic_write_text(output, text)
         click.echo(f"wrote {output}", err=True)
+
+
+def _refuse_given(names: tuple[str, ...], mode: str) -> None:
+    """Usage error for an option given on the command line that ``mode`` does not use."""
+    context = click.get_current_context()
+    given = [name for name in names if context.get_parameter_source(name) is click.core.ParameterSource.COMMANDLINE]
+    if given:
+        options = ", ".join(f"--{name}" for name in given)
+        raise click.UsageError(f"{options} {'has' if len(given) == 1 else 'have'} no effect with {mode}")
 
 
 def _export_figures(processed_dirs: tuple[Path, ...], figures_dir: Path, fmt: str, width: str) -> None:

@@ -96,7 +96,10 @@ def test_cli_exports_every_experiment_of_a_processed_root(tmp_path, demo_process
     [([], "either --table or --figures"), (["--table", "means", "--figures", "x"], "either --table or --figures"),
      (["--figures", "x", "--format", "latex"], "figures are pdf, svg or png"),
      (["--table", "means", "--format", "png"], "a table is csv, latex or markdown"),
-     (["--figures", "x", "--width", "huge"], "--width")],
+     (["--figures", "x", "--width", "huge"], "--width"),
+     (["--figures", "x", "--layout", "long"], "--layout has no effect with --figures"),
+     (["--figures", "x", "-o", "t.tex", "--decimals", "3"], "--decimals, --output have no effect with --figures"),
+     (["--table", "means", "--width", "double"], "--width has no effect with --table")],
 )
 def test_cli_refuses_mixed_or_bad_options_with_status_2(tmp_path, demo_processed, arguments, message):
     result = CliRunner().invoke(main, ["export", str(demo_processed), *arguments])
