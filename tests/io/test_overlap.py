@@ -1,9 +1,9 @@
-"""prefetched: the next item is produced in a background thread, in order, errors surfacing."""
+"""read_ahead and WriteBehind: one background item or write in flight, in order, errors surfacing in the caller."""
 
 import threading
 
 import pytest
-from plpipe.io.overlap import prefetched
+from plpipe.io.overlap import WriteBehind, read_ahead
 
 
 def test_items_arrive_in_order_each_computed_once():
@@ -14,7 +14,7 @@ def test_items_arrive_in_order_each_computed_once():
             produced.append(k)
             yield k
 
-    assert list(prefetched(items())) == list(range(50))
+    assert list(read_ahead(items())) == list(range(50))
     assert produced == list(range(50))
 
 
@@ -28,7 +28,7 @@ def test_the_producer_runs_in_another_thread_ahead_of_the_consumer():
         ready.set()  # produced while the consumer still holds item 0
         yield 1
 
-    consumer = prefetched(items())
+    consumer = read_ahead(items())
     assert next(consumer) == 0
     assert ready.wait(timeout=10)
     assert list(consumer) == [1]
@@ -40,14 +40,78 @@ def test_a_producer_error_is_raised_at_its_item():
         yield 1
         raise ValueError("bad block")
 
-    consumer = prefetched(items())
+    consumer = read_ahead(items())
     assert next(consumer) == 1
     with pytest.raises(ValueError, match="bad block"):
         next(consumer)
 
 
 def test_empty_and_early_stop():
-    assert list(prefetched(iter(()))) == []
-    consumer = prefetched(iter(range(10)))
+    assert list(read_ahead(iter(()))) == []
+    consumer = read_ahead(iter(range(10)))
     assert next(consumer) == 0
     consumer.close()  # the item in flight is finished and dropped, no thread left waiting
+
+
+def test_write_behind_runs_writes_in_order_in_another_thread():
+    done, threads = [], []
+
+    def write(k):
+        threads.append(threading.get_ident())
+        done.append(k)
+
+    with WriteBehind("test") as behind:
+        for k in range(20):
+            behind.submit(write, k)
+    assert done == list(range(20))
+    assert threading.get_ident() not in threads
+
+
+def test_write_behind_keeps_one_write_in_flight():
+    in_flight, most = [0], [0]
+    lock = threading.Lock()
+
+    def write(_):
+        with lock:
+            in_flight[0] += 1
+            most[0] = max(most[0], in_flight[0])
+        threading.Event().wait(0.002)
+        with lock:
+            in_flight[0] -= 1
+
+    with WriteBehind("test") as behind:
+        for k in range(10):
+            behind.submit(write, k)
+    assert most[0] == 1
+
+
+def test_a_write_error_is_raised_at_the_next_submit():
+    def write(k):
+        if k == 1:
+            raise OSError("disk full")
+
+    with pytest.raises(OSError, match="disk full"), WriteBehind("test") as behind:
+        behind.submit(write, 0)
+        behind.submit(write, 1)
+        behind.submit(write, 2)  # waits for write 1 and raises its error
+
+
+def test_a_write_error_is_raised_when_the_block_ends():
+    def write(_):
+        raise OSError("read-only file system")
+
+    with pytest.raises(OSError, match="read-only"), WriteBehind("test") as behind:
+        behind.submit(write, 0)
+
+
+def test_the_callers_error_wins_and_the_write_in_flight_finishes():
+    finished = threading.Event()
+
+    def write(_):
+        threading.Event().wait(0.05)
+        finished.set()
+
+    with pytest.raises(KeyError), WriteBehind("test") as behind:
+        behind.submit(write, 0)
+        raise KeyError("producer failed")
+    assert finished.is_set()

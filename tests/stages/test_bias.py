@@ -127,7 +127,7 @@ def test_blocking_does_not_change_the_table(constant_bias_experiment, tmp_path, 
     from plpipe.stages import bias
 
     whole = read_table(run_bias(constant_bias_experiment, tmp_path / "whole", mode=mode) / "bias.parquet")
-    monkeypatch.setattr(bias, "BLOCK_ROWS", 301)  # blocks of the prefetched RLS pass
+    monkeypatch.setattr(bias, "BLOCK_ROWS", 301)  # blocks of the read_ahead RLS pass
     monkeypatch.setattr(bias, "REGRESSOR_ROWS", 77)  # and regressor pieces within them
     blocked = read_table(run_bias(constant_bias_experiment, tmp_path / "blocked", mode=mode) / "bias.parquet")
     assert list(blocked.columns) == list(whole.columns)

@@ -1,31 +1,33 @@
-"""Overlap a stage's sequential parts on the machine's cores.
+"""Read-ahead and write-behind: the two ways a stage overlaps its sequential parts.
 
-numpy's whole-column operations, the compiled RLS recursion and Arrow's
-encoders release the GIL, so a producer running in a thread (the RLS
-estimates of the next block) genuinely runs while the main thread works on
-the previous block (corrected positions) and the Parquet writer compresses
-the one before.
+numpy's whole-column operations, the compiled RLS recursion, Arrow's readers
+and its encoders release the GIL, so one background thread genuinely runs
+while the main thread computes. Each helper keeps exactly one item in
+flight, so memory stays bounded by a block or two, and an error of the
+background work is raised in the main thread, at the item it belongs to.
+Where each is used, and what it saves, is listed in docs/performance.md.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
-from concurrent.futures import ThreadPoolExecutor
-from typing import TypeVar
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
+from types import TracebackType
+from typing import Any, TypeVar
 
 Item = TypeVar("Item")
 _END = object()  # sentinel: the producer is exhausted
 
 
-def prefetched(items: Iterable[Item]) -> Iterator[Item]:
-    """Iterate ``items`` with the next item computed in a background thread meanwhile.
+def read_ahead(items: Iterable[Item]) -> Iterator[Item]:
+    """Iterate ``items`` while the next item is produced in a background thread.
 
-    Items arrive in order and each is computed exactly once; an exception of
+    Items arrive in order and each is produced exactly once; an exception of
     the producer is raised here, at the item it failed on. If the consumer
     stops early, the item in flight is finished and dropped.
     """
     iterator = iter(items)
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="prefetch") as background:
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="read-ahead") as background:
         pending = background.submit(next, iterator, _END)
         while True:
             item = pending.result()
@@ -33,3 +35,41 @@ def prefetched(items: Iterable[Item]) -> Iterator[Item]:
                 return
             pending = background.submit(next, iterator, _END)  # the next item while the consumer works on this one
             yield item
+
+
+class WriteBehind:
+    """Run writes in a background thread, one at a time, while the caller computes the next.
+
+    Use as a context manager. :meth:`submit` first waits for the previous
+    write (raising its error), so at most one write is in flight; leaving the
+    block waits for the last one. When the block is left by an exception, the
+    write in flight is finished (its own error dropped) before the caller
+    closes what it writes to.
+    """
+
+    def __init__(self, name: str) -> None:
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix=name)
+        self._pending: Future | None = None
+
+    def submit(self, write: Callable[..., Any], *args: Any) -> None:
+        """Start ``write(*args)`` in the background once the previous write is done."""
+        self.wait()
+        self._pending = self._pool.submit(write, *args)
+
+    def wait(self) -> None:
+        """Wait for the write in flight, raising its error."""
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            pending.result()
+
+    def __enter__(self) -> WriteBehind:
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, error: BaseException | None, trace: TracebackType | None) -> None:
+        try:
+            if kind is None:
+                self.wait()
+            elif self._pending is not None:
+                self._pending.exception()  # let the write in flight finish; the caller's error is the one raised
+        finally:
+            self._pool.shutdown(wait=True)

@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Callable, Collection, Iterable, Iterator, Mapping
-from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -21,6 +20,7 @@ from plpipe.errors import InputError
 from plpipe.io.arrow_numpy import column_values, float_array
 from plpipe.io.atomic import atomic_path
 from plpipe.io.contract import table_units
+from plpipe.io.overlap import WriteBehind
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -69,27 +69,21 @@ def write_chunks(
     one write in flight; a failed write is raised here, and a failing
     producer leaves no file behind.
     """
-    with atomic_path(path) as tmp, ThreadPoolExecutor(max_workers=1, thread_name_prefix="parquet-writer") as background:
-        writer = None
-        pending: Future | None = None
+    with atomic_path(path) as tmp:
         flush = os.open(tmp, os.O_RDONLY)  # any descriptor of the file: fdatasync on it flushes the file's pages
+        writer = None
         try:
-            for chunk in chunks:
+            with WriteBehind("parquet-writer") as behind:
+                for chunk in chunks:
+                    if writer is None:
+                        schema = _schema(list(chunk), table_units(table, chunk))
+                        writer = pq.ParquetWriter(tmp, schema, **WRITE_OPTIONS)
+                    behind.submit(_write_and_flush, writer, _batch(schema, chunk), flush)
                 if writer is None:
-                    schema = _schema(list(chunk), table_units(table, chunk))
-                    writer = pq.ParquetWriter(tmp, schema, **WRITE_OPTIONS)
-                batch = _batch(schema, chunk)
-                if pending is not None:
-                    pending.result()  # the previous chunk is written (or its error raised)
-                pending = background.submit(_write_and_flush, writer, batch, flush)
-            if writer is None:
-                raise ValueError("write_chunks needs at least one chunk")
-            pending.result()
+                    raise ValueError("write_chunks needs at least one chunk")
             document = metadata() if callable(metadata) else metadata
             writer.add_key_value_metadata({METADATA_KEY: json.dumps(document, sort_keys=True, allow_nan=False)})
         finally:
-            if pending is not None:
-                pending.exception()  # a producer error: let the write in flight finish before closing
             if writer is not None:
                 writer.close()
             os.close(flush)

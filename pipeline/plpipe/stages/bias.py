@@ -24,7 +24,7 @@ from plpipe.core.rls import UPDATE_BLOCK_SAMPLES, RlsStream, bias_regressors, pr
 from plpipe.core.tiles import tiles
 from plpipe.io.columns import bias_columns, fuse_block, numbered, pose_columns, theta_matrix, upstream_provenance
 from plpipe.io.experiment import StageContext
-from plpipe.io.overlap import prefetched
+from plpipe.io.overlap import read_ahead
 from plpipe.io.parquet import iter_chunks, read_metadata, write_chunks
 from plpipe.stages import ingest
 
@@ -118,6 +118,6 @@ def run(ctx: StageContext) -> Path:
     )
     target = ctx.processed / OUTPUT
     # the next block's recursion (or, offline, its reading) runs in a thread while this one is corrected
-    corrected = (_corrected(ctx, block, bias) for block, bias in prefetched(stream))
+    corrected = (_corrected(ctx, block, bias) for block, bias in read_ahead(stream))
     write_chunks(target, corrected, TABLE, lambda: _metadata(ctx, stream))  # metadata after the last block: final state
     return target

@@ -19,7 +19,7 @@ from plpipe.errors import InputError, PlpipeError
 from plpipe.io.atomic import atomic_write_text
 from plpipe.io.columns import CHUNK_ROWS, upstream_provenance
 from plpipe.io.experiment import StageContext
-from plpipe.io.overlap import prefetched
+from plpipe.io.overlap import read_ahead
 from plpipe.io.parquet import iter_chunks
 from plpipe.stages import bias, fuse, ingest, positions
 
@@ -101,7 +101,7 @@ def compute(ctx: StageContext) -> dict[str, Any]:
     names = [s.name for s in ctx.config.systems] + [MLE]
     sums = _Accumulator(names, ctx.config.reference.name)
     window = ctx.config.check
-    for block in prefetched(_blocks(ctx)):  # the next chunks are read while these are summed
+    for block in read_ahead(_blocks(ctx)):  # the next chunks are read while these are summed
         sums.add(block, check_window(block["t"], block["yr_lo"], block["yr_hi"], window.t_start, window.t_end))
     if sums.samples == 0:
         raise InputError(

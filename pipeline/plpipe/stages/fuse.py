@@ -10,7 +10,7 @@ from pathlib import Path
 
 from plpipe.io.columns import CHUNK_ROWS, FUSED_FIELDS, fuse_block, numbered, upstream_provenance
 from plpipe.io.experiment import StageContext
-from plpipe.io.overlap import prefetched
+from plpipe.io.overlap import read_ahead
 from plpipe.io.parquet import iter_chunks, write_chunks
 from plpipe.stages import positions
 
@@ -40,7 +40,7 @@ def run(ctx: StageContext) -> Path:
     wanted = ["t"] + [f"{s.name}_{f}" for s in ctx.config.systems for f in FUSED_FIELDS]
 
     def blocks():
-        for offset, block in prefetched(numbered(iter_chunks(source, wanted, CHUNK_ROWS))):  # next block read meanwhile
+        for offset, block in read_ahead(numbered(iter_chunks(source, wanted, CHUNK_ROWS))):  # next block read meanwhile
             yield {"t": block["t"], **fuse_block(ctx, block, offset)}
 
     weights = {s.name: s.weight for s in ctx.config.systems}
