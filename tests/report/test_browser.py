@@ -6,7 +6,6 @@ Without it the test fails when ``CI`` is set and is skipped otherwise.
 
 from __future__ import annotations
 
-import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -18,6 +17,7 @@ from plpipe.report.assemble import FIGURE_NAMES
 from plpipe.report.html import render_report
 
 from tests.helpers.html_tree import parse
+from tests.helpers.tools import required_tool
 
 pytestmark = pytest.mark.browser
 
@@ -31,13 +31,7 @@ PASS_GREEN = (0x1B, 0x7F, 0x3B)  # --pass in report.css: the PASSED badge
 
 def chromium() -> Path:
     """The browser, or fail (CI) / skip (elsewhere) with the reason."""
-    found = CHROMIUM if CHROMIUM.is_file() else (Path(p) if (p := shutil.which("chromium")) else None)
-    if found is None:
-        reason = "headless Chromium not found at /usr/bin/chromium (apt-get install -y chromium)"
-        if os.environ.get("CI"):
-            pytest.fail(reason)
-        pytest.skip(reason)
-    return found
+    return CHROMIUM if CHROMIUM.is_file() else Path(required_tool("chromium", "apt-get install -y chromium"))
 
 
 def run_chromium(browser: Path, profile: Path, *arguments: str) -> subprocess.CompletedProcess:
@@ -78,7 +72,7 @@ def test_dom_holds_the_verdict_table_iii_and_inline_figures(page, tmp_path):
     verdict = tree.by_id("verdict")
     assert verdict.attrs["class"] == "verdict passed" and "PASSED" in verdict.text()
     rows = {row[0]: row[1:] for row in tree.by_id("table-iii").rows()[2:]}
-    assert [rows[name][0] for name in ("Manipulator", "PL1", "PL2", "MLE")] == ["50.00", "48.40", "48.61", "49.03"]
+    assert [rows[name][0] for name in ("manipulator", "pl1", "pl2", "MLE")] == ["50.00", "48.40", "48.61", "49.03"]
     assert rows["True value range"] == ["48.35 ~ 48.95", "48.35 ~ 48.95"]
     for name in FIGURE_NAMES:
         figure = tree.by_id(f"fig-{name}")
@@ -95,5 +89,34 @@ def test_missing_chromium_fails_on_ci_and_skips_elsewhere(monkeypatch, tmp_path,
         monkeypatch.delenv("CI", raising=False)
     else:
         monkeypatch.setenv("CI", ci)
-    with pytest.raises(outcome, match="headless Chromium not found"):
+    with pytest.raises(outcome, match="chromium not found"):
         chromium()
+
+
+PROBE = (  # appended to a copy of the page: the test's own script writes the page's width into the DOM
+    "<script>document.documentElement.setAttribute('data-scroll-width', "
+    "String(document.scrollingElement.scrollWidth));</script>"
+)
+NARROW_PX = 700  # a laptop's half screen (headless Chromium will not open a window much narrower than 500 px)
+
+
+@pytest.mark.parametrize("width", [NARROW_PX, 1400])
+def test_no_horizontal_overflow_at_narrow_widths(page, tmp_path, width):
+    browser, report = page
+    probed = tmp_path / "probed.html"
+    probed.write_text(report.read_text(encoding="utf-8").replace("</body>", PROBE + "</body>"), encoding="utf-8")
+    dom = run_chromium(browser, tmp_path / "profile", f"--window-size={width},2000", "--dump-dom",
+                       probed.as_uri()).stdout
+    scroll_width = parse(dom).find_all("html")[0].attrs["data-scroll-width"]
+    assert int(scroll_width) <= width
+
+
+def test_the_overflow_probe_sees_a_page_that_is_too_wide(page, tmp_path):
+    """The check above can fail: a fixed 2000 px element makes the page scroll sideways."""
+    browser, _ = page
+    wide = tmp_path / "wide.html"
+    wide.write_text(f"<!DOCTYPE html><html><body><div style='width:2000px'>x</div>{PROBE}</body></html>",
+                    encoding="utf-8")
+    dom = run_chromium(browser, tmp_path / "profile", f"--window-size={NARROW_PX},800", "--dump-dom",
+                       wide.as_uri()).stdout
+    assert int(parse(dom).find_all("html")[0].attrs["data-scroll-width"]) > NARROW_PX
