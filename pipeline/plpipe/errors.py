@@ -61,3 +61,7 @@ class OutOfReachError(NumericalError):
 
 class LockError(PlpipeError):
     """Another plpipe process holds the experiment's lock."""
+
+
+class OutputError(PlpipeError):
+    """An output cannot be written where asked (the disk or filesystem refused, or the place is not allowed)."""

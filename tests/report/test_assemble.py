@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from plpipe.report.assemble import FIGURE_NAMES, figure_builders, numeric_vector, report_tables, truth_positions
+from plpipe.report.assemble import figure_builders, numeric_vector, report_tables, truth_positions
+from plpipe.report.layout import FIGURE_NAMES
 
 from tests.helpers.report_fixtures import rls_diagnostics
 

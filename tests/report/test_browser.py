@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from matplotlib.image import imread
-from plpipe.report.assemble import FIGURE_NAMES
+from plpipe.report.layout import FIGURE_NAMES
 from plpipe.report.html import render_report
 
 from tests.helpers.html_tree import parse

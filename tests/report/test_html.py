@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 from plpipe.errors import InputError
 from plpipe.report import html as html_module
-from plpipe.report.assemble import FIGURE_NAMES
+from plpipe.report.layout import FIGURE_NAMES
 from plpipe.report.html import page_html, render_report
 
 from tests.helpers.html_tree import parse

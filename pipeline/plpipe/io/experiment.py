@@ -28,6 +28,9 @@ class RunOptions:
         Rerun stages even when their inputs are unchanged.
     dry_run : bool
         Only say which stages would run, and why.
+    rehash : bool
+        Verify every input and output by content, not by size and
+        modification time (a file replaced with its old size and mtime).
     """
 
     processed_root: Path = DEFAULT_PROCESSED
@@ -37,6 +40,7 @@ class RunOptions:
     engine: str | None = None
     force: bool = False
     dry_run: bool = False
+    rehash: bool = False
 
 
 @dataclass(frozen=True)

@@ -13,15 +13,17 @@ from plpipe import __version__
 HASH_CHUNK_BYTES = 1 << 20  # read files in 1 MiB pieces
 
 
-def file_sha256(path: str | Path) -> str:
+def file_sha256(path: str | Path, fresh: bool = False) -> str:
     """SHA-256 of a file's bytes, read in chunks.
 
     Each version of a file (path, size, modification time) is hashed once per
     process: the cache and the provenance of a stage read the same inputs.
+    ``fresh`` reads the bytes again even so (a file rewritten with its old
+    size and modification time), and remembers the new hash.
     """
     stat = os.stat(path)
     key = (str(Path(path).resolve()), stat.st_size, stat.st_mtime_ns)
-    if key not in _HASHED:
+    if fresh or key not in _HASHED:
         digest = hashlib.sha256()
         with open(path, "rb") as handle:
             for block in iter(lambda: handle.read(HASH_CHUNK_BYTES), b""):

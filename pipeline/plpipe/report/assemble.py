@@ -17,11 +17,7 @@ from plpipe.report.tables import RESOLUTION_SCIENTIFIC, Table, means_table, reso
 from plpipe.report.truth import truth_error_table, truth_on_samples
 from plpipe.report.views import value_text
 
-FIGURE_NAMES = (
-    "fig9_y_before", "fig10_y_after", "bias_convergence", "rls_diagnostics", "xy_path_ellipses", "truth_errors"
-)
 TRACE_PREFIX = "trace_"  # RLS diagnostics traced at the samples listed in trace_samples
-TABLE_NAMES = ("table3_means", "table2_resolution", "truth_errors")
 
 
 @dataclass(frozen=True)

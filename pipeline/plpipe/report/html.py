@@ -18,46 +18,63 @@ import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
+from urllib.parse import quote
 
 import jinja2
 import plpipe
 from markupsafe import Markup
 from plpipe.io.atomic import atomic_write_text
 from plpipe.report import views, worker
-from plpipe.report.assemble import (
-    FIGURE_NAMES,
-    TABLE_NAMES,
-    FigureBuilder,
-    TableSpec,
-    figure_builders,
-    report_tables,
-    truth_positions,
-)
+from plpipe.report.assemble import FigureBuilder, TableSpec, figure_builders, report_tables, truth_positions
 from plpipe.report.figure_files import save_figure
 from plpipe.report.formatting import TableFormat, format_table
 from plpipe.report.inputs import ReportInputs
+from plpipe.report.layout import (
+    FIGURE_NAMES,
+    FIGURE_SUFFIXES,
+    FIGURES_DIR,
+    REPORT_FILE,
+    TABLE_NAMES,
+    TABLE_SUFFIXES,
+    TABLES_DIR,
+)
 from plpipe.report.numbers import format_fixed
 from plpipe.report.style import display_name
 from plpipe.report.tables import Table
 
-REPORT_FILE = "report.html"
 TEMPLATE = "report.html"
-TABLE_SUFFIX = {TableFormat.CSV: ".csv", TableFormat.LATEX: ".tex", TableFormat.MARKDOWN: ".md"}
-FIGURE_SUFFIXES = (".svg", ".pdf")
+TABLE_SUFFIX = dict(zip((TableFormat.CSV, TableFormat.LATEX, TableFormat.MARKDOWN), TABLE_SUFFIXES))
+# what a page may load or run: nothing but its own inline CSS and data: images (no script, no request)
+CONTENT_SECURITY_POLICY = "default-src 'none'; img-src data:; style-src 'unsafe-inline'; base-uri 'none'; form-action 'none'"
 TABLE_DECIMALS = 2  # LaTeX/Markdown decimals of the report's tables, as the paper
 TRUTH_DECIMALS = 1  # [um] on the page
 
 
 @functools.cache
 def environment() -> jinja2.Environment:
-    """Jinja2 environment of the report templates, autoescaping everything (one per process: it keeps them compiled)."""
-    return jinja2.Environment(
+    """Jinja2 environment of the report templates, autoescaping everything (one per process: it keeps them compiled).
+
+    Every page gets the global ``content_security_policy`` for its meta tag.
+    """
+    env = jinja2.Environment(
         loader=jinja2.PackageLoader("plpipe.report", "templates"),
         autoescape=True,
         undefined=jinja2.StrictUndefined,
         trim_blocks=True,
         lstrip_blocks=True,
     )
+    env.globals["content_security_policy"] = CONTENT_SECURITY_POLICY
+    return env
+
+
+def relative_url(*segments: str) -> str:
+    """A relative URL of path segments, each percent-encoded.
+
+    No character of a name (``:``, ``/``, ``#``, ``%``, ``?``, ``\\``) can then
+    make a scheme (``javascript:``), a query, a fragment or another folder:
+    ``relative_url("a:b#c", "report.html") == "a%3Ab%23c/report.html"``.
+    """
+    return "/".join(quote(segment, safe="") for segment in segments)
 
 
 def draw_figures(builders: Sequence[FigureBuilder], figures_dir: Path) -> list[dict[str, Any]]:
@@ -163,20 +180,20 @@ def render_report(inputs: ReportInputs, out_dir: Path, parallel: bool = True) ->
     truth_xy = truth_positions(inputs)
     builders = figure_builders(inputs, truth_xy)
     half = len(builders) // 2  # the later figures cost about as much as the earlier ones plus the tables
-    later = functools.partial(draw_figures, builders[half:], out_dir / "figures")
+    later = functools.partial(draw_figures, builders[half:], out_dir / FIGURES_DIR)
     child = worker.start(later) if parallel else None
     started = time.monotonic()
     try:
-        shown = draw_figures(builders[:half], out_dir / "figures")
+        shown = draw_figures(builders[:half], out_dir / FIGURES_DIR)
         tables = report_tables(inputs, truth_xy)
-        write_tables(tables, out_dir / "tables")
+        write_tables(tables, out_dir / TABLES_DIR)
         page_template()  # compiled while the worker draws
     except BaseException:
         worker.stop(child)  # no child left writing figures after a failed report
         raise
     shown += worker.finish(child, later, time.monotonic() - started)
-    remove_stale(out_dir / "figures", FIGURE_NAMES, {f["id"] for f in shown}, FIGURE_SUFFIXES)
-    remove_stale(out_dir / "tables", TABLE_NAMES, {t.name for t in tables}, tuple(TABLE_SUFFIX.values()))
+    remove_stale(out_dir / FIGURES_DIR, FIGURE_NAMES, {f["id"] for f in shown}, FIGURE_SUFFIXES)
+    remove_stale(out_dir / TABLES_DIR, TABLE_NAMES, {t.name for t in tables}, TABLE_SUFFIXES)
     truth = next((t.table for t in tables if t.name == "truth_errors"), None)
     report = out_dir / REPORT_FILE
     atomic_write_text(report, page_html(inputs, shown, truth))

@@ -8,7 +8,7 @@ from typing import Any
 
 import plpipe
 from plpipe.io.atomic import atomic_write_text
-from plpipe.report.html import environment
+from plpipe.report.html import environment, relative_url
 from plpipe.report.numbers import format_fixed
 
 MM_PER_M = 1000.0
@@ -25,7 +25,7 @@ def _row(result: Mapping[str, Any], reports_root: Path) -> dict[str, Any]:
     row.update(
         passed=check["passed"],
         true_range=f"{format_fixed(lo, 2)} .. {format_fixed(hi, 2)}",
-        link=Path(result["report"]).relative_to(reports_root.absolute()).as_posix(),
+        link=relative_url(*Path(result["report"]).relative_to(reports_root.absolute()).parts),
         systems=[
             {
                 "name": name,

@@ -14,6 +14,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from plpipe.errors import LockError
+from plpipe.io.atomic import make_folder, output_error
 
 LOCK_NAME = ".lock"
 
@@ -30,9 +31,17 @@ def experiment_lock(processed: Path, wait: bool = True, on_wait: Callable[[], No
         Wait for another holder to finish; otherwise raise LockError at once.
     on_wait : callable, optional
         Called once before waiting, to tell the user.
+
+    Raises
+    ------
+    OutputError
+        The folder or its lock file cannot be created (a read-only or full filesystem, a file in the way).
     """
-    processed.mkdir(parents=True, exist_ok=True)
-    fd = os.open(processed / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
+    make_folder(processed)
+    try:
+        fd = os.open(processed / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as error:
+        raise output_error(error, processed / LOCK_NAME) from None
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)

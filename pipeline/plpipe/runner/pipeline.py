@@ -3,19 +3,32 @@
 raw -> ingest -> positions -> fuse -> bias -> check -> report, each stage a
 module with ``NAME``, ``inputs(ctx)``, ``outputs(ctx)``, ``params(ctx)`` and
 ``run(ctx)``.
+
+The outputs of an experiment always form one consistent set: as soon as a
+stage has replaced its outputs with different content, the outputs and
+records of every later stage are removed (they were computed from what it
+replaced). A run that fails in
+a later stage therefore leaves the new outputs up to the last stage that
+succeeded and nothing after it; no check.json or report of the previous run
+remains to be taken for the verdict of the new data. A run that fails in its
+first stage to run changes nothing.
 """
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
 
+from plpipe.io.atomic import TEMP_PATTERN
 from plpipe.io.config import load_config
 from plpipe.io.experiment import RunOptions, StageContext
+from plpipe.report.layout import FIGURES_DIR, TABLES_DIR
 from plpipe.runner import cache
+from plpipe.runner.guard import refuse_overlaps, refuse_reserved_name
 from plpipe.runner.lock import experiment_lock
 from plpipe.stages import bias, check, fuse, ingest, positions, report
 
@@ -29,12 +42,13 @@ def stage_names() -> list[str]:
 
 @dataclass(frozen=True)
 class StageReport:
-    """What happened to one stage: ran (or would run, in a dry run), and why."""
+    """What happened to one stage: ran (or would run, in a dry run), and why; ``replaced``: its outputs' content changed."""
 
     name: str
     ran: bool
     reason: str
     outputs: tuple[Path, ...]
+    replaced: bool = False
 
 
 @dataclass(frozen=True)
@@ -61,18 +75,36 @@ def _stage(ctx: StageContext, stage: ModuleType, upstream_ran: str | None) -> St
     record = cache.load_record(ctx.processed, stage.NAME)
     params = cache.params_hash(stage.params(ctx))
     outputs = stage.outputs(ctx)
+    options = ctx.options
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="input-hashes") as hasher:
-        stamps = hasher.submit(cache.input_stamps, inputs, record)
-        decision = cache.decide_without_inputs(record, params, ctx.options.force)
+        stamps = hasher.submit(cache.input_stamps, inputs, record, options.rehash)
+        decision = cache.decide_without_inputs(record, params, options.force)
         if decision is None:
-            decision = cache.decide(record, stamps.result(), inputs, params, outputs, ctx.options.force)
-        if ctx.options.dry_run:
+            checked = [*outputs, *(p for p in cache.recorded_outputs(record) if _owned(ctx, p))]
+            decision = cache.decide(record, stamps.result(), inputs, params, checked, options.force, options.rehash)
+        if options.dry_run:
             if not decision.run and upstream_ran is not None:
                 decision = cache.Decision(True, f"upstream stage {upstream_ran} would run")
         elif decision.run:
             stage.run(ctx)
-            cache.write_record(ctx.processed, stage.NAME, stamps.result(), params, outputs)
+            outputs = stage.outputs(ctx)  # what it wrote (the report's figures and tables)
+            written = cache.write_record(ctx.processed, stage.NAME, stamps.result(), params, outputs)
+            replaced = cache.output_hashes(record) != {s.path: s.sha256 for s in written}
+            return StageReport(stage.NAME, True, decision.reason, tuple(outputs), replaced)
     return StageReport(stage.NAME, decision.run, decision.reason, tuple(outputs))
+
+
+def _owned(ctx: StageContext, path: Path) -> bool:
+    """Whether ``path`` lies in the experiment's output folders (a record names no other file plpipe would read)."""
+    return path.is_relative_to(ctx.processed) or path.is_relative_to(ctx.reports)
+
+
+def remove_downstream(ctx: StageContext, stage: ModuleType) -> None:
+    """Remove the records, then the outputs, of every stage after ``stage`` (they describe what it replaced)."""
+    for later in STAGES[STAGES.index(stage) + 1 :]:
+        cache.remove_record(ctx.processed, later.NAME)
+        for path in later.outputs(ctx):
+            path.unlink(missing_ok=True)
 
 
 def run_experiment(
@@ -88,7 +120,10 @@ def run_experiment(
     This is the unit of work of a batch: a plain function of (folder, options),
     safe to call from several processes (a lock per experiment).
     """
-    ctx = StageContext(load_config(folder), options)
+    config = load_config(folder)
+    refuse_reserved_name(config.folder)
+    refuse_overlaps([config.folder], options)
+    ctx = StageContext(config, options)
     names = stage_names()
     last = names.index(until) if until is not None else len(names) - 1
     result = ExperimentRun(ctx)
@@ -99,17 +134,30 @@ def run_experiment(
         return _run_stages(ctx, STAGES[: last + 1], result, on_stage)
 
 
+def owned_folders(ctx: StageContext) -> list[Path]:
+    """The folders plpipe writes for one experiment (never a raw folder: see :mod:`plpipe.runner.guard`)."""
+    return [ctx.processed, ctx.processed / cache.RECORD_DIR, ctx.reports, ctx.reports / FIGURES_DIR, ctx.reports / TABLES_DIR]
+
+
 def remove_stale_temporaries(ctx: StageContext) -> None:
-    """Delete temporary files left by a killed run (safe: the caller holds the experiment's lock)."""
-    for folder in (ctx.processed, ctx.processed / cache.RECORD_DIR, ctx.reports):
-        for leftover in folder.rglob(".*.tmp") if folder.is_dir() else ():
-            leftover.unlink(missing_ok=True)
+    """Delete the temporary files a killed run left (safe: the caller holds the experiment's lock).
+
+    Only files named as :func:`plpipe.io.atomic.atomic_path` names its
+    temporaries, and only directly in :func:`owned_folders`.
+    """
+    for folder in owned_folders(ctx):
+        for leftover in folder.glob(TEMP_PATTERN) if folder.is_dir() else ():
+            if not leftover.is_dir():
+                with contextlib.suppress(OSError):  # one left on a read-only disk harms nothing
+                    leftover.unlink(missing_ok=True)
 
 
 def _run_stages(ctx, stages, result, on_stage):
     upstream_ran = None
     for stage in stages:
         report_ = _stage(ctx, stage, upstream_ran)
+        if report_.replaced:
+            remove_downstream(ctx, stage)
         if report_.ran and upstream_ran is None:
             upstream_ran = stage.NAME
         result.stages.append(report_)

@@ -20,6 +20,7 @@ from plpipe.io.columns import bias_columns
 from plpipe.io.experiment import StageContext
 from plpipe.io.parquet import read_metadata, read_table_columns
 from plpipe.report.inputs import Columns, ReportInputs
+from plpipe.report.layout import written_files
 from plpipe.stages import bias, check, fuse, ingest, positions
 
 NAME = "report"
@@ -46,8 +47,8 @@ def inputs(ctx: StageContext) -> list[Path]:
 
 
 def outputs(ctx: StageContext) -> list[Path]:
-    """The report page (figures and tables are rewritten with it)."""
-    return [ctx.reports / OUTPUT]
+    """The report page and every figure and table file of it that is present (report.html first)."""
+    return written_files(ctx.reports)
 
 
 def params(ctx: StageContext) -> dict[str, Any]:
