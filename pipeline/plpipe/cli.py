@@ -39,6 +39,10 @@ def handle_errors(command: Callable[..., Any]) -> Callable[..., Any]:
             if debug:
                 raise
             _fail(str(error))
+        except OSError as error:  # what the system refused outside plpipe's own mapping: still one line naming the file
+            if debug:
+                raise
+            _fail(f"{error.filename or 'plpipe'}: {error.strerror or error}")
         except KeyboardInterrupt:
             click.echo("interrupted", err=True)
             sys.exit(130)
@@ -68,9 +72,13 @@ def emit_json(document: Any) -> None:
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the random errors and noise.")
 @click.option("--duration", "duration_s", type=click.FloatRange(min=0, min_open=True), default=None, help="Length of the log [s].")
 @click.option("--rate", "rate_hz", type=click.FloatRange(min=0, min_open=True), default=None, help="Sampling rate of the reference encoders [Hz].")
+@click.option("--overwrite", is_flag=True, help="Replace the logs of an existing simulated experiment in OUT_DIR.")
 @handle_errors
-def simulate(out_dir: Path, seed: int, duration_s: float | None, rate_hz: float | None) -> None:
+def simulate(out_dir: Path, seed: int, duration_s: float | None, rate_hz: float | None, overwrite: bool) -> None:
     """Write a simulated experiment folder of the paper's set-up (plus truth.parquet).
+
+    An existing experiment folder is refused unless --overwrite is given (and
+    then only if it holds a simulation's truth.parquet).
 
     \b
     Example:
@@ -79,7 +87,7 @@ def simulate(out_dir: Path, seed: int, duration_s: float | None, rate_hz: float 
     from plpipe.simulate.writer import simulate_experiment
 
     kwargs = {k: v for k, v in {"duration_s": duration_s, "rate_hz": rate_hz}.items() if v is not None}
-    folder = simulate_experiment(out_dir, seed=seed, **kwargs)
+    folder = simulate_experiment(out_dir, seed=seed, overwrite=overwrite, **kwargs)
     click.echo(f"wrote {folder}")
 
 
@@ -98,6 +106,9 @@ def experiment_options(command: Callable[..., Any]) -> Callable[..., Any]:
     for decorator in reversed(decorators):
         command = decorator(command)
     return command
+
+
+REHASH_HELP = "Verify every input and output by content, not by size and modification time (slower; e.g. weekly)."
 
 
 def _options(**kwargs: Any):
@@ -180,6 +191,7 @@ for _name in STAGE_HELP:
 @experiment_options
 @click.argument("experiment_dirs", nargs=-1, required=True, type=click.Path(file_okay=False, path_type=Path))
 @click.option("--strict", is_flag=True, help="Exit 1 when a check fails (a mean outside the laser range after bias removal).")
+@click.option("--rehash", is_flag=True, help=REHASH_HELP)
 @handle_errors
 def run(experiment_dirs: tuple[Path, ...], strict: bool, **kwargs: Any) -> None:
     """Run every stage (ingest, positions, fuse, bias, check, report) and print Table III.
@@ -195,9 +207,11 @@ def run(experiment_dirs: tuple[Path, ...], strict: bool, **kwargs: Any) -> None:
       plpipe run raw/exp-01 raw/exp-02 --lambda 0.9999 --strict
     """
     from plpipe.report.summary import format_check_summary
+    from plpipe.runner.guard import refuse_overlaps
     from plpipe.stages import check, report
 
     options = _options(**kwargs)
+    refuse_overlaps(experiment_dirs, options)  # before any experiment is processed
     failed, bad = False, []
     for folder in experiment_dirs:
         try:
@@ -332,6 +346,7 @@ class Progress:
 @click.option("--lambda", "forgetting_factor", type=click.FloatRange(0, 1, min_open=True), default=None, help="RLS forgetting factor for every experiment.")
 @click.option("--force", is_flag=True, help="Rerun every stage of every experiment.")
 @click.option("--dry-run", is_flag=True, help="Only print which stages of which experiments would run, and why.")
+@click.option("--rehash", is_flag=True, help=REHASH_HELP)
 @click.option("-q", "--quiet", count=True, help="Only failures (-qq: nothing but the exit status).")
 @click.option("-v", "--verbose", count=True, help="A line for every experiment, even unchanged ones.")
 @handle_errors
@@ -352,12 +367,14 @@ def batch(raw_root: Path, jobs: int | None, quiet: int, verbose: int, **kwargs: 
 
     from plpipe.report.index import write_index
     from plpipe.runner.batch import batch_summary, default_jobs, find_experiments, run_batch, write_summary
+    from plpipe.runner.guard import refuse_overlaps
 
     options = _options(**kwargs)
     folders = find_experiments(raw_root)
     verbosity = verbose - quiet
     if not folders:
         _fail(f"{raw_root}: no experiment.toml in this folder or below")
+    refuse_overlaps([raw_root, *folders], options)  # nothing is written into raw data
     started = time.perf_counter()
     progress = Progress(len(folders), verbosity if not options.dry_run else -1)
     results = run_batch(folders, options, jobs or default_jobs(), on_result=progress)

@@ -3,6 +3,7 @@
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from plpipe.errors import OutputError
 from plpipe.io.parquet import iter_chunks, read_metadata, write_chunks
 
 ROWS = 1000
@@ -60,7 +61,7 @@ def test_a_failing_background_write_is_raised(tmp_path, monkeypatch):
         raise OSError("disk full")
 
     monkeypatch.setattr(pq.ParquetWriter, "write_batch", failing_write)
-    with pytest.raises(OSError, match="disk full"):
+    with pytest.raises(OutputError, match="fused.parquet: cannot write: disk full"):
         write_chunks(target, _chunks(4), "fused", {})
     assert calls and len(calls) <= 2  # stopped at the first failed write (at most one more in flight)
     assert not target.exists()

@@ -259,10 +259,14 @@ def test_refuses_a_real_experiment_folder_or_a_file(tmp_path):
         simulate_experiment(tmp_path / "file", **SMALL)
 
 
-def test_rewrites_a_simulated_folder_and_keeps_other_files(tmp_path):
+def test_rewrites_a_simulated_folder_only_with_overwrite_and_keeps_other_files(tmp_path):
     folder = simulate_experiment(tmp_path / "exp", seed=1, **SMALL)
     (folder / "README.md").write_text("notes")
-    simulate_experiment(folder, seed=2, **SMALL)
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}
+    with pytest.raises(ConfigError, match="already holds a simulated experiment: --overwrite replaces its logs"):
+        simulate_experiment(folder, seed=2, **SMALL)
+    assert {p.name: p.read_bytes() for p in folder.iterdir()} == before
+    simulate_experiment(folder, seed=2, overwrite=True, **SMALL)
     assert (folder / "README.md").read_text() == "notes"
     assert "--seed 2" in (folder / "experiment.toml").read_text()
 

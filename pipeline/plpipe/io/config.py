@@ -22,6 +22,7 @@ CONFIG_NAME = "experiment.toml"
 DEFAULT_LAMBDA = 0.999999  # forgetting factor of the paper, 1 - 1e-6 (Eq. 36)
 DEFAULT_P0 = 0.15  # prior variance of each joint bias [rad^2] (Eq. 36)
 MM_PER_M = 1000.0
+MIN_LINKS = 2  # a chain of one link has a singular resolution covariance Sigma_i (rank 1)
 
 
 @dataclass(frozen=True)
@@ -164,6 +165,8 @@ def _system(entry: dict[str, Any], index: int, folder: Path, file: Path) -> Syst
     """Build one SystemConfig, checking that per-joint lists agree in length."""
     key = f"system[{index}]"
     k = len(entry["links_m"])
+    if k < MIN_LINKS:
+        raise ConfigError(f"a chain needs at least {MIN_LINKS} links: the resolution ellipse of one link is flat (Eq. 5), it cannot be fused", file, f"{key}.links_m")
     direction = entry.get("direction", [1] * k)
     for name, values in (("columns", entry["columns"]), ("home_rad", entry["home_rad"]), ("direction", direction)):
         if len(values) != k:

@@ -12,7 +12,10 @@ same either way and an error surfaces in the parent, raised by the same code
 with its own type and message. A child never outlives its use: it is reaped
 (killed first if it is still running) before :func:`finish` returns, even
 on KeyboardInterrupt; :func:`stop` kills and reaps it when the parent fails
-before it gets there.
+before it gets there. A parent killed outright (``kill -9``) reaps nothing:
+the child then gets SIGKILL from the kernel (``PR_SET_PDEATHSIG``), so it
+neither keeps running nor keeps the experiment's lock, whose descriptor it
+inherited.
 
 Fork without exec is used on Linux only. The child runs Python and numpy
 code only (no Arrow: the tables are read before the fork) and leaves with
@@ -21,6 +24,7 @@ code only (no Arrow: the tables are read before the fork) and leaves with
 
 from __future__ import annotations
 
+import ctypes
 import os
 import pickle
 import select
@@ -39,6 +43,7 @@ MIN_PATIENCE_S = 30.0  # [s] shortest wait for a child before it is taken for hu
 PATIENCE_FACTOR = 10.0  # a child may take this many times the parent's own share of the work [1]
 ORPHAN_ALARM_S = 3600  # [s] a child still alive this long ends itself (its parent died without reaping it)
 CHUNK_BYTES = 1 << 20  # pipe read size [B]
+PR_SET_PDEATHSIG = 1  # prctl option (linux/prctl.h): the signal a process gets when its parent dies
 
 
 @dataclass(frozen=True)
@@ -57,10 +62,18 @@ class Worker:
     pipe: int
 
 
-def _child(work: Callable[[], Any], pipe: int) -> NoReturn:
+def _die_with_parent(parent: int) -> None:
+    """Have the kernel kill this process when its parent dies; leave now if the parent is already gone."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) != 0 or os.getppid() != parent:
+        os._exit(1)  # no safety net, or the parent died before it was set: the parent (if any) redoes the work
+
+
+def _child(work: Callable[[], Any], pipe: int, parent: int) -> NoReturn:
     """Run ``work`` in the child, send its pickled result, leave without running the parent's exit handlers."""
     status = 1
     try:
+        _die_with_parent(parent)
         signal.alarm(ORPHAN_ALARM_S)  # default action of SIGALRM: terminate
         payload = pickle.dumps(work(), protocol=pickle.HIGHEST_PROTOCOL)
         with os.fdopen(pipe, "wb") as stream:
@@ -77,6 +90,7 @@ def start(work: Callable[[], Any]) -> Worker | None:
     if not FORK_AVAILABLE:
         return None
     read_end, write_end = os.pipe()
+    parent = os.getpid()
     try:
         with warnings.catch_warnings():
             # Python >= 3.12 warns when a process with native threads forks; the only ones here are
@@ -89,7 +103,7 @@ def start(work: Callable[[], Any]) -> Worker | None:
         return None
     if pid == 0:
         os.close(read_end)
-        _child(work, write_end)
+        _child(work, write_end, parent)
     os.close(write_end)
     return Worker(pid, read_end)
 

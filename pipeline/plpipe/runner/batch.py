@@ -23,11 +23,9 @@ from plpipe.errors import PlpipeError
 from plpipe.io.atomic import atomic_write_text
 from plpipe.io.config import CONFIG_NAME
 from plpipe.io.experiment import RunOptions
+from plpipe.runner.guard import SUMMARY_NAME, refuse_overlaps
 from plpipe.runner.pipeline import run_experiment
 from plpipe.stages import check, report
-
-SUMMARY_NAME = "batch-summary.json"
-INDEX_NAME = "index.html"
 
 
 def find_experiments(raw_root: Path) -> list[Path]:
@@ -99,7 +97,13 @@ def run_batch(
 
     Folders whose names collide are not processed (they would overwrite each
     other's outputs) and are reported as failed.
+
+    Raises
+    ------
+    OutputError
+        An output root overlaps one of the folders (nothing is written then).
     """
+    refuse_overlaps(folders, options)
     results = _name_clashes(folders)
     for item in results.values():
         if on_result is not None:

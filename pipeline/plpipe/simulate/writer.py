@@ -19,7 +19,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 from plpipe.errors import ConfigError
-from plpipe.io.atomic import atomic_path, atomic_write_text
+from plpipe.io.atomic import atomic_path, atomic_write_text, make_folder
 from plpipe.simulate.model import TIME_DECIMALS, Simulation, SimulationSetup, SystemSetup, counter_register, simulate
 
 DEFAULT_DURATION_S = 60.0  # [s] a real weaving log's length
@@ -241,12 +241,16 @@ def write_truth(path: Path, simulation: Simulation, document: dict[str, Any]) ->
         pq.write_table(table, tmp, compression="zstd", use_dictionary=False, use_byte_stream_split=True)
 
 
-def _check_target(out_dir: Path) -> None:
-    """Refuse a file, or a non-empty folder that is not a simulated experiment."""
+def _check_target(out_dir: Path, overwrite: bool) -> None:
+    """Refuse a file, a non-empty folder that is not a simulated experiment, and a simulated one unless ``overwrite``."""
     if out_dir.exists() and not out_dir.is_dir():
         raise ConfigError("is not a folder", out_dir)
-    if out_dir.is_dir() and any(out_dir.iterdir()) and not (out_dir / TRUTH_FILE).is_file():
+    if not out_dir.is_dir() or not any(out_dir.iterdir()):
+        return
+    if not (out_dir / TRUTH_FILE).is_file():
         raise ConfigError(f"folder is not empty and holds no {TRUTH_FILE}: refusing to overwrite a real experiment", out_dir)
+    if not overwrite:
+        raise ConfigError("folder already holds a simulated experiment: --overwrite replaces its logs", out_dir)
 
 
 def _setup(options: dict[str, Any]) -> SimulationSetup:
@@ -263,6 +267,7 @@ def simulate_experiment(
     seed: int = 0,
     duration_s: float = DEFAULT_DURATION_S,
     rate_hz: float = DEFAULT_RATE_HZ,
+    overwrite: bool = False,
     **options: Any,
 ) -> Path:
     """Simulate an experiment and write its folder.
@@ -270,13 +275,15 @@ def simulate_experiment(
     Parameters
     ----------
     out_dir : Path
-        The experiment folder (created; a previous simulation in it is replaced).
+        The experiment folder (created if missing).
     seed : int
         Seed of the tracking error, clock jitter and laser noise.
     duration_s : float
         Length of the reference log [s].
     rate_hz : float
         Sampling rate of the reference encoders [Hz].
+    overwrite : bool
+        Replace a previous simulation in ``out_dir`` (refused otherwise).
     **options
         Fields of :class:`~plpipe.simulate.model.SimulationSetup` to replace
         (``weaving=Weaving(excitation_y_m=0.0)``, ``passive=(...)``).
@@ -289,18 +296,21 @@ def simulate_experiment(
     Raises
     ------
     ConfigError
-        ``out_dir`` is a file or a non-empty folder without truth.parquet, an
-        unknown option, or a set-up the simulator refuses.
+        ``out_dir`` is a file, a non-empty folder without truth.parquet, a
+        simulated experiment without ``overwrite``, an unknown option, or a
+        set-up the simulator refuses.
+    OutputError
+        ``out_dir`` cannot be created or written.
     """
     out_dir = Path(out_dir)
-    _check_target(out_dir)
+    _check_target(out_dir, overwrite)
     setup = _setup(options)
     simulation = simulate(setup, duration_s, rate_hz, seed)
     arguments = command_line(seed, duration_s, rate_hz)
     if options:
         arguments += f" (and set-up options {', '.join(sorted(options))})"
     document = {"generator": f"plpipe simulate {arguments}", "setup": dataclasses.asdict(setup)}
-    out_dir.mkdir(parents=True, exist_ok=True)
+    make_folder(out_dir)
     write_truth(out_dir / TRUTH_FILE, simulation, document)
     atomic_write_text(out_dir / REFERENCE_FILE, reference_csv(simulation))
     atomic_write_text(out_dir / PASSIVE_FILE, passive_csv(simulation))

@@ -133,7 +133,30 @@ def _sources(ctx: StageContext) -> _Sources:
     counts = [_system_counts(system, log) for system, log in zip(ctx.config.systems, own_logs)]
     span = _common_span(ctx, logs, reference_log[reference.time_column])
     clocks = [None if log is reference_log else log[system.time_column] for system, log in zip(ctx.config.systems, own_logs)]
-    return _Sources(reference_log[reference.time_column][span], counts, clocks, span, *_laser_readings(ctx))
+    timeline = reference_log[reference.time_column][span]
+    laser_t, laser_y = _laser_readings(ctx)
+    _check_laser_overlap(ctx, timeline, laser_t)
+    return _Sources(timeline, counts, clocks, span, laser_t, laser_y)
+
+
+def _check_laser_overlap(ctx: StageContext, timeline: np.ndarray, laser_t: np.ndarray) -> None:
+    """Refuse a laser log with no time in common with the timeline inside the check window.
+
+    The check of Table III needs such samples; without them it would fail
+    only after positions, fusion and bias removal had been computed.
+    """
+    window = ctx.config.check
+    start = -np.inf if window.t_start is None else window.t_start
+    stop = np.inf if window.t_end is None else window.t_end
+    seen = timeline[span_of(timeline, laser_t)]
+    if not np.any((seen >= start) & (seen <= stop)):
+        laser = ctx.config.laser
+        raise InputError(
+            f"no time in common with the reference log {ctx.config.reference.file.name} inside the check window"
+            f" [{start:g}, {stop:g}] s (laser {laser_t[0]:g} to {laser_t[-1]:g} s, reference {timeline[0]:g} to {timeline[-1]:g} s)",
+            laser.file,
+            laser.time_column,
+        )
 
 
 def _rows(ctx: StageContext, sources: _Sources, block: slice) -> dict[str, np.ndarray]:
