@@ -6,6 +6,7 @@ Without it the test fails when ``CI`` is set and is skipped otherwise.
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -97,3 +98,46 @@ def test_missing_chromium_fails_on_ci_and_skips_elsewhere(monkeypatch, tmp_path,
         monkeypatch.setenv("CI", ci)
     with pytest.raises(outcome, match="headless Chromium not found"):
         chromium()
+
+
+HARNESS = """<!DOCTYPE html>
+<html><head><meta charset="utf-8"><title>harness</title></head><body><pre id="out"></pre>
+<iframe id="index" src="{index}"></iframe><iframe id="target"></iframe><iframe id="injected" src="{injected}"></iframe>
+<script>
+const index = document.getElementById("index"), target = document.getElementById("target"), seen = [];
+function visit(links, i) {{
+  if (i === links.length) {{
+    const injected = document.getElementById("injected").contentDocument.title;
+    document.getElementById("out").textContent = JSON.stringify({{seen: seen, injected: injected}});
+    return;
+  }}
+  target.onload = () => {{ seen.push([links[i].protocol, links[i].href, target.contentDocument.title]); visit(links, i + 1); }};
+  target.src = links[i].href;
+}}
+window.onload = () => visit(Array.from(index.contentDocument.querySelectorAll("a")), 0);
+</script></body></html>
+"""
+
+
+def test_index_links_open_their_reports_and_the_policy_blocks_script(tmp_path):
+    """Chromium follows every index link (hostile folder names) to its report; a script added to the index does not run."""
+    from plpipe.report.index import write_index
+
+    from tests.report.test_links_csp import HOSTILE_NAMES, summary
+
+    browser = chromium()
+    index = write_index(summary(tmp_path, HOSTILE_NAMES), tmp_path / "reports")
+    injected = index.with_name("injected.html")
+    script = '<script>document.title = "script ran";</script>'
+    injected.write_text(index.read_text(encoding="utf-8").replace("<main>", f"<main>{script}"), encoding="utf-8")
+    harness = tmp_path / "harness.html"
+    harness.write_text(HARNESS.format(index=index.as_uri(), injected=injected.as_uri()), encoding="utf-8")
+    flags = ("--allow-file-access-from-files", "--virtual-time-budget=20000", "--dump-dom")
+    dom = run_chromium(browser, tmp_path / "profile", *flags, harness.as_uri()).stdout
+    out = parse(dom).by_id("out").children
+    assert out, dom[-2000:]
+    result = json.loads(out[0])
+    assert [title for _, _, title in result["seen"]] == list(HOSTILE_NAMES)  # each link opened its own report
+    for name, (protocol, href, _) in zip(HOSTILE_NAMES, result["seen"]):
+        assert protocol == "file:" and href == (index.parent / name / "report.html").as_uri(), name
+    assert script in injected.read_text(encoding="utf-8") and result["injected"].startswith("plpipe batch")  # blocked by the policy
