@@ -105,3 +105,45 @@ def test_a_child_no_longer_wanted_is_killed_and_reaped():
     worker.stop(child)
     assert reaped(child.pid)
     worker.stop(None)  # nothing forked: nothing to do
+
+
+ORPHANED = """
+import sys, time
+from pathlib import Path
+from plpipe.report import worker
+from plpipe.runner.lock import experiment_lock
+
+with experiment_lock(Path(sys.argv[1])):  # the report stage runs under the experiment's lock
+    child = worker.start(lambda: time.sleep(600))  # a share of the figures that takes long
+    print(child.pid, flush=True)
+    time.sleep(600)
+"""
+
+
+def gone(pid: int) -> bool:
+    """The process has ended (absent, or a zombie its new parent has not reaped yet)."""
+    try:
+        with open(f"/proc/{pid}/stat") as handle:
+            return handle.read().rsplit(")", 1)[1].split()[0] == "Z"
+    except FileNotFoundError:
+        return True
+
+
+def test_the_child_dies_with_a_killed_parent_and_frees_the_lock(tmp_path):
+    import fcntl
+    import subprocess
+    import sys
+
+    from plpipe.runner.lock import LOCK_NAME
+
+    parent = subprocess.Popen([sys.executable, "-c", ORPHANED, str(tmp_path)], stdout=subprocess.PIPE, text=True)
+    child = int(parent.stdout.readline())
+    assert not gone(child)
+    parent.kill()  # kill -9 of the main process: it reaps nothing
+    parent.wait()
+    deadline = time.monotonic() + 10.0
+    while not gone(child) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert gone(child)
+    with open(tmp_path / LOCK_NAME, "w") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)  # raises BlockingIOError if anything still holds it
