@@ -144,6 +144,9 @@ def test_the_child_dies_with_a_killed_parent_and_frees_the_lock(tmp_path):
     deadline = time.monotonic() + 10.0
     while not gone(child) and time.monotonic() < deadline:
         time.sleep(0.05)
-    assert gone(child)
+    survived = not gone(child)
+    if survived:
+        os.kill(child, signal.SIGKILL)  # leave no orphan behind when the test fails
+    assert not survived
     with open(tmp_path / LOCK_NAME, "w") as handle:
         fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)  # raises BlockingIOError if anything still holds it
