@@ -23,7 +23,7 @@ from plpipe.runner import lock
 from plpipe.simulate.writer import simulate_experiment
 
 from tests.helpers.builders import base_config, write_experiment
-from tests.helpers.files import changed, snapshot
+from tests.helpers.files import changed, keep_pristine, restore_pristine, snapshot
 
 
 @pytest.fixture(scope="module")
@@ -33,16 +33,13 @@ def done(tmp_path_factory):
     simulate_experiment(lab / "raw" / "exp", seed=6, duration_s=2.0, rate_hz=50.0)
     result = CliRunner().invoke(main, ["run", str(lab / "raw" / "exp"), *roots(lab)])
     assert result.exit_code == 0, result.output
-    shutil.copytree(lab, lab.with_name("pristine"))
-    return lab
+    return keep_pristine(lab)
 
 
 @pytest.fixture
 def lab(done):
-    """The processed lab, restored in place (records hold absolute paths; copies keep modification times)."""
-    shutil.rmtree(done)
-    shutil.copytree(done.with_name("pristine"), done)
-    return done
+    """The processed lab as the module fixture left it."""
+    return restore_pristine(done)
 
 
 def roots(lab: Path) -> list[str]:
@@ -196,7 +193,7 @@ LAYOUTS = [  # (command, processed root, reports root, refused), relative to the
 @pytest.mark.parametrize(("command", "processed", "reports", "refused"), LAYOUTS)
 def test_no_file_outside_plpipe_output_folders_changes(tmp_path, done, command, processed, reports, refused):
     lab = tmp_path / "lab"
-    shutil.copytree(done.with_name("pristine") / "raw", lab / "raw")
+    shutil.copytree(restore_pristine(done) / "raw", lab / "raw")
     for folder in (lab, lab / "raw", lab / "raw" / "exp", lab / processed, lab / reports):
         folder.mkdir(parents=True, exist_ok=True)
         for name in (".notes.tmp", f"{atomic.TEMP_PREFIX}user{atomic.TEMP_SUFFIX}", "keep.txt"):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 
@@ -17,3 +18,16 @@ def snapshot(root: Path) -> dict[str, tuple[int, bytes]]:
 def changed(before: dict[str, tuple[int, bytes]], after: dict[str, tuple[int, bytes]]) -> set[str]:
     """Paths added, removed or modified between two snapshots."""
     return {path for path in before.keys() | after.keys() if before.get(path) != after.get(path)}
+
+
+def keep_pristine(folder: Path) -> Path:
+    """Copy ``folder`` beside itself (modification times kept), for :func:`restore_pristine`; return it."""
+    shutil.copytree(folder, folder.with_name(f"{folder.name}-pristine"), symlinks=True)
+    return folder
+
+
+def restore_pristine(folder: Path) -> Path:
+    """Put back ``folder`` as :func:`keep_pristine` copied it, in place (stage records hold absolute paths)."""
+    shutil.rmtree(folder, ignore_errors=True)
+    shutil.copytree(folder.with_name(f"{folder.name}-pristine"), folder, symlinks=True)
+    return folder

@@ -15,7 +15,7 @@ from plpipe.runner.pipeline import run_experiment, stage_names
 from plpipe.simulate.writer import simulate_experiment
 from plpipe.stages import fuse
 
-from tests.helpers.files import changed, snapshot
+from tests.helpers.files import changed, keep_pristine, restore_pristine, snapshot
 
 ALL = stage_names()
 
@@ -26,16 +26,13 @@ def done(tmp_path_factory):
     lab = tmp_path_factory.mktemp("lab") / "lab"
     simulate_experiment(lab / "raw" / "exp", seed=2, duration_s=2.0, rate_hz=50.0)
     run_experiment(lab / "raw" / "exp", options(lab))
-    shutil.copytree(lab, lab.with_name("pristine"))
-    return lab
+    return keep_pristine(lab)
 
 
 @pytest.fixture
 def lab(done):
-    """The processed lab, restored in place (records hold absolute paths; copies keep modification times)."""
-    shutil.rmtree(done)
-    shutil.copytree(done.with_name("pristine"), done)
-    return done
+    """The processed lab as the module fixture left it."""
+    return restore_pristine(done)
 
 
 def options(lab, **kwargs):
