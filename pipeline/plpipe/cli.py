@@ -1,7 +1,13 @@
 """The ``plpipe`` command line: parse options, call stages, map errors to exit codes.
 
-Exit status: 0 done; 1 a check failed under ``--strict`` or a batch had
-failures; 2 bad input or usage (one line ``error: ...`` on stderr).
+Exit status, the same rule for every command (:func:`exit_status`): 0 done;
+1 some experiment could not be processed while others were, or a check
+failed under ``--strict``; 2 nothing could be processed, bad input or usage
+(one line ``error: ...`` on stderr).
+
+Each command takes only the options it uses: the option groups below are
+combined per command (a stage command also takes the options of the earlier
+stages it brings up to date).
 """
 
 from __future__ import annotations
@@ -16,6 +22,7 @@ from typing import Any
 import click
 from plpipe import __version__
 from plpipe.errors import PlpipeError
+from plpipe.simulate import defaults as simulation
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -51,7 +58,7 @@ def handle_errors(command: Callable[..., Any]) -> Callable[..., Any]:
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(__version__, prog_name="plpipe")
+@click.version_option(__version__, "-V", "--version", prog_name="plpipe")
 @click.option("--debug", is_flag=True, help="Show tracebacks instead of one-line errors.")
 def main(debug: bool) -> None:
     """Precise end-effector positions from passive link systems.
@@ -62,6 +69,29 @@ def main(debug: bool) -> None:
     """
 
 
+@main.command()
+@click.argument("experiment_dir", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.option("--force", is_flag=True, help="Replace an existing experiment.toml.")
+@handle_errors
+def init(experiment_dir: Path, force: bool) -> None:
+    """Write a commented experiment.toml for a new folder of logs, to fill in.
+
+    It lists the CSV and Parquet logs found in the folder with their columns,
+    and every key of the contract with its default; values only you know are
+    marked FILL IN, and plpipe names those left until none is. An existing
+    experiment.toml is never overwritten (unless --force).
+
+    \b
+    Example:
+      plpipe init raw/exp-01 && $EDITOR raw/exp-01/experiment.toml
+    """
+    from plpipe.io.init_template import write_template
+    from plpipe.io.placeholders import PLACEHOLDER
+
+    target, template = write_template(experiment_dir, force)
+    click.echo(f"wrote {target}: {len(template.logs)} log file(s) listed, {len(template.unfilled)} value(s) to fill in (marked {PLACEHOLDER})")
+
+
 def emit_json(document: Any) -> None:
     """Print a JSON document on stdout."""
     click.echo(json.dumps(document, indent=2, sort_keys=False))
@@ -69,46 +99,76 @@ def emit_json(document: Any) -> None:
 
 @main.command()
 @click.argument("out_dir", type=click.Path(file_okay=False, path_type=Path))
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the random errors and noise.")
-@click.option("--duration", "duration_s", type=click.FloatRange(min=0, min_open=True), default=None, help="Length of the log [s].")
-@click.option("--rate", "rate_hz", type=click.FloatRange(min=0, min_open=True), default=None, help="Sampling rate of the reference encoders [Hz].")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the random errors, noise and homing biases.")
+@click.option("--duration", "duration_s", type=click.FloatRange(min=0, min_open=True), default=simulation.DEFAULT_DURATION_S, show_default=True, help="Length of the log [s].")
+@click.option("--rate", "rate_hz", type=click.FloatRange(min=0, min_open=True), default=simulation.DEFAULT_RATE_HZ, show_default=True, help="Sampling rate of the reference encoders [Hz].")
+@click.option(
+    "--biases", type=click.Choice([b.value for b in simulation.Biases]), default=simulation.Biases.DRAWN.value, show_default=True,
+    help="Homing biases drawn from the seed, each system's of the size of the demo's (seed 0 keeps the demo's own), or the demo's for every seed.",
+)
+@click.option("--bias-scale", type=click.FloatRange(min=0), default=simulation.DEFAULT_BIAS_SCALE, show_default=True, help="Factor on every injected homing bias (0: none).")
 @click.option("--overwrite", is_flag=True, help="Replace the logs of an existing simulated experiment in OUT_DIR.")
 @handle_errors
-def simulate(out_dir: Path, seed: int, duration_s: float | None, rate_hz: float | None, overwrite: bool) -> None:
+def simulate(out_dir: Path, seed: int, duration_s: float, rate_hz: float, biases: str, bias_scale: float, overwrite: bool) -> None:
     """Write a simulated experiment folder of the paper's set-up (plus truth.parquet).
 
-    An existing experiment folder is refused unless --overwrite is given (and
+    Every seed gives other tracking errors, clock jitter, laser noise and
+    homing biases; the same seed and options give the same bytes. An
+    existing experiment folder is refused unless --overwrite is given (and
     then only if it holds a simulation's truth.parquet).
 
     \b
     Example:
       plpipe simulate raw/sim-01 --seed 1 --duration 30 --rate 500
+      plpipe simulate raw/sim-02 --seed 2 --bias-scale 3
     """
     from plpipe.simulate.writer import simulate_experiment
 
-    kwargs = {k: v for k, v in {"duration_s": duration_s, "rate_hz": rate_hz}.items() if v is not None}
-    folder = simulate_experiment(out_dir, seed=seed, overwrite=overwrite, **kwargs)
+    folder = simulate_experiment(out_dir, seed=seed, duration_s=duration_s, rate_hz=rate_hz, biases=simulation.Biases(biases), bias_scale=bias_scale, overwrite=overwrite)
     click.echo(f"wrote {folder}")
 
 
-def experiment_options(command: Callable[..., Any]) -> Callable[..., Any]:
-    """Options shared by ``run`` and every stage command."""
-    path = click.Path(file_okay=False, path_type=Path)
-    decorators = [
-        click.option("--processed", "processed_root", type=path, default=Path("processed"), show_default=True, help="Root of the processed tables."),
-        click.option("--reports", "reports_root", type=path, default=Path("reports"), show_default=True, help="Root of the reports."),
-        click.option("--lambda", "forgetting_factor", type=click.FloatRange(0, 1, min_open=True), default=None, help="RLS forgetting factor, overrides [rls] lambda."),
-        click.option("--mode", type=click.Choice(["online", "offline"]), default=None, help="RLS mode, overrides [rls] mode."),
-        click.option("--engine", type=click.Choice(["fast", "filterpy"]), default=None, help="RLS engine, overrides [rls] engine."),
-        click.option("--force", is_flag=True, help="Rerun stages even when their inputs are unchanged."),
-        click.option("--dry-run", is_flag=True, help="Only print which stages would run, and why."),
-    ]
-    for decorator in reversed(decorators):
-        command = decorator(command)
-    return command
+DIRECTORY = click.Path(file_okay=False, path_type=Path)
 
 
-REHASH_HELP = "Verify every input and output by content, not by size and modification time (slower; e.g. weekly)."
+def option_group(*decorators: Callable[[Any], Any]) -> Callable[[Any], Any]:
+    """One decorator applying several click options, listed in the order ``--help`` shows them."""
+
+    def apply(command: Callable[..., Any]) -> Callable[..., Any]:
+        for decorator in reversed(decorators):
+            command = decorator(command)
+        return command
+
+    return apply
+
+
+#: What every command that runs stages takes: where the tables go, and whether to rerun.
+STAGE_OPTIONS = option_group(
+    click.option("--processed", "processed_root", type=DIRECTORY, default=Path("processed"), show_default=True, help="Root of the processed tables."),
+    click.option("--force", is_flag=True, help="Rerun stages even when their inputs are unchanged."),
+    click.option("--dry-run", is_flag=True, help="Only print which stages would run, and why."),
+)
+#: The RLS overrides: taken by the bias stage and every command that brings it up to date.
+RLS_OPTIONS = option_group(
+    click.option("--lambda", "forgetting_factor", type=click.FloatRange(0, 1, min_open=True), default=None, help="RLS forgetting factor, overrides [rls] lambda."),
+    click.option("--mode", type=click.Choice(["online", "offline"]), default=None, help="RLS mode, overrides [rls] mode."),
+    click.option("--engine", type=click.Choice(["fast", "filterpy"]), default=None, help="RLS engine, overrides [rls] engine."),
+)
+#: Where the reports go: taken by the report stage, run and batch.
+REPORT_OPTIONS = option_group(
+    click.option("--reports", "reports_root", type=DIRECTORY, default=Path("reports"), show_default=True, help="Root of the reports."),
+)
+#: How much run and batch say.
+VERBOSITY_OPTIONS = option_group(
+    click.option("-q", "--quiet", count=True, help="Only failures (-qq: nothing but the exit status and an exit-2 error line)."),
+    click.option("-v", "--verbose", count=True, help="A line for every stage or experiment, even unchanged ones, also when not on a terminal."),
+)
+#: How the cache verifies files (run and batch): by content with --rehash.
+REHASH_OPTIONS = option_group(
+    click.option("--rehash", is_flag=True, help="Verify every input and output by content, not by size and modification time (slower; e.g. weekly)."),
+)
+#: Every option that changes what a run computes or writes (run and batch).
+ALL_RUN_OPTIONS = option_group(STAGE_OPTIONS, RLS_OPTIONS, REPORT_OPTIONS, REHASH_OPTIONS)
 
 
 def _options(**kwargs: Any):
@@ -123,22 +183,27 @@ def _stage_line(experiment: str, report: Any, dry_run: bool) -> str:
     return f"{experiment}: {report.name}: {'would run' if dry_run else 'ran'} ({report.reason})"
 
 
-def run_one(experiment_dir: Path, options: Any, until: str | None = None) -> Any:
-    """Run the stages of one experiment, with stage lines on stderr when it is a terminal (always in a dry run)."""
+def run_one(experiment_dir: Path, options: Any, until: str | None = None, verbosity: int = 0) -> Any:
+    """Run the stages of one experiment, saying what ran on stderr.
+
+    Stage lines go to stderr on a terminal (always with ``verbosity > 0``,
+    and on stdout in a dry run); the RLS warnings unless ``verbosity < 0``.
+    """
     from plpipe.runner.pipeline import run_experiment
 
     name = experiment_dir.name
-    chatty = options.dry_run or sys.stderr.isatty()
+    chatty = options.dry_run or verbosity > 0 or (verbosity == 0 and sys.stderr.isatty())
 
     def on_stage(report: Any) -> None:
         if chatty:
             click.echo(_stage_line(name, report, options.dry_run), err=not options.dry_run)
 
     def on_wait() -> None:
-        click.echo(f"{name}: waiting for another plpipe process to finish with it", err=True)
+        if verbosity >= 0:
+            click.echo(f"{name}: waiting for another plpipe process to finish with it", err=True)
 
     result = run_experiment(experiment_dir, options, until=until, on_stage=on_stage, on_wait=on_wait)
-    if "bias" in result.ran:
+    if "bias" in result.ran and not options.dry_run and verbosity >= 0:  # a dry run wrote no bias.parquet
         for warning in rls_warnings(result.context):
             click.echo(f"warning: {name}: RLS: {warning}", err=True)
     return result
@@ -152,6 +217,20 @@ def rls_warnings(ctx: Any) -> list[str]:
     return list(read_metadata(ctx.processed / bias.OUTPUT).get("diagnostics", {}).get("warnings", []))
 
 
+def exit_status(experiments: int, unusable: int, gate_failed: bool) -> int:
+    """The one exit-status rule of ``run`` and ``batch`` (the README's table).
+
+    2 when nothing could be processed (every experiment given had bad input
+    or crashed); 1 when some experiment could not be processed or, under
+    ``--strict``, a check did not pass; 0 otherwise.
+    """
+    if experiments and unusable == experiments:
+        return EXIT_BAD_INPUT
+    if unusable or gate_failed:
+        return EXIT_FAILED
+    return EXIT_OK
+
+
 STAGE_HELP = {
     "ingest": "Read the raw logs: joint angles on the reference timeline and the laser interval (ingest.parquet).",
     "positions": "Forward kinematics and resolution covariance of every system (positions.parquet, Eq. 1-5).",
@@ -160,12 +239,24 @@ STAGE_HELP = {
     "check": "Means before/after bias removal against the laser interval (check.json, Table III).",
     "report": "Self-contained HTML report with figures and paper tables (reports/<experiment>/).",
 }
-STAGE_NOTE = "Earlier stages are brought up to date first when their inputs changed; up-to-date stages are skipped."
+#: The options of each stage command: its own and those of the earlier stages it brings up to date.
+STAGE_COMMAND_OPTIONS = {
+    "ingest": (STAGE_OPTIONS,),
+    "positions": (STAGE_OPTIONS,),
+    "fuse": (STAGE_OPTIONS,),
+    "bias": (STAGE_OPTIONS, RLS_OPTIONS),
+    "check": (STAGE_OPTIONS, RLS_OPTIONS),
+    "report": (STAGE_OPTIONS, RLS_OPTIONS, REPORT_OPTIONS),
+}
+STAGE_NOTE = (
+    "Earlier stages are brought up to date first when their inputs changed; up-to-date stages are skipped. "
+    "A stage takes only the options that it or an earlier stage uses."
+)
 
 
 def _stage_command(name: str) -> None:
-    @experiment_options
-    @click.argument("experiment_dir", type=click.Path(file_okay=False, path_type=Path))
+    @option_group(*STAGE_COMMAND_OPTIONS[name])
+    @click.argument("experiment_dir", type=DIRECTORY)
     @handle_errors
     def command(experiment_dir: Path, **kwargs: Any) -> None:
         as_json = kwargs.pop("as_json", False)
@@ -188,49 +279,50 @@ for _name in STAGE_HELP:
 
 
 @main.command()
-@experiment_options
-@click.argument("experiment_dirs", nargs=-1, required=True, type=click.Path(file_okay=False, path_type=Path))
+@ALL_RUN_OPTIONS
+@VERBOSITY_OPTIONS
+@click.argument("experiment_dirs", nargs=-1, required=True, type=DIRECTORY)
 @click.option("--strict", is_flag=True, help="Exit 1 when a check fails (a mean outside the laser range after bias removal).")
-@click.option("--rehash", is_flag=True, help=REHASH_HELP)
 @handle_errors
-def run(experiment_dirs: tuple[Path, ...], strict: bool, **kwargs: Any) -> None:
+def run(experiment_dirs: tuple[Path, ...], strict: bool, quiet: int, verbose: int, **kwargs: Any) -> None:
     """Run every stage (ingest, positions, fuse, bias, check, report) and print Table III.
 
     Stages whose inputs did not change since their last run are skipped
     (--force reruns them). A failed check is reported, but is an error only
     with --strict. With several experiments, one with bad input is reported
-    (error: ...) and the others still run; the exit status is then 2.
+    (error: ...) and the others still run. Exit status: 0 done, 1 some
+    experiment could not be processed (or a check failed under --strict),
+    2 nothing could be processed or usage (as for batch).
 
     \b
     Example:
       plpipe run raw/demo-weaving
-      plpipe run raw/exp-01 raw/exp-02 --lambda 0.9999 --strict
+      plpipe run raw/exp-01 raw/exp-02 --lambda 0.9999 --strict -q
     """
     from plpipe.report.summary import format_check_summary
     from plpipe.runner.guard import refuse_overlaps
     from plpipe.stages import check, report
 
-    options = _options(**kwargs)
+    options, verbosity = _options(**kwargs), verbose - quiet
     refuse_overlaps(experiment_dirs, options)  # before any experiment is processed
-    failed, bad = False, []
+    failed, bad = False, 0
     for folder in experiment_dirs:
         try:
-            result = run_one(folder, options)
+            result = run_one(folder, options, verbosity=verbosity)
         except PlpipeError as error:
             if len(experiment_dirs) == 1:
                 raise
-            click.echo(f"error: {error}", err=True)
-            bad.append(folder)
+            if verbosity > -2:
+                click.echo(f"error: {error}", err=True)
+            bad += 1
             continue
         if options.dry_run:
             continue
         document = check.load(result.context)
         failed |= not document["passed"]
-        click.echo(format_check_summary(document, result.context.reports / report.OUTPUT))
-    if bad:
-        sys.exit(EXIT_BAD_INPUT)
-    if strict and failed:
-        sys.exit(EXIT_FAILED)
+        if verbosity >= 0 or (verbosity == -1 and not document["passed"]):
+            click.echo(format_check_summary(document, result.context.reports / report.OUTPUT))
+    sys.exit(exit_status(len(experiment_dirs), bad, strict and failed))
 
 
 def parse_pose(value: str) -> tuple[float, float, float]:
@@ -341,22 +433,16 @@ class Progress:
 @main.command()
 @click.argument("raw_root", type=click.Path(exists=True, file_okay=False, path_type=Path))
 @click.option("--jobs", "-j", type=click.IntRange(min=1), default=None, help="Parallel processes [default: number of cores].")
-@click.option("--processed", "processed_root", type=click.Path(file_okay=False, path_type=Path), default=Path("processed"), show_default=True, help="Root of the processed tables.")
-@click.option("--reports", "reports_root", type=click.Path(file_okay=False, path_type=Path), default=Path("reports"), show_default=True, help="Root of the reports.")
-@click.option("--lambda", "forgetting_factor", type=click.FloatRange(0, 1, min_open=True), default=None, help="RLS forgetting factor for every experiment.")
-@click.option("--force", is_flag=True, help="Rerun every stage of every experiment.")
-@click.option("--dry-run", is_flag=True, help="Only print which stages of which experiments would run, and why.")
-@click.option("--rehash", is_flag=True, help=REHASH_HELP)
-@click.option("-q", "--quiet", count=True, help="Only failures (-qq: nothing but the exit status).")
-@click.option("-v", "--verbose", count=True, help="A line for every experiment, even unchanged ones.")
+@ALL_RUN_OPTIONS
+@VERBOSITY_OPTIONS
 @handle_errors
 def batch(raw_root: Path, jobs: int | None, quiet: int, verbose: int, **kwargs: Any) -> None:
     """Process every experiment folder under RAW_ROOT in parallel, skipping what is up to date.
 
     One broken experiment never stops the others. Writes reports/index.html
-    and processed/batch-summary.json. Exit status: 0 all succeeded, 1 any
+    and processed/batch-summary.json. Exit status: 0 all succeeded, 1 some
     experiment failed (bad input or a crash; a failed check is not a
-    failure), 2 usage.
+    failure), 2 every experiment failed, or usage (as for run).
 
     \b
     Example:
@@ -384,14 +470,16 @@ def batch(raw_root: Path, jobs: int | None, quiet: int, verbose: int, **kwargs: 
             reasons = result.get("reasons", {})
             todo = [f"{name} ({why})" for name, why in reasons.items() if name in result["ran"]]
             click.echo(f"{result['experiment']}: " + (result["error"] or ("would run " + ", ".join(todo) if todo else "up to date")))
-        return
-    summary = batch_summary(results, raw_root, options, time.perf_counter() - started)
-    write_summary(summary, options)
-    index = write_index(summary, Path(options.reports_root))
-    if verbosity > -2:
-        click.echo(f"{summary['succeeded']} of {summary['experiments']} experiments succeeded, {summary['checks_failed']} check(s) failed; {index}")
-    if summary["failed"]:
-        sys.exit(EXIT_FAILED)
+    else:
+        summary = batch_summary(results, raw_root, options, time.perf_counter() - started)
+        write_summary(summary, options)
+        index = write_index(summary, Path(options.reports_root))
+        if verbosity > -2:
+            click.echo(f"{summary['succeeded']} of {summary['experiments']} experiments succeeded, {summary['checks_failed']} check(s) failed; {index}")
+    status = exit_status(len(results), sum(result["status"] != "ok" for result in results), gate_failed=False)
+    if status == EXIT_BAD_INPUT:
+        _fail(f"{raw_root}: none of the {len(results)} experiment(s) could be processed")
+    sys.exit(status)
 
 
 @main.command()
