@@ -4,8 +4,8 @@ A failed or killed run therefore leaves the previous output exactly as it
 was, and a reader never sees a half-written file.
 
 Temporary files are named ``.plpipe-<target name>.<random>.tmp``: a prefix and
-suffix of plpipe's own, so that the clean-up after a killed run
-(:func:`is_temporary`) can never take a user's file for one of them.
+suffix of plpipe's own (``TEMP_PATTERN``), so that the clean-up after a
+killed run can never take a user's file for one of them.
 
 Whatever the operating system refuses on the way (a full disk, a file-size
 limit, a read-only filesystem, a path that is not a folder) is raised as
@@ -32,11 +32,6 @@ def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
-
-
-def is_temporary(path: Path) -> bool:
-    """Whether ``path`` is named as :func:`atomic_path` names its temporary files."""
-    return path.name.startswith(TEMP_PREFIX) and path.name.endswith(TEMP_SUFFIX)
 
 
 def refusal(error: OSError) -> str:

@@ -7,11 +7,11 @@ module with ``NAME``, ``inputs(ctx)``, ``outputs(ctx)``, ``params(ctx)`` and
 The outputs of an experiment always form one consistent set: as soon as a
 stage has replaced its outputs with different content, the outputs and
 records of every later stage are removed (they were computed from what it
-replaced). A run that fails in
-a later stage therefore leaves the new outputs up to the last stage that
-succeeded and nothing after it; no check.json or report of the previous run
-remains to be taken for the verdict of the new data. A run that fails in its
-first stage to run changes nothing.
+replaced). A run that fails in a later stage therefore leaves the new
+outputs up to the last stage that succeeded and nothing after it; no
+check.json or report of the previous run remains to be taken for the
+verdict of the new data. A run that fails in its first stage to run changes
+nothing.
 """
 
 from __future__ import annotations
