@@ -44,7 +44,7 @@ def test_a_symlinked_root_into_raw_data_is_refused(lab):
         refuse_overlaps([lab / "raw" / "exp"], RunOptions(processed_root=lab / "link", reports_root=lab / "reports"))
 
 
-ROOTS = [("raw/exp", "reports"), ("processed", "raw/exp"), ("raw/exp/out", "reports"), ("processed", "raw/exp/r"), (".", "reports"), ("processed", ".")]
+ROOTS = [("raw", "raw"), ("raw/exp", "reports"), ("processed", "raw/exp"), ("raw/exp/out", "reports"), ("processed", "raw/exp/r"), (".", "reports"), ("processed", ".")]
 
 
 @pytest.mark.parametrize("command", ["run", "batch"])
