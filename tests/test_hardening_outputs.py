@@ -220,3 +220,18 @@ def test_no_file_outside_plpipe_output_folders_changes(tmp_path, done, command, 
 
 def _inside_any(path: Path, folders: set[Path]) -> bool:
     return any(path.resolve().is_relative_to(folder) for folder in folders)
+
+
+@pytest.mark.parametrize("command", ["run", "batch"])
+def test_rehash_on_the_command_line_finds_a_log_replaced_with_its_old_stamp(lab, command):
+    log = lab / "raw" / "exp" / "laser.csv"
+    stat = log.stat()
+    log.write_bytes(log.read_bytes().replace(b"0.", b"1.", 1))
+    os.utime(log, ns=(stat.st_atime_ns, stat.st_mtime_ns))  # as cp -p or touch -r leave it
+    target = lab / "raw" / ("exp" if command == "run" else "")
+    args = [command, str(target), *roots(lab), "--dry-run"]
+    assert "would run" not in CliRunner().invoke(main, args).output
+    result = CliRunner().invoke(main, [*args, "--rehash"])
+    assert result.exit_code == 0, result.output
+    expected = "exp: ingest: would run (input changed: laser.csv)" if command == "run" else "exp: would run ingest (input changed: laser.csv)"
+    assert expected in result.output
