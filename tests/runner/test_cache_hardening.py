@@ -145,3 +145,14 @@ def test_clean_up_deletes_only_plpipe_temporaries_in_its_own_folders(lab):
     assert ran(lab) == []
     assert [p.exists() for p in ours] == [False] * len(ours)
     assert [p.exists() for p in theirs] == [True] * len(theirs)
+
+
+def test_a_record_naming_a_file_outside_the_output_folders_is_not_read(lab):
+    path = lab / "processed" / "exp" / ".stages" / "check.json"
+    record = json.loads(path.read_text())
+    outside = {"path": str(lab / "raw" / "exp" / "laser.csv"), "size": 1, "mtime_ns": 1, "sha256": "0" * 64}
+    inside = {**outside, "path": str(lab / "processed" / "exp" / "gone.json")}
+    path.write_text(json.dumps({**record, "outputs": [*record["outputs"], outside]}))
+    assert ran(lab) == []  # the raw log is neither stat'ed against the record nor hashed as an output
+    path.write_text(json.dumps({**record, "outputs": [*record["outputs"], inside]}))
+    assert ran(lab)[0] == "check"  # one of its own outputs that went missing: redone

@@ -161,7 +161,12 @@ def decide(
     force: bool,
     rehash: bool = False,
 ) -> Decision:
-    """Compare the current inputs with a stage's record, and its outputs (``outputs`` and every recorded one)."""
+    """Compare the current inputs with a stage's record, and ``outputs`` with the outputs it stamped.
+
+    The caller lists the outputs to verify: the stage's own and those of the
+    record that lie in the experiment's output folders (a tampered record
+    cannot make plpipe read any other file).
+    """
     settled = decide_without_inputs(record, params, force)
     if settled is not None:
         return settled
@@ -173,7 +178,7 @@ def decide(
     if set(recorded) != {str(p) for p in input_paths}:
         return Decision(True, "its list of inputs changed")
     written = _known(record, "outputs")
-    for path in dict.fromkeys([*outputs, *recorded_outputs(record)]):
+    for path in dict.fromkeys(outputs):
         if not output_intact(path, written.get(str(path)), rehash):
             return Decision(True, f"output missing or modified: {path.name}")
     return Decision(False, "up to date")
