@@ -70,7 +70,7 @@ from plpipe.core.rls_kernel import NO_FAILURE, selected_kernel
 from plpipe.core.rls_settings import RlsEngine, RlsKernel, RlsMode
 from plpipe.core.rls_state import COVARIANCE_CAP, RlsState, extend_trace, frozen, positive_vector, rls_initial_state, trace_stride_for
 from plpipe.core.tiles import tiles
-from plpipe.errors import ConfigError, NumericalError
+from plpipe.errors import ConfigError, NumericalError, plain
 
 UPDATE_BLOCK_SAMPLES = 65_536  # [1] samples per engine call within rls_update: bounds the Theta/probe temporaries
 DEFAULT_CHUNK_SAMPLES = 262_144  # [1] samples per block of rls_bias
@@ -82,7 +82,7 @@ def _joint_counts(joint_counts: Sequence[int]) -> np.ndarray:
     """Joint counts k_i as positive ints, or ConfigError."""
     counts = np.asarray(joint_counts)
     if counts.ndim != 1 or counts.size == 0 or counts.dtype.kind not in "iu" or np.any(counts <= 0):
-        raise ConfigError(f"joint counts must be positive integers, got {list(joint_counts)!r}", where="joint_counts")
+        raise ConfigError(f"joint counts must be positive integers, got {plain(list(joint_counts))}", where="joint_counts")
     return counts
 
 
@@ -535,7 +535,7 @@ def rls_bias(
     RlsResult
     """
     if isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1:
-        raise ConfigError(f"chunk size must be a positive integer, got {chunk_size!r}", where="chunk_size")
+        raise ConfigError(f"chunk size must be a positive integer, got {plain(chunk_size)}", where="chunk_size")
     H = np.asarray(H, dtype=float)
     z = np.asarray(z, dtype=float)
     samples = H.shape[0] if H.ndim else 0

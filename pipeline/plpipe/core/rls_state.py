@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from plpipe.errors import ConfigError
+from plpipe.errors import ConfigError, plain
 
 COVARIANCE_CAP = 1e6  # [1] P never exceeds this multiple of P_0 (floor on the prior's weight)
 TRACE_POINTS = 200  # [1] points of the convergence trace of a whole log
@@ -27,7 +27,7 @@ def positive_vector(values: Any, where: str) -> np.ndarray:
     except (TypeError, ValueError):
         array = np.empty(0)
     if array.ndim != 1 or array.size == 0 or not np.all(np.isfinite(array)) or np.any(array <= 0.0):
-        raise ConfigError(f"must be finite and positive numbers, got {values!r}", where=where)
+        raise ConfigError(f"must be finite and positive numbers, got {plain(values)}", where=where)
     return array
 
 
@@ -173,7 +173,7 @@ def rls_initial_state(prior_variance: np.ndarray, trace_stride: int = 1000) -> R
     """
     p0 = positive_vector(prior_variance, "prior_variance")
     if isinstance(trace_stride, bool) or not isinstance(trace_stride, (int, np.integer)) or trace_stride < 1:
-        raise ConfigError(f"trace stride must be a positive integer, got {trace_stride!r}", where="trace_stride")
+        raise ConfigError(f"trace stride must be a positive integer, got {plain(trace_stride)}", where="trace_stride")
     zeros = np.zeros(p0.size)
     return RlsState(
         frozen(p0), frozen(np.zeros((p0.size, p0.size))), frozen(zeros), frozen(zeros), _empty_trace(int(trace_stride), p0.size)
