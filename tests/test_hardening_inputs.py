@@ -129,7 +129,7 @@ KEYS = [  # (path in base_config(), ...): every kind of key, present or optional
     ("schema_version",), ("experiment", "description"), ("experiment", "date"),
     *[("system", i, key) for i in (0, 1) for key in (
         "name", "file", "time_column", "columns", "links_m", "base_m", "base_angle_rad", "home_rad", "pulses_per_rev",
-        "quadrature", "gear_ratio", "direction", "counter_bits", "weight", "tool_angle_offset_rad", "elbow", "rls_p0",
+        "quadrature", "gear_ratio", "direction", "counter_bits", "weight", "tool_angle_offset_rad", "elbow", "rls_p0", "label",
     )],
     ("system", 0, "links_m", 1), ("system", 1, "home_rad", 0), ("system", 1, "columns", 0),
     ("laser", "file"), ("laser", "time_column"), ("laser", "unit"), ("laser", "sensor", 0, "column"),

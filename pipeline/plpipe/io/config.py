@@ -282,7 +282,7 @@ def check_forgetting_factor(value: float, file: str | Path | None, where: str) -
     rule = jsonschema.Draft202012Validator(RLS_RULES["lambda"])
     error = jsonschema.exceptions.best_match(rule.iter_errors(value))
     if error is None and not math.isfinite(value):  # NaN satisfies any range of a JSON Schema
-        error = jsonschema.ValidationError(f"{value!r} is not a finite number")
+        error = jsonschema.ValidationError(f"{plain(value)} is not a finite number")
     if error is not None:
         raise ConfigError(f"forgetting factor: {error.message}", file, where)
     return float(value)
