@@ -64,6 +64,10 @@ def handle_errors(command: Callable[..., Any]) -> Callable[..., Any]:
             if debug:
                 raise
             _fail(str(error))
+        except OSError as error:  # what the system refused outside plpipe's own mapping: still one line naming the file
+            if debug:
+                raise
+            _fail(f"{error.filename or 'plpipe'}: {error.strerror or error}")
         except KeyboardInterrupt:
             click.echo("interrupted", err=True)
             sys.exit(130)
@@ -121,12 +125,15 @@ def emit_json(document: Any) -> None:
     help="Homing biases drawn from the seed, each system's of the size of the demo's (seed 0 keeps the demo's own), or the demo's for every seed.",
 )
 @click.option("--bias-scale", type=NON_NEGATIVE, default=simulation.DEFAULT_BIAS_SCALE, show_default=True, help="Factor on every injected homing bias (0: none).")
+@click.option("--overwrite", is_flag=True, help="Replace the logs of an existing simulated experiment in OUT_DIR.")
 @handle_errors
-def simulate(out_dir: Path, seed: int, duration_s: float, rate_hz: float, biases: str, bias_scale: float) -> None:
+def simulate(out_dir: Path, seed: int, duration_s: float, rate_hz: float, biases: str, bias_scale: float, overwrite: bool) -> None:
     """Write a simulated experiment folder of the paper's set-up (plus truth.parquet).
 
     Every seed gives other tracking errors, clock jitter, laser noise and
-    homing biases; the same seed and options give the same bytes.
+    homing biases; the same seed and options give the same bytes. An
+    existing experiment folder is refused unless --overwrite is given (and
+    then only if it holds a simulation's truth.parquet).
 
     \b
     Example:
@@ -135,7 +142,7 @@ def simulate(out_dir: Path, seed: int, duration_s: float, rate_hz: float, biases
     """
     from plpipe.simulate.writer import simulate_experiment
 
-    folder = simulate_experiment(out_dir, seed=seed, duration_s=duration_s, rate_hz=rate_hz, biases=simulation.Biases(biases), bias_scale=bias_scale)
+    folder = simulate_experiment(out_dir, seed=seed, duration_s=duration_s, rate_hz=rate_hz, biases=simulation.Biases(biases), bias_scale=bias_scale, overwrite=overwrite)
     click.echo(f"wrote {folder}")
 
 
@@ -191,8 +198,12 @@ VERBOSITY_OPTIONS = option_group(
     click.option("-q", "--quiet", count=True, help="Only what failed or did not pass (-qq: nothing but the exit status and an exit-2 error line)."),
     click.option("-v", "--verbose", count=True, help="A line for every stage or experiment, even unchanged ones, also when not on a terminal."),
 )
+#: How the cache verifies files (run and batch): by content with --rehash.
+REHASH_OPTIONS = option_group(
+    click.option("--rehash", is_flag=True, help="Verify every input and output by content, not by size and modification time (slower; e.g. weekly)."),
+)
 #: Every option that changes what a run computes or writes (run and batch).
-ALL_RUN_OPTIONS = option_group(STAGE_OPTIONS, RLS_OPTIONS, REPORT_OPTIONS)
+ALL_RUN_OPTIONS = option_group(STAGE_OPTIONS, RLS_OPTIONS, REPORT_OPTIONS, REHASH_OPTIONS)
 
 
 def _options(**kwargs: Any):
@@ -357,9 +368,11 @@ def run(experiment_dirs: tuple[Path, ...], strict: bool, quiet: int, verbose: in
       plpipe run raw/exp-01 raw/exp-02 --lambda 0.9999 --strict -q
     """
     from plpipe.report.summary import format_check_summary
+    from plpipe.runner.guard import refuse_overlaps
     from plpipe.stages import check, report
 
     options, verbosity = _options(**kwargs), verbose - quiet
+    refuse_overlaps(experiment_dirs, options)  # before any experiment is processed
     failed, bad = False, 0
     for folder in experiment_dirs:
         try:
@@ -581,12 +594,14 @@ def batch(raw_root: Path, jobs: int | None, strict: bool, quiet: int, verbose: i
 
     from plpipe.report.index import write_index
     from plpipe.runner.batch import batch_summary, default_jobs, find_experiments, run_batch, write_summary
+    from plpipe.runner.guard import refuse_overlaps
 
     options = _options(**kwargs)
     folders = find_experiments(raw_root)
     verbosity = verbose - quiet
     if not folders:
         _fail(f"{raw_root}: no experiment.toml in this folder or below")
+    refuse_overlaps([raw_root, *folders], options)  # nothing is written into raw data
     started = time.perf_counter()
     progress = Progress(len(folders), verbosity if not options.dry_run else QUIET_ALL)
     results = run_batch(folders, options, jobs or default_jobs(), on_result=progress)

@@ -76,6 +76,10 @@ class LockError(PlpipeError):
     """Another plpipe process holds the experiment's lock."""
 
 
+class OutputError(PlpipeError):
+    """An output cannot be written where asked (the disk or filesystem refused, or the place is not allowed)."""
+
+
 def plain(value: Any) -> str:
     """A value as a user reads it: numbers plainly (``0.055``, ``3``, ``nan``), sequences as ``[0.5, nan]``.
 
