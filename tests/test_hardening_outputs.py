@@ -160,7 +160,6 @@ def test_an_os_error_outside_plpipe_mapping_is_still_one_line(lab, monkeypatch):
         ({"check": {"t_start": 5.0}}, "laser.csv:t: no time in common with the reference log enc.csv inside the check window [5, inf] s"),
         ({"laser_offset_s": 10.0}, "laser.csv:t: no time in common with the reference log enc.csv inside the check window [-inf, inf] s"),
         ({"y_at_zero_m": float("nan")}, "experiment.toml:laser.sensor[0].y_at_zero_m: "),
-        ({"y_at_zero_m": 1e308, "unit": "m", "laser_cells": "1e308"}, "laser.csv:L1: y_at_zero_m + sign * reading is not finite anywhere"),
     ],
 )
 def test_what_would_fail_late_is_refused_before_any_output(tmp_path, change, message):
@@ -171,12 +170,7 @@ def test_what_would_fail_late_is_refused_before_any_output(tmp_path, change, mes
         config["check"] = change["check"]
     if "y_at_zero_m" in change:
         config["laser"]["sensor"][0]["y_at_zero_m"] = change["y_at_zero_m"]
-        config["laser"]["unit"] = change.get("unit", "mm")
     folder = write_experiment(tmp_path / "exp", config)
-    if "laser_cells" in change:  # a sensor whose every y overflows
-        laser = folder / "laser.csv"
-        lines = laser.read_text().splitlines()
-        laser.write_text("\n".join([lines[0]] + [f"{t},{change['laser_cells']},{l2}" for t, _, l2 in (line.split(",") for line in lines[1:])]) + "\n")
     if "laser_offset_s" in change:  # the laser logged 10 s after the encoders stopped
         laser = folder / "laser.csv"
         lines = laser.read_text().splitlines()

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from plpipe.core.signals import counts_to_angles, laser_interval, resample, span_of, unwrap_counts
 from plpipe.core.tiles import tiles
-from plpipe.errors import ConfigError, InputError
+from plpipe.errors import InputError
 from plpipe.io.columns import CHUNK_ROWS
 from plpipe.io.config import SystemConfig
 from plpipe.io.experiment import StageContext
@@ -107,8 +107,7 @@ def _laser_readings(ctx: StageContext) -> tuple[np.ndarray, list[np.ndarray]]:
     laser = ctx.config.laser
     data = read_columns(laser.file, [laser.time_column, *[s.column for s in laser.sensors]])
     check_increasing(laser.file, laser.time_column, data[laser.time_column])
-    with np.errstate(over="ignore"):  # an overflow gives inf, which the coverage check and the check stage leave out
-        return data[laser.time_column], [s.y_at_zero_m + s.sign * data[s.column] * laser.metres_per_unit for s in laser.sensors]
+    return data[laser.time_column], [s.y_at_zero_m + s.sign * data[s.column] * laser.metres_per_unit for s in laser.sensors]
 
 
 def _common_span(ctx: StageContext, logs: dict[tuple[Path, str], dict[str, np.ndarray]], timeline: np.ndarray) -> slice:
@@ -136,39 +135,30 @@ def _sources(ctx: StageContext) -> _Sources:
     clocks = [None if log is reference_log else log[system.time_column] for system, log in zip(ctx.config.systems, own_logs)]
     timeline = reference_log[reference.time_column][span]
     laser_t, laser_y = _laser_readings(ctx)
-    _check_laser_coverage(ctx, timeline, laser_t, laser_y)
+    _check_laser_overlap(ctx, timeline, laser_t)
     return _Sources(timeline, counts, clocks, span, laser_t, laser_y)
 
 
-def _check_laser_coverage(ctx: StageContext, timeline: np.ndarray, laser_t: np.ndarray, laser_y: list[np.ndarray]) -> None:
-    """Refuse a laser log that cannot give the check a single sample.
+def _check_laser_overlap(ctx: StageContext, timeline: np.ndarray, laser_t: np.ndarray) -> None:
+    """Refuse a laser log with no time in common with the timeline inside the check window.
 
-    That is a log with no time in common with the timeline inside the check
-    window, or a sensor with no finite reading there (a non-finite
-    ``y_at_zero_m`` is named as such). The check of Table III needs such
-    samples; without them it would fail only after positions, fusion and
-    bias removal had been computed.
+    The check of Table III needs such samples; without them it would fail
+    only after positions, fusion and bias removal had been computed. (Its
+    readings and ``y_at_zero_m`` are finite and bounded by the reader and
+    the config, so every such sample has a finite laser interval.)
     """
-    window, laser = ctx.config.check, ctx.config.laser
+    window = ctx.config.check
     start = -np.inf if window.t_start is None else window.t_start
     stop = np.inf if window.t_end is None else window.t_end
     seen = timeline[span_of(timeline, laser_t)]
-    inside = seen[(seen >= start) & (seen <= stop)]
-    if inside.size == 0:
+    if not np.any((seen >= start) & (seen <= stop)):
+        laser = ctx.config.laser
         raise InputError(
             f"no time in common with the reference log {ctx.config.reference.file.name} inside the check window"
             f" [{start:g}, {stop:g}] s (laser {laser_t[0]:g} to {laser_t[-1]:g} s, reference {timeline[0]:g} to {timeline[-1]:g} s)",
             laser.file,
             laser.time_column,
         )
-    # the laser samples that the timeline's samples inside the window are interpolated from
-    near = slice(max(int(np.searchsorted(laser_t, inside[0], side="right")) - 1, 0), int(np.searchsorted(laser_t, inside[-1])) + 1)
-    for index, (sensor, y) in enumerate(zip(laser.sensors, laser_y)):
-        if np.isfinite(y[near]).any():
-            continue
-        if not np.isfinite(sensor.y_at_zero_m):
-            raise ConfigError(f"must be a finite number, got {sensor.y_at_zero_m}", ctx.config.path, f"laser.sensor[{index}].y_at_zero_m")
-        raise InputError(f"y_at_zero_m + sign * reading is not finite anywhere in the check window [{start:g}, {stop:g}] s", laser.file, sensor.column)
 
 
 def _rows(ctx: StageContext, sources: _Sources, block: slice) -> dict[str, np.ndarray]:
