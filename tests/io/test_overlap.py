@@ -3,7 +3,7 @@
 import threading
 
 import pytest
-from plpipe.io.overlap import WriteBehind, read_ahead
+from plpipe.io.overlap import Background, WriteBehind, read_ahead
 
 
 def test_items_arrive_in_order_each_computed_once():
@@ -115,3 +115,29 @@ def test_the_callers_error_wins_and_the_write_in_flight_finishes():
         behind.submit(write, 0)
         raise KeyError("producer failed")
     assert finished.is_set()
+
+
+def test_background_runs_at_once_in_another_thread_and_returns_its_value():
+    started, release, threads = threading.Event(), threading.Event(), []
+
+    def call(a, b):
+        threads.append(threading.get_ident())
+        started.set()
+        release.wait(10)
+        return a + b
+
+    pending = Background(call, 2, 3)
+    assert started.wait(10)  # running before anyone asks for the result
+    release.set()
+    assert pending.result() == 5
+    assert pending.result() == 5  # asked again: the same value, no second call
+    assert threads[0] != threading.get_ident() and len(threads) == 1
+
+
+def test_background_error_is_raised_by_result():
+    def call():
+        raise OSError("no such file")
+
+    pending = Background(call)
+    with pytest.raises(OSError, match="no such file"):
+        pending.result()

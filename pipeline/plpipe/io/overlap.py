@@ -1,4 +1,4 @@
-"""Read-ahead and write-behind: the two ways a stage overlaps its sequential parts.
+"""Read-ahead, write-behind and one call in the background: every thread plpipe starts.
 
 numpy's whole-column operations, the compiled RLS recursion, Arrow's readers
 and its encoders release the GIL, so one background thread genuinely runs
@@ -10,6 +10,7 @@ Where each is used, and what it saves, is listed in docs/performance.md.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from types import TracebackType
@@ -73,3 +74,30 @@ class WriteBehind:
                 self._pending.exception()  # let the write in flight finish; the caller's error is the one raised
         finally:
             self._pool.shutdown(wait=True)
+
+
+class Background:
+    """One call running in a background thread from the moment it is made.
+
+    :meth:`result` waits for it and returns its value, or raises its error;
+    it may be called any number of times.
+    """
+
+    def __init__(self, call: Callable[..., Item], *args: Any) -> None:
+        self._value: Any = None
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, args=(call, args), name=f"background-{getattr(call, '__name__', 'call')}", daemon=True)
+        self._thread.start()
+
+    def _run(self, call: Callable[..., Any], args: tuple[Any, ...]) -> None:
+        try:
+            self._value = call(*args)
+        except BaseException as error:  # handed to the caller of result()
+            self._error = error
+
+    def result(self) -> Any:
+        """The call's value once it has returned (its error raised here)."""
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        return self._value

@@ -28,6 +28,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -132,19 +133,6 @@ def input_stamps(inputs: list[Path], record: dict[str, Any] | None, rehash: bool
     return [stamp(path, known.get(str(path)), rehash) for path in inputs]
 
 
-def decide_without_inputs(record: dict[str, Any] | None, params: str, force: bool) -> Decision | None:
-    """The decision when it does not depend on the input files (force, no record, new version or settings), else None."""
-    if force:
-        return Decision(True, "--force")
-    if record is None:
-        return Decision(True, "never run (no record)")
-    if record.get("plpipe_version") != __version__:
-        return Decision(True, f"plpipe version changed ({record.get('plpipe_version')} -> {__version__})")
-    if record.get("params") != params:
-        return Decision(True, "its settings in experiment.toml or on the command line changed")
-    return None
-
-
 def recorded_outputs(record: dict[str, Any] | None) -> list[Path]:
     """The outputs a record lists."""
     return [Path(path) for path in _known(record, "outputs")]
@@ -160,24 +148,32 @@ def output_intact(path: Path, entry: dict[str, Any] | None, rehash: bool = False
 
 def decide(
     record: dict[str, Any] | None,
-    inputs: list[FileStamp | None],
-    input_paths: list[Path],
     params: str,
+    input_stamps: Callable[[], list[FileStamp | None]],
+    input_paths: list[Path],
     outputs: list[Path],
     force: bool,
     rehash: bool = False,
 ) -> Decision:
-    """Compare the current inputs with a stage's record, and ``outputs`` with the outputs it stamped.
+    """Whether a stage must run: its record against its settings, its inputs and ``outputs``.
 
-    The caller lists the outputs to verify: the stage's own and those of the
-    record that lie in the experiment's output folders (a tampered record
-    cannot make plpipe read any other file).
+    ``input_stamps`` is called only when the answer depends on the input
+    files (not for --force, a missing record, a new plpipe version or new
+    settings), so the caller may be hashing them meanwhile. The caller lists
+    the outputs to verify: the stage's own and those of the record that lie
+    in the experiment's output folders (a tampered record cannot make plpipe
+    read any other file).
     """
-    settled = decide_without_inputs(record, params, force)
-    if settled is not None:
-        return settled
+    if force:
+        return Decision(True, "--force")
+    if record is None:
+        return Decision(True, "never run (no record)")
+    if record.get("plpipe_version") != __version__:
+        return Decision(True, f"plpipe version changed ({record.get('plpipe_version')} -> {__version__})")
+    if record.get("params") != params:
+        return Decision(True, "its settings in experiment.toml or on the command line changed")
     recorded = _known(record, "inputs")
-    for path, current in zip(input_paths, inputs):
+    for path, current in zip(input_paths, input_stamps()):
         previous = recorded.get(str(path))
         if previous is None or current is None or previous["sha256"] != current.sha256:
             return Decision(True, f"input changed: {path.name}")

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
@@ -27,6 +26,7 @@ from plpipe.errors import PlpipeError
 from plpipe.io.atomic import TEMP_PATTERN
 from plpipe.io.config import load_config
 from plpipe.io.experiment import RunOptions, StageContext
+from plpipe.io.overlap import Background
 from plpipe.report.layout import FIGURES_DIR, TABLES_DIR
 from plpipe.runner import cache
 from plpipe.runner.guard import refuse_overlaps, refuse_reserved_name
@@ -68,30 +68,29 @@ class ExperimentRun:
 def _stage(ctx: StageContext, stage: ModuleType, upstream_ran: str | None) -> StageReport:
     """Decide and, unless it is a dry run, run one stage.
 
-    The inputs are hashed in a background thread: when the decision does not
-    need their hashes (--force, first run, new settings) the stage runs
-    meanwhile, and the hashes are only awaited for its record.
+    The inputs are hashed in a background thread (see plpipe.io.overlap):
+    when the decision does not need their hashes (--force, first run, new
+    settings) the stage runs meanwhile, and the hashes are only awaited for
+    its record.
     """
     inputs = stage.inputs(ctx)
     record = cache.load_record(ctx.processed, stage.NAME)
     params = cache.params_hash(stage.params(ctx))
     outputs = stage.outputs(ctx)
     options = ctx.options
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="input-hashes") as hasher:
-        stamps = hasher.submit(cache.input_stamps, inputs, record, options.rehash)
-        decision = cache.decide_without_inputs(record, params, options.force)
-        if decision is None:
-            checked = [*outputs, *(p for p in cache.recorded_outputs(record) if _owned(ctx, p))]
-            decision = cache.decide(record, stamps.result(), inputs, params, checked, options.force, options.rehash)
-        if options.dry_run:
-            if not decision.run and upstream_ran is not None:
-                decision = cache.Decision(True, f"upstream stage {upstream_ran} would run")
-        elif decision.run:
-            stage.run(ctx)
-            outputs = stage.outputs(ctx)  # what it wrote (the report's figures and tables)
-            written = cache.write_record(ctx.processed, stage.NAME, stamps.result(), params, outputs)
-            replaced = cache.output_hashes(record) != {s.path: s.sha256 for s in written}
-            return StageReport(stage.NAME, True, decision.reason, tuple(outputs), replaced)
+    stamps = Background(cache.input_stamps, inputs, record, options.rehash)
+    checked = [*outputs, *(p for p in cache.recorded_outputs(record) if _owned(ctx, p))]
+    decision = cache.decide(record, params, stamps.result, inputs, checked, options.force, options.rehash)
+    if options.dry_run:
+        if not decision.run and upstream_ran is not None:
+            decision = cache.Decision(True, f"upstream stage {upstream_ran} would run")
+    elif decision.run:
+        stage.run(ctx)
+        outputs = stage.outputs(ctx)  # what it wrote (the report's figures and tables)
+        written = cache.write_record(ctx.processed, stage.NAME, stamps.result(), params, outputs)
+        replaced = cache.output_hashes(record) != {s.path: s.sha256 for s in written}
+        return StageReport(stage.NAME, True, decision.reason, tuple(outputs), replaced)
+    stamps.result()  # no thread outlives the stage (a hashing error is raised here too)
     return StageReport(stage.NAME, decision.run, decision.reason, tuple(outputs))
 
 

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import hashlib
 import importlib
-from concurrent.futures import ThreadPoolExecutor
 from importlib import resources
 from pathlib import Path
 from types import ModuleType
@@ -18,6 +17,7 @@ from typing import Any
 import pyarrow.parquet as pq
 from plpipe.io.columns import bias_columns
 from plpipe.io.experiment import StageContext
+from plpipe.io.overlap import Background
 from plpipe.io.parquet import read_metadata, read_table_columns
 from plpipe.report.inputs import Columns, ReportInputs
 from plpipe.report.layout import written_files
@@ -103,8 +103,7 @@ def run(ctx: StageContext) -> Path:
     """Render the report; return the path of report.html."""
     # Importing holds the interpreter, reading Parquet mostly does not: a thread imports while this one reads.
     # It is joined before drawing starts (the drawing forks a worker process, see plpipe.report.worker).
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="report-imports") as pool:
-        drawing = pool.submit(_import_drawing)
-        report_inputs = _inputs(ctx)
-        page = drawing.result()  # an import error is raised here
+    drawing = Background(_import_drawing)
+    report_inputs = _inputs(ctx)
+    page = drawing.result()  # an import error is raised here
     return page.render_report(report_inputs, ctx.reports)
