@@ -89,6 +89,8 @@ def experiment_options(command: Callable[..., Any]) -> Callable[..., Any]:
     decorators = [
         click.option("--processed", "processed_root", type=path, default=Path("processed"), show_default=True, help="Root of the processed tables."),
         click.option("--reports", "reports_root", type=path, default=Path("reports"), show_default=True, help="Root of the reports."),
+        click.option("--raw-root", "raw_root", type=click.Path(exists=True, file_okay=False, path_type=Path), default=None,
+                     help="Root of the lab's raw tree: outputs mirror the folder's path below it, as in a batch (default: named after the folder)."),
         click.option("--lambda", "forgetting_factor", type=click.FloatRange(0, 1, min_open=True), default=None, help="RLS forgetting factor, overrides [rls] lambda."),
         click.option("--mode", type=click.Choice(["online", "offline"]), default=None, help="RLS mode, overrides [rls] mode."),
         click.option("--engine", type=click.Choice(["fast", "filterpy"]), default=None, help="RLS engine, overrides [rls] engine."),
@@ -326,7 +328,9 @@ class Progress:
 
 @main.command()
 @click.argument("raw_root", type=click.Path(exists=True, file_okay=False, path_type=Path))
-@click.option("--jobs", "-j", type=click.IntRange(min=1), default=None, help="Parallel processes [default: number of cores].")
+@click.option("--jobs", "-j", type=click.IntRange(min=1), default=None, help="Parallel local processes [default: number of cores]; not used with --scheduler.")
+@click.option("--scheduler", envvar="PLPIPE_SCHEDULER", default=None, metavar="tcp://HOST:PORT", help="Run the experiments on this Dask scheduler's workers (env: PLPIPE_SCHEDULER; needs plpipe[dask]).")
+@click.option("--connect-timeout", "connect_timeout_s", type=click.FloatRange(min=0, min_open=True), default=10.0, show_default=True, help="Seconds to reach the scheduler and see a worker.")
 @click.option("--processed", "processed_root", type=click.Path(file_okay=False, path_type=Path), default=Path("processed"), show_default=True, help="Root of the processed tables.")
 @click.option("--reports", "reports_root", type=click.Path(file_okay=False, path_type=Path), default=Path("reports"), show_default=True, help="Root of the reports.")
 @click.option("--lambda", "forgetting_factor", type=click.FloatRange(0, 1, min_open=True), default=None, help="RLS forgetting factor for every experiment.")
@@ -335,40 +339,52 @@ class Progress:
 @click.option("-q", "--quiet", count=True, help="Only failures (-qq: nothing but the exit status).")
 @click.option("-v", "--verbose", count=True, help="A line for every experiment, even unchanged ones.")
 @handle_errors
-def batch(raw_root: Path, jobs: int | None, quiet: int, verbose: int, **kwargs: Any) -> None:
+def batch(raw_root: Path, jobs: int | None, scheduler: str | None, connect_timeout_s: float, quiet: int, verbose: int, **kwargs: Any) -> None:
     """Process every experiment folder under RAW_ROOT in parallel, skipping what is up to date.
 
-    One broken experiment never stops the others. Writes reports/index.html
-    and processed/batch-summary.json. Exit status: 0 all succeeded, 1 any
-    experiment failed (bad input or a crash; a failed check is not a
-    failure), 2 usage.
+    Outputs mirror each folder's path below RAW_ROOT (raw/2026-01/run1 ->
+    processed/2026-01/run1). One broken experiment never stops the others.
+    Writes reports/index.html and processed/batch-summary.json. With
+    --scheduler the experiments run on a Dask cluster whose workers see
+    RAW_ROOT, --processed and --reports at the same paths. Exit status: 0
+    all succeeded, 1 any experiment failed (bad input, a crash, a worker
+    that died; a failed check is not a failure), 2 usage or an unusable
+    cluster.
 
     \b
     Example:
       plpipe batch raw --jobs 2
       plpipe batch /data/lab/raw --processed /data/lab/processed --reports /data/lab/reports -q
+      plpipe batch /data/lab/raw --scheduler tcp://head-node:8786 --processed /data/lab/processed --reports /data/lab/reports
     """
+    import contextlib
     import time
 
     from plpipe.report.index import write_index
     from plpipe.runner.batch import batch_summary, default_jobs, find_experiments, run_batch, write_summary
 
-    options = _options(**kwargs)
+    options = _options(raw_root=raw_root, **kwargs)
     folders = find_experiments(raw_root)
     verbosity = verbose - quiet
     if not folders:
         _fail(f"{raw_root}: no experiment.toml in this folder or below")
     started = time.perf_counter()
-    progress = Progress(len(folders), verbosity if not options.dry_run else -1)
-    results = run_batch(folders, options, jobs or default_jobs(), on_result=progress)
-    progress.close()
+    with contextlib.ExitStack() as stack:
+        source = None
+        if scheduler:
+            from plpipe.runner.dask_batch import cluster_source
+
+            source = stack.enter_context(cluster_source(scheduler, connect_timeout_s, folders, options))
+        progress = Progress(len(folders), verbosity if not options.dry_run else -1)
+        results = run_batch(folders, options, jobs or default_jobs(), on_result=progress, source=source)
+        progress.close()
     if options.dry_run:
         for result in results:
             reasons = result.get("reasons", {})
             todo = [f"{name} ({why})" for name, why in reasons.items() if name in result["ran"]]
             click.echo(f"{result['experiment']}: " + (result["error"] or ("would run " + ", ".join(todo) if todo else "up to date")))
         return
-    summary = batch_summary(results, raw_root, options, time.perf_counter() - started)
+    summary = batch_summary(results, raw_root, options, time.perf_counter() - started, scheduler)
     write_summary(summary, options)
     index = write_index(summary, Path(options.reports_root))
     if verbosity > -2:

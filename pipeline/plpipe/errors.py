@@ -61,3 +61,7 @@ class OutOfReachError(NumericalError):
 
 class LockError(PlpipeError):
     """Another plpipe process holds the experiment's lock."""
+
+
+class ClusterError(PlpipeError):
+    """The Dask cluster of ``plpipe batch --scheduler`` is unreachable, or its workers cannot do the work."""

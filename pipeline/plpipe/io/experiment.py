@@ -6,6 +6,7 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from plpipe.errors import ConfigError
 from plpipe.io.config import ExperimentConfig, RlsConfig
 
 DEFAULT_PROCESSED = Path("processed")
@@ -19,7 +20,12 @@ class RunOptions:
     Attributes
     ----------
     processed_root, reports_root : Path
-        Roots of the outputs; each experiment gets a folder named after it.
+        Roots of the outputs; each experiment gets a folder there (see
+        :func:`output_subpath`).
+    raw_root : Path, optional
+        The root of the lab's raw tree: outputs mirror the experiment
+        folder's path below it (``raw/2026-01/run1`` ->
+        ``processed/2026-01/run1``). None: named after the folder alone.
     forgetting_factor : float, optional
         Overrides ``[rls] lambda``.
     mode, engine : str, optional
@@ -32,11 +38,34 @@ class RunOptions:
 
     processed_root: Path = DEFAULT_PROCESSED
     reports_root: Path = DEFAULT_REPORTS
+    raw_root: Path | None = None
     forgetting_factor: float | None = None
     mode: str | None = None
     engine: str | None = None
     force: bool = False
     dry_run: bool = False
+
+
+def output_subpath(folder: str | Path, raw_root: str | Path | None) -> Path:
+    """Where an experiment's outputs go below the processed and reports roots.
+
+    The folder's path relative to ``raw_root`` (``2026-01/run1``), so that
+    folders of equal names in different branches of a lab's tree stay
+    apart; the folder's name alone when no root is given or the folder is
+    the root itself.
+
+    Raises
+    ------
+    ConfigError
+        The folder is not inside ``raw_root``.
+    """
+    folder = Path(folder).resolve()
+    if raw_root is None:
+        return Path(folder.name)
+    root = Path(raw_root).resolve()
+    if not folder.is_relative_to(root):
+        raise ConfigError(f"the experiment folder is not inside the raw root {root}", folder, "--raw-root")
+    return Path(folder.name) if folder == root else folder.relative_to(root)
 
 
 @dataclass(frozen=True)
@@ -47,14 +76,19 @@ class StageContext:
     options: RunOptions
 
     @property
+    def label(self) -> str:
+        """The experiment's name in outputs: its path below the raw root (``2026-01/run1``), or its folder's name."""
+        return output_subpath(self.config.folder, self.options.raw_root).as_posix()
+
+    @property
     def processed(self) -> Path:
-        """``processed/<experiment>/``."""
-        return Path(self.options.processed_root).absolute() / self.config.name
+        """``processed/<label>/``."""
+        return Path(self.options.processed_root).absolute() / self.label
 
     @property
     def reports(self) -> Path:
-        """``reports/<experiment>/``."""
-        return Path(self.options.reports_root).absolute() / self.config.name
+        """``reports/<label>/``."""
+        return Path(self.options.reports_root).absolute() / self.label
 
     @property
     def rls(self) -> RlsConfig:

@@ -1,12 +1,13 @@
 """Batch reprocessing of every experiment under a folder, in parallel, cached.
 
 The unit of work is :func:`process_experiment`, a plain function of
-(folder, options) returning a plain dict: the same batch can later be
-mapped over a distributed engine instead of a local process pool.
+(folder, options) returning a plain dict, mapped over local processes here
+and over a Dask cluster by :mod:`plpipe.runner.dask_batch`.
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import time
@@ -19,10 +20,10 @@ from pathlib import Path
 from typing import Any
 
 from plpipe import __version__
-from plpipe.errors import PlpipeError
+from plpipe.errors import ConfigError, PlpipeError
 from plpipe.io.atomic import atomic_write_text
 from plpipe.io.config import CONFIG_NAME
-from plpipe.io.experiment import RunOptions
+from plpipe.io.experiment import RunOptions, output_subpath
 from plpipe.runner.pipeline import run_experiment
 from plpipe.stages import check, report
 
@@ -32,7 +33,8 @@ INDEX_NAME = "index.html"
 
 def find_experiments(raw_root: Path) -> list[Path]:
     """Every folder under ``raw_root`` (itself included) holding an experiment.toml, sorted."""
-    return sorted(path.parent for path in Path(raw_root).rglob(CONFIG_NAME) if not any(p.startswith(".") for p in path.parts))
+    root = Path(raw_root)
+    return sorted(p.parent for p in root.rglob(CONFIG_NAME) if not any(part.startswith(".") for part in p.relative_to(root).parts))
 
 
 def _check_summary(document: dict[str, Any]) -> dict[str, Any]:
@@ -60,7 +62,7 @@ def process_experiment(folder: str | Path, options: RunOptions) -> dict[str, Any
     folder = Path(folder)
     started = time.perf_counter()
     waited = []
-    result: dict[str, Any] = {"experiment": folder.name, "folder": str(folder), "status": "ok", "error": None, "ran": []}
+    result: dict[str, Any] = {"experiment": _label(folder, options.raw_root), "folder": str(folder), "status": "ok", "error": None, "ran": []}
     try:
         run = run_experiment(folder, options, on_wait=lambda: waited.append(True))
         result["ran"] = run.ran
@@ -78,40 +80,62 @@ def process_experiment(folder: str | Path, options: RunOptions) -> dict[str, Any
     return result
 
 
-def _name_clashes(folders: list[Path]) -> dict[str, dict[str, Any]]:
-    """Failures for folders whose names collide: their outputs would share one folder."""
-    by_name: dict[str, list[Path]] = {}
-    for folder in folders:
-        by_name.setdefault(folder.name, []).append(folder)
-    clashes = {}
-    for name, group in by_name.items():
-        for folder in group if len(group) > 1 else ():
-            others = ", ".join(str(f) for f in group if f != folder)
-            error = f"{folder}: another experiment folder has the same name ({others}); outputs are named after the folder, rename one"
-            clashes[str(folder)] = {"experiment": name, "folder": str(folder), "status": "failed", "error": error, "ran": [], "waited_for_lock": False, "seconds": 0.0}
-    return clashes
+def _nested(folders: list[Path], raw_root: Path | None) -> dict[str, dict[str, Any]]:
+    """Failures for experiment folders inside another one: their outputs would land inside the other's."""
+    resolved = {folder.resolve(): folder for folder in folders}
+    nested = {}
+    for path, folder in resolved.items():
+        outer = next((resolved[p] for p in path.parents if p in resolved), None)
+        if outer is not None:
+            error = f"{folder}: is inside the experiment folder {outer}, so its outputs would be inside that one's; move it beside it"
+            nested[str(folder)] = failed_result(folder, error, raw_root)
+    return nested
+
+
+def _label(folder: Path, raw_root: Path | None) -> str:
+    """The experiment's name in results: its path below the raw root, or its folder's name."""
+    try:
+        return output_subpath(folder, raw_root).as_posix()
+    except ConfigError:
+        return folder.name
+
+
+def failed_result(folder: Path, error: str, raw_root: Path | None) -> dict[str, Any]:
+    """The result of an experiment that could not be processed (outside :func:`process_experiment`)."""
+    return {"experiment": _label(folder, raw_root), "folder": str(folder), "status": "failed", "error": error, "ran": [], "waited_for_lock": False, "seconds": 0.0}
+
+
+ResultSource = Callable[[list[Path], RunOptions], Iterator[dict[str, Any]]]
 
 
 def run_batch(
-    folders: list[Path], options: RunOptions, jobs: int, on_result: Callable[[dict[str, Any]], None] | None = None
+    folders: list[Path],
+    options: RunOptions,
+    jobs: int,
+    on_result: Callable[[dict[str, Any]], None] | None = None,
+    source: ResultSource | None = None,
 ) -> list[dict[str, Any]]:
-    """Process every folder on ``jobs`` processes; results in folder order.
+    """Process every folder; results in folder order, each passed to ``on_result`` as it comes.
 
-    Folders whose names collide are not processed (they would overwrite each
-    other's outputs) and are reported as failed.
+    ``source`` yields the results of the folders in any order (default: on
+    ``jobs`` local processes; :func:`plpipe.runner.dask_batch.cluster_results`
+    runs them on a Dask cluster). Folders nested inside another experiment
+    folder are not processed and are reported as failed.
     """
-    results = _name_clashes(folders)
+    results = _nested(folders, options.raw_root)
     for item in results.values():
         if on_result is not None:
             on_result(item)
-    for item in _results([f for f in folders if str(f) not in results], options, jobs):
+    todo = [f for f in folders if str(f) not in results]
+    for item in (source or functools.partial(local_results, jobs=jobs))(todo, options) if todo else ():
         results[item["folder"]] = item
         if on_result is not None:
             on_result(item)
     return [results[str(f)] for f in folders]
 
 
-def _results(folders: list[Path], options: RunOptions, jobs: int) -> Iterator[dict[str, Any]]:
+def local_results(folders: list[Path], options: RunOptions, jobs: int) -> Iterator[dict[str, Any]]:
+    """Results of :func:`process_experiment` on ``jobs`` local processes, as they complete."""
     if jobs <= 1 or len(folders) <= 1:
         yield from (process_experiment(f, options) for f in folders)
         return
@@ -126,13 +150,16 @@ def default_jobs() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
-def batch_summary(results: list[dict[str, Any]], raw_root: Path, options: RunOptions, seconds: float) -> dict[str, Any]:
-    """The document of ``processed/batch-summary.json``, for monitoring."""
+def batch_summary(
+    results: list[dict[str, Any]], raw_root: Path, options: RunOptions, seconds: float, scheduler: str | None = None
+) -> dict[str, Any]:
+    """The document of ``processed/batch-summary.json``, for monitoring (``scheduler``: the Dask cluster's address, if any)."""
     failed = [r for r in results if r["status"] != "ok"]
     document = {
         "plpipe_version": __version__,
         "finished_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "raw_root": str(raw_root),
+        "scheduler": scheduler,
         "options": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(options).items()},
         "seconds": round(seconds, 3),
         "experiments": len(results),

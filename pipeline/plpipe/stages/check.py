@@ -111,7 +111,7 @@ def compute(ctx: StageContext) -> dict[str, Any]:
     systems = {name: _statistics(sums.before[name].statistics(limits), sums.after[name].statistics(limits)) for name in names}
     rls = ctx.rls
     return {
-        "experiment": ctx.config.name,
+        "experiment": ctx.label,
         "samples": sums.samples,
         "window_s": sums.window,
         "true_range_m": list(limits),

@@ -1,0 +1,182 @@
+"""``plpipe batch --scheduler ADDRESS``: the batch's experiments as tasks on a Dask cluster.
+
+One task per experiment runs :func:`plpipe.runner.batch.process_experiment`
+on a worker and returns its plain dict; the results come back as the tasks
+complete. Before anything is submitted, every worker is asked whether it
+sees the experiment folders and the output roots at the same paths as this
+process (a marker file written here must be readable there) and runs the
+same plpipe version, so a worker writing to a disk of its own, or computing
+with other code, is an error up front rather than missing or different
+outputs.
+
+A worker that dies while it processes an experiment (killed, out of memory)
+leaves no output that a later run trusts (the experiment's lock dies with
+it, temporaries are removed under the lock, and every stage's record is
+written last); the scheduler reruns the task on another worker and, after
+``distributed.scheduler.allowed-failures`` deaths (Dask's default: 3), gives
+up with ``KilledWorker``, which becomes a failed entry of the batch.
+
+Dask is an optional extra (``pip install 'plpipe[dask]'``) imported only here,
+only when a scheduler is given.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import importlib
+import os
+import secrets
+import threading
+from collections.abc import Iterator
+from dataclasses import replace
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+from plpipe import __version__
+from plpipe.errors import ClusterError
+from plpipe.io.atomic import atomic_write_text
+from plpipe.io.config import CONFIG_NAME
+from plpipe.io.experiment import RunOptions
+from plpipe.runner.batch import ResultSource, failed_result, process_experiment
+
+INSTALL_HINT = "--scheduler needs Dask, which is not installed: pip install 'plpipe[dask]'"
+CONNECT_TIMEOUT_S = 10.0  # [s] default time to reach the scheduler and to see a first worker
+TASK_RETRIES = 2  # [1] reruns of a task that raised on its worker (a worker's death is counted by the scheduler)
+MARKER_PREFIX = ".plpipe-visible-"
+
+_ONE_AT_A_TIME = threading.Lock()  # per worker process: matplotlib and the report's fork are not for threads side by side
+
+
+def _distributed() -> ModuleType:
+    """``dask.distributed``, or a ClusterError saying how to install it."""
+    try:
+        return importlib.import_module("distributed")
+    except ImportError:
+        raise ClusterError(INSTALL_HINT, where="--scheduler") from None
+
+
+def connect(address: str, timeout_s: float) -> Any:
+    """A ``distributed.Client`` of the scheduler at ``address`` with at least one worker.
+
+    Raises
+    ------
+    ClusterError
+        Dask is not installed, the scheduler does not answer within
+        ``timeout_s`` or no worker joins it in that time.
+    """
+    distributed = _distributed()
+    try:
+        client = distributed.Client(address, timeout=timeout_s, set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as error:
+        raise ClusterError(f"cannot reach the Dask scheduler within {timeout_s:g} s ({error})", address) from None
+    try:
+        client.wait_for_workers(1, timeout=timeout_s)
+    except (OSError, TimeoutError):
+        client.close()
+        raise ClusterError(f"no Dask worker joined the scheduler within {timeout_s:g} s (start some: dask worker {address})", address) from None
+    return client
+
+
+def shared_options(options: RunOptions) -> RunOptions:
+    """The options with absolute roots: a worker's working directory is not this one's."""
+    raw_root = None if options.raw_root is None else Path(options.raw_root).absolute()
+    return replace(
+        options,
+        processed_root=Path(options.processed_root).absolute(),
+        reports_root=Path(options.reports_root).absolute(),
+        raw_root=raw_root,
+    )
+
+
+def worker_view(folders: list[str], markers: dict[str, str]) -> dict[str, Any]:
+    """Run on a worker: its plpipe version, the first folder it cannot see, the first marker it cannot read."""
+    unseen = next((f for f in folders if not os.path.isfile(os.path.join(f, CONFIG_NAME))), None)
+    unread = None
+    for path, token in markers.items():
+        try:
+            with open(path, encoding="utf-8") as handle:
+                if handle.read() == token:
+                    continue
+        except OSError:
+            pass
+        unread = os.path.dirname(path)
+        break
+    return {"version": __version__, "unseen": unseen, "unread": unread}
+
+
+@contextlib.contextmanager
+def _markers(roots: list[Path]) -> Iterator[dict[str, str]]:
+    """A file with a random token in each output root (created if missing), removed afterwards."""
+    token = secrets.token_hex(16)
+    paths = [root / f"{MARKER_PREFIX}{token}" for root in roots]
+    try:
+        for path in paths:
+            atomic_write_text(path, token)
+        yield {str(path): token for path in paths}
+    finally:
+        for path in paths:
+            path.unlink(missing_ok=True)
+
+
+def check_workers(client: Any, address: str, folders: list[Path], options: RunOptions) -> None:
+    """Refuse a cluster whose workers do not see the folders at the same paths or run another plpipe.
+
+    Raises
+    ------
+    ClusterError
+        Naming the worker and the folder (or the version) that differs.
+    """
+    roots = [Path(options.processed_root), Path(options.reports_root)]
+    with _markers(roots) as markers:
+        answers = client.run(worker_view, [str(f.absolute()) for f in folders], markers, on_error="return")
+    for worker, answer in sorted(answers.items()):
+        if isinstance(answer, BaseException):
+            raise ClusterError(f"worker {worker} cannot run plpipe ({type(answer).__name__}: {answer}); install plpipe {__version__} there", address)
+        if answer["version"] != __version__:
+            raise ClusterError(f"worker {worker} runs plpipe {answer['version']}, this is {__version__}: install one version everywhere", address)
+        missing = answer["unseen"] or answer["unread"]
+        if missing is not None:
+            raise ClusterError(f"not visible at this path on worker {worker}: raw, processed and reports must be on a filesystem every worker shares", missing)
+
+
+def run_one(folder: str, options: RunOptions) -> dict[str, Any]:
+    """The task: :func:`process_experiment`, one at a time in each worker process."""
+    with _ONE_AT_A_TIME:
+        return process_experiment(folder, options)
+
+
+def _outcome(future: Any, folder: Path, options: RunOptions, killed: type[BaseException]) -> dict[str, Any]:
+    """The result of one task, or a failed entry saying why the cluster gave none."""
+    try:
+        result = future.result()
+    except killed as error:
+        tries = getattr(error, "allowed_failures", 0) + 1
+        return failed_result(folder, f"{folder}: a Dask worker died while processing it ({tries} time(s): killed or out of memory); nothing it left half-written is trusted, rerun the batch", options.raw_root)
+    except Exception as error:  # the cluster lost the task: one failed entry, the others go on
+        return failed_result(folder, f"{folder}: the Dask cluster could not run it ({type(error).__name__}: {error})", options.raw_root)
+    return {**result, "folder": str(folder)}  # the folder as given here, not the worker's absolute path
+
+
+def cluster_results(folders: list[Path], options: RunOptions, client: Any) -> Iterator[dict[str, Any]]:
+    """Submit one task per folder; yield each result as its task completes."""
+    distributed = _distributed()
+    shared = shared_options(options)
+    batch = secrets.token_hex(4)
+    keys = [f"plpipe-{batch}-{i}-{folder.name}" for i, folder in enumerate(folders)]
+    futures = client.map(run_one, [str(f.absolute()) for f in folders], options=shared, key=keys, retries=TASK_RETRIES, pure=False)
+    by_key = dict(zip(keys, folders))
+    for future in distributed.as_completed(futures, loop=client.loop):
+        yield _outcome(future, by_key[future.key], options, distributed.KilledWorker)
+
+
+@contextlib.contextmanager
+def cluster_source(address: str, timeout_s: float, folders: list[Path], options: RunOptions) -> Iterator[ResultSource]:
+    """Connect to the scheduler, check its workers, and give a result source for :func:`plpipe.runner.batch.run_batch`."""
+    client = connect(address, timeout_s)
+    try:
+        check_workers(client, address, folders, shared_options(options))
+        yield functools.partial(cluster_results, client=client)
+    finally:
+        client.close()
