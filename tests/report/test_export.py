@@ -103,6 +103,13 @@ def test_a_processed_root_gives_every_experiment_in_name_order(tmp_path):
     assert [c["experiment"] for c in load_checks([tmp_path])] == ["a-run", "b-run"]
 
 
+def test_a_nested_processed_tree_is_searched_at_every_depth_but_not_in_hidden_folders(tmp_path):
+    for label in ("2026-02/run1", "2026-01/run1", "2026-01/deep/run3"):
+        write_check(tmp_path / label, check_dict(label, 10, (0.0, 1.0)))
+    write_check(tmp_path / "2026-01" / "run1" / ".stages", {"stage": "check", "not": "a check"})  # a stage record
+    assert [c["experiment"] for c in load_checks([tmp_path])] == ["2026-01/deep/run3", "2026-01/run1", "2026-02/run1"]
+
+
 def test_experiment_folders_and_roots_mix_in_argument_order(tmp_path):
     one = write_check(tmp_path / "elsewhere" / "z-run", tiny_check("z-run"))
     write_check(tmp_path / "root" / "a-run", tiny_check("a-run"))

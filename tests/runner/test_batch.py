@@ -53,8 +53,8 @@ def test_broken_folder_among_good_ones(tmp_path, simulated):
     summary = json.loads((tmp_path / "processed" / "batch-summary.json").read_text())
     assert summary["experiments"] == 4 and summary["succeeded"] == 2 and summary["failed"] == 2
     by_name = {r["experiment"]: r for r in summary["results"]}
-    assert "experiment.toml:rls.lamda: unknown key 'lamda'" in by_name["c-bad-key"]["error"]
-    assert "laser.csv:line 6, column L1: not a number" in by_name["d-bad-log"]["error"]
+    assert "experiment.toml:rls.lamda: unknown key 'lamda'" in by_name["nested/c-bad-key"]["error"]
+    assert "laser.csv:line 6, column L1: not a number" in by_name["nested/d-bad-log"]["error"]
     for name in ("a-good", "b-good"):
         assert by_name[name]["status"] == "ok" and by_name[name]["check"]["passed"] in (True, False)
         assert (tmp_path / "reports" / name / "report.html").is_file()
@@ -135,15 +135,32 @@ def test_lock_dies_with_its_holder(tmp_path, simulated):
     assert result.exit_code == 0, result.output
 
 
-def test_folders_with_the_same_name_are_refused(tmp_path, simulated):
-    for group in ("site-a", "site-b"):
-        shutil.copytree(simulated, tmp_path / "raw" / group / "exp")
+def test_equal_names_in_different_folders_are_processed_side_by_side(tmp_path, simulated):
+    for group in ("2026-01", "2026-02"):
+        shutil.copytree(simulated, tmp_path / "raw" / group / "run1")
     shutil.copytree(simulated, tmp_path / "raw" / "other")
     result = CliRunner().invoke(main, batch_args(tmp_path, "--jobs", "1"))
-    assert result.exit_code == 1
+    assert result.exit_code == 0, result.output
     summary = json.loads((tmp_path / "processed" / "batch-summary.json").read_text())
-    assert [r["status"] for r in summary["results"]] == ["ok", "failed", "failed"]
-    assert "same name" in summary["results"][1]["error"]
+    assert [r["experiment"] for r in summary["results"]] == ["2026-01/run1", "2026-02/run1", "other"]
+    for label in ("2026-01/run1", "2026-02/run1", "other"):
+        assert json.loads((tmp_path / "processed" / label / "check.json").read_text())["experiment"] == label
+        assert (tmp_path / "reports" / label / "report.html").is_file()
+    assert not (tmp_path / "processed" / "run1").exists()
+    index = (tmp_path / "reports" / "index.html").read_text()
+    assert 'href="2026-02/run1/report.html"' in index and "2026-01/</th>" in index
+    exported = CliRunner().invoke(main, ["export", str(tmp_path / "processed"), "--table", "means"])
+    assert exported.exit_code == 0, exported.output
+    assert [line.split(",")[0] for line in exported.output.splitlines()[1::4]] == ["2026-01/run1", "2026-02/run1", "other"]
+
+
+def test_an_experiment_inside_another_is_refused(tmp_path, simulated):
+    shutil.copytree(simulated, tmp_path / "raw" / "outer")
+    shutil.copytree(simulated, tmp_path / "raw" / "outer" / "inner")
+    result = CliRunner().invoke(main, batch_args(tmp_path, "--jobs", "1", "--dry-run"))
+    assert result.exit_code == 0
+    assert "outer/inner: " in result.output and "is inside the experiment folder" in result.output
+    assert "outer: would run ingest" in result.output
 
 
 def test_no_experiments_is_a_usage_error(tmp_path):

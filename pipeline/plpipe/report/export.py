@@ -34,7 +34,10 @@ SCIENTIFIC: dict[TableKind, tuple[str, ...]] = {TableKind.MEANS: (), TableKind.R
 
 
 def check_files(processed_dir: Path) -> list[Path]:
-    """``check.json`` of one experiment folder, or of every experiment under a processed root.
+    """``check.json`` of one experiment folder, or of every experiment anywhere under a processed root.
+
+    A lab's tree nests experiments in folders (``processed/2026-01/run1``);
+    hidden folders (the stage records in ``.stages``) are not searched.
 
     Raises
     ------
@@ -47,7 +50,10 @@ def check_files(processed_dir: Path) -> list[Path]:
     own = processed_dir / CHECK_FILE
     if own.is_file():
         return [own]
-    found = sorted(processed_dir.glob(f"*/{CHECK_FILE}"))
+    found = sorted(
+        path for path in processed_dir.rglob(CHECK_FILE)
+        if not any(part.startswith(".") for part in path.relative_to(processed_dir).parts)
+    )
     if not found:
         raise InputError(
             f"no {CHECK_FILE} here nor in any experiment folder below (run `plpipe check` first)", file=processed_dir
@@ -67,7 +73,7 @@ def read_check(path: Path) -> dict[str, Any]:
 
 
 def load_checks(processed_dirs: Sequence[Path]) -> list[dict[str, Any]]:
-    """Check dicts of every experiment under the given folders, in argument then name order."""
+    """Check dicts of every experiment under the given folders, in argument then path order."""
     return [read_check(path) for directory in processed_dirs for path in check_files(directory)]
 
 

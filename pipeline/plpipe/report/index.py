@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 from typing import Any
 
 import plpipe
@@ -16,8 +16,8 @@ INDEX_TEMPLATE = "index.html"
 
 
 def _row(result: Mapping[str, Any], reports_root: Path) -> dict[str, Any]:
-    """One experiment's line of the index."""
-    row = {"experiment": result["experiment"], "error": result.get("error")}
+    """One experiment's line of the index (named by its last path part: the group names the folder)."""
+    row = {"experiment": PurePosixPath(result["experiment"]).name, "error": result.get("error")}
     check = result.get("check")
     if row["error"] or check is None:
         return row
@@ -39,6 +39,15 @@ def _row(result: Mapping[str, Any], reports_root: Path) -> dict[str, Any]:
     return row
 
 
+def _groups(results: Sequence[Mapping[str, Any]], reports_root: Path) -> list[dict[str, Any]]:
+    """The rows grouped by the folder holding each experiment below the raw root ("" for the root), in order of folder."""
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for result in results:
+        folder = PurePosixPath(result["experiment"]).parent.as_posix()
+        groups.setdefault("" if folder == "." else folder, []).append(_row(result, reports_root))
+    return [{"folder": folder, "rows": groups[folder]} for folder in sorted(groups)]
+
+
 def write_index(summary: Mapping[str, Any], reports_root: Path) -> Path:
     """Render the batch index from the batch summary document; return its path."""
     results: Sequence[Mapping[str, Any]] = summary["results"]
@@ -51,7 +60,7 @@ def write_index(summary: Mapping[str, Any], reports_root: Path) -> Path:
         passed=sum(1 for r in results if r.get("check") and r["check"]["passed"]),
         checks_failed=summary["checks_failed"],
         failed=summary["failed"],
-        rows=[_row(r, reports_root) for r in results],
+        groups=_groups(results, reports_root),
     )
     target = reports_root / "index.html"
     atomic_write_text(target, page)

@@ -41,7 +41,7 @@ from plpipe.io.config import CONFIG_NAME
 from plpipe.io.experiment import RunOptions
 from plpipe.runner.batch import ResultSource, failed_result, process_experiment
 
-INSTALL_HINT = "--scheduler needs Dask, which is not installed: pip install 'plpipe[dask]'"
+INSTALL_HINT = "Dask is not installed: pip install 'plpipe[dask]'"
 CONNECT_TIMEOUT_S = 10.0  # [s] default time to reach the scheduler and to see a first worker
 TASK_RETRIES = 2  # [1] reruns of a task that raised on its worker (a worker's death is counted by the scheduler)
 MARKER_PREFIX = ".plpipe-visible-"
@@ -153,7 +153,8 @@ def _outcome(future: Any, folder: Path, options: RunOptions, killed: type[BaseEx
         result = future.result()
     except killed as error:
         tries = getattr(error, "allowed_failures", 0) + 1
-        return failed_result(folder, f"{folder}: a Dask worker died while processing it ({tries} time(s): killed or out of memory); nothing it left half-written is trusted, rerun the batch", options.raw_root)
+        why = f"each of the {tries} Dask workers that took it died (killed, or out of memory); nothing they left half-written is trusted: rerun the batch"
+        return failed_result(folder, f"{folder}: {why}", options.raw_root)
     except Exception as error:  # the cluster lost the task: one failed entry, the others go on
         return failed_result(folder, f"{folder}: the Dask cluster could not run it ({type(error).__name__}: {error})", options.raw_root)
     return {**result, "folder": str(folder)}  # the folder as given here, not the worker's absolute path

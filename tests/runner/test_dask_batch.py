@@ -1,0 +1,164 @@
+"""plpipe batch --scheduler on a real Dask cluster (a scheduler and workers as subprocesses on 127.0.0.1).
+
+The cluster is shared by the module; the test that kills workers runs last.
+"""
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from click.testing import CliRunner
+from plpipe.cli import main
+from plpipe.simulate.writer import simulate_experiment
+from tests.helpers.cluster import free_port, start_cluster
+from tests.helpers.outputs import differences, snapshot
+from tests.runner.test_batch import bad_key
+
+BATCH_TIMEOUT_S = 240  # [s] generous: the machine is shared
+SUMMARY = "processed/batch-summary.json"
+
+
+@pytest.fixture(scope="module")
+def simulated(tmp_path_factory):
+    return simulate_experiment(tmp_path_factory.mktemp("sim") / "exp", seed=7, duration_s=2.0, rate_hz=100.0)
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    pytest.importorskip("distributed")
+    running = start_cluster(tmp_path_factory.mktemp("cluster"), workers=2, allowed_failures=1)
+    yield running
+    running.stop()
+
+
+def lab(root, simulated, names=("2026-01/run1", "2026-02/run1")):
+    for name in names:
+        shutil.copytree(simulated, root / "raw" / name)
+    return root / "raw"
+
+
+def plpipe(cwd, *args, env=None):
+    """``plpipe ARGS`` as a separate process in ``cwd`` (relative paths: the workers' working directory is not it)."""
+    return subprocess.run([sys.executable, "-m", "plpipe", *args], cwd=cwd, capture_output=True, text=True, timeout=BATCH_TIMEOUT_S, env=env)
+
+
+def batch_args(out, *extra):
+    return ["batch", "raw", "--processed", f"{out}/processed", "--reports", f"{out}/reports", *extra]
+
+
+def batch(cwd, out, *extra):
+    return plpipe(cwd, *batch_args(out, *extra))
+
+
+def results(folder):
+    summary = json.loads((folder / SUMMARY).read_text())
+    return {r["experiment"]: r for r in summary["results"]}
+
+
+def same_results(local, cluster):
+    drop = ("seconds", "report")
+    return [{k: v for k, v in r.items() if k not in drop} for r in local.values()] == [{k: v for k, v in r.items() if k not in drop} for r in cluster.values()]
+
+
+@pytest.mark.slow
+def test_cluster_batch_gives_the_outputs_of_a_local_batch(tmp_path, simulated, cluster):
+    lab(tmp_path, simulated)
+    bad_key_folder = tmp_path / "raw" / "2026-02" / "broken"
+    shutil.copytree(simulated, bad_key_folder)
+    bad_key(bad_key_folder)
+    local = batch(tmp_path, "local", "--jobs", "2")
+    on_cluster = batch(tmp_path, "dask", "--scheduler", cluster.address)
+    assert local.returncode == on_cluster.returncode == 1, local.stderr + on_cluster.stderr  # the broken one failed, alone
+    mine, theirs = results(tmp_path / "local"), results(tmp_path / "dask")
+    assert same_results(mine, theirs)
+    assert [name for name, r in theirs.items() if r["status"] == "ok"] == ["2026-01/run1", "2026-02/run1"]
+    assert "unknown key 'lamda'" in theirs["2026-02/broken"]["error"]
+    summary = json.loads((tmp_path / "dask" / SUMMARY).read_text())
+    assert summary["scheduler"] == cluster.address and summary["options"]["processed_root"] == "dask/processed"
+    left, right = snapshot(tmp_path / "local"), snapshot(tmp_path / "dask")
+    for side in (left, right):
+        del side[SUMMARY]
+    assert "processed/2026-02/run1/bias.parquet" in left and "reports/2026-01/run1/report.html" in left
+    assert differences(left, right) == []
+    assert "2026-02/broken: FAILED" in on_cluster.stderr
+    assert not list((tmp_path / "dask").rglob(".plpipe-visible-*")), "the visibility markers are removed"
+    rerun = batch(tmp_path, "dask", "--scheduler", cluster.address)
+    assert rerun.returncode == 1
+    assert [r["ran"] for r in results(tmp_path / "dask").values()] == [[], [], []], "a rerun on the cluster trusts what it wrote"
+
+
+@pytest.mark.slow
+def test_env_scheduler_where_nothing_listens_is_one_line_and_exit_2(tmp_path, simulated):
+    lab(tmp_path, simulated, names=("a",))
+    address = f"tcp://127.0.0.1:{free_port()}"
+    started = time.monotonic()
+    env = {**os.environ, "PLPIPE_SCHEDULER": address}
+    done = plpipe(tmp_path, "batch", "raw", "--connect-timeout", "2", env=env)
+    elapsed = time.monotonic() - started
+    assert done.returncode == 2
+    assert done.stderr.splitlines() == [done.stderr.strip()] and done.stderr.startswith(f"error: {address}: cannot reach the Dask scheduler within 2 s")
+    assert elapsed < 2 + 15, "the connect timeout bounds the wait (plus start-up)"
+    assert not (tmp_path / "processed" / "a").exists(), "nothing was processed"
+
+
+def test_a_folder_the_workers_cannot_see_is_named_with_the_worker(tmp_path, cluster):
+    from plpipe.errors import ClusterError
+    from plpipe.io.experiment import RunOptions
+    from plpipe.runner.dask_batch import check_workers, connect
+
+    client = connect(cluster.address, 10.0)
+    try:
+        options = RunOptions(processed_root=tmp_path / "processed", reports_root=tmp_path / "reports")
+        check_workers(client, cluster.address, [], options)  # the output roots are shared: no error
+        with pytest.raises(ClusterError, match=r"not visible at this path on worker tcp://127\.0\.0\.1:\d+") as caught:
+            check_workers(client, cluster.address, [tmp_path / "elsewhere" / "exp"], options)
+    finally:
+        client.close()
+    assert caught.value.file == str(tmp_path / "elsewhere" / "exp")
+
+
+@pytest.mark.slow
+def test_workers_killed_mid_experiment(tmp_path, simulated, cluster):
+    """First death: the task reruns on another worker; second death of the same task: a failed entry."""
+    lab(tmp_path, simulated, names=("a", "b", "c"))  # copies of one experiment: their tables must come out equal
+    proc = subprocess.Popen([sys.executable, "-m", "plpipe", *batch_args("out", "--scheduler", cluster.address)],
+                            cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    under = (tmp_path / "out" / "processed").resolve()
+    victim = cluster.holder_of_a_lock(under, timeout_s=120)
+    assert victim is not None, "a worker took an experiment"
+    worker, lock = victim
+    worker.send_signal(signal.SIGKILL)
+    cluster.add_worker()  # capacity for the rest; the task goes to a live worker
+    again = cluster.holder_of_a_lock(under, timeout_s=120, lock=lock)
+    assert again is not None, "the killed worker's experiment was taken up again"
+    again[0].send_signal(signal.SIGKILL)
+    _, err = proc.communicate(timeout=BATCH_TIMEOUT_S)
+    assert proc.returncode == 1, err
+    died = lock.parent.name
+    by_name = results(tmp_path / "out")
+    assert "each of the 2 Dask workers that took it died" in by_name[died]["error"]
+    assert [n for n, r in by_name.items() if r["status"] == "ok"] == [n for n in "abc" if n != died]
+    rerun = batch(tmp_path, "out", "--jobs", "1")
+    assert rerun.returncode == 0, rerun.stderr
+    after = results(tmp_path / "out")
+    assert after[died]["ran"] != [] and all(after[n]["ran"] == [] for n in after if n != died), "only what the deaths left undone reruns"
+    assert not list((tmp_path / "out").rglob(".*.tmp")), "the rerun removed what the killed workers left"
+    survivor = next(n for n in "abc" if n != died)
+    processed = snapshot(tmp_path / "out" / "processed")
+    tables = {k: v for k, v in processed.items() if k.endswith(".parquet")}
+    redone = {k: v for k, v in tables.items() if k.startswith(f"{died}/")}
+    good = {k.replace(f"{survivor}/", f"{died}/", 1): v for k, v in tables.items() if k.startswith(f"{survivor}/")}
+    assert len(redone) == 4 and differences(redone, good) == []
+
+
+def test_without_dask_scheduler_says_how_to_install(tmp_path, simulated, monkeypatch):
+    lab(tmp_path, simulated, names=("a",))
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed raises ImportError
+    result = CliRunner().invoke(main, ["batch", str(tmp_path / "raw"), "--scheduler", "tcp://127.0.0.1:8786"])
+    assert result.exit_code == 2
+    assert result.output.strip() == "error: --scheduler: Dask is not installed: pip install 'plpipe[dask]'"
