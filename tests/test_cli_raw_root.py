@@ -16,18 +16,18 @@ def simulated(tmp_path_factory):
     return simulate_experiment(tmp_path_factory.mktemp("sim") / "exp", seed=2, duration_s=2.0, rate_hz=100.0)
 
 
-def roots(tmp_path):
-    return ["--processed", str(tmp_path / "processed"), "--reports", str(tmp_path / "reports")]
+def roots(tmp_path, reports=True):
+    return ["--processed", str(tmp_path / "processed")] + (["--reports", str(tmp_path / "reports")] if reports else [])
 
 
 def test_check_with_the_raw_root_mirrors_the_tree_and_without_it_keeps_the_name(tmp_path, simulated):
     folder = tmp_path / "raw" / "2026-01" / "run1"
     shutil.copytree(simulated, folder)
-    inside = CliRunner().invoke(main, ["check", str(folder), "--raw-root", str(tmp_path / "raw"), *roots(tmp_path)])
+    inside = CliRunner().invoke(main, ["check", str(folder), "--raw-root", str(tmp_path / "raw"), *roots(tmp_path, reports=False)])
     assert inside.exit_code == 0, inside.output
     check = json.loads((tmp_path / "processed" / "2026-01" / "run1" / "check.json").read_text())
     assert check["experiment"] == "2026-01/run1"
-    alone = CliRunner().invoke(main, ["check", str(folder), *roots(tmp_path)])
+    alone = CliRunner().invoke(main, ["check", str(folder), *roots(tmp_path, reports=False)])
     assert alone.exit_code == 0, alone.output
     assert json.loads((tmp_path / "processed" / "run1" / "check.json").read_text())["experiment"] == "run1"
 
