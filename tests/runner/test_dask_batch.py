@@ -130,7 +130,9 @@ def test_workers_killed_mid_experiment(tmp_path, simulated, cluster):
                             cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     under = (tmp_path / "out" / "processed").resolve()
     victim = cluster.holder_of_a_lock(under, timeout_s=120)
-    assert victim is not None, "a worker took an experiment"
+    if victim is None:
+        proc.kill()
+        pytest.fail(f"no worker took an experiment: {proc.communicate()[1]}")
     worker, lock = victim
     worker.send_signal(signal.SIGKILL)
     cluster.add_worker()  # capacity for the rest; the task goes to a live worker
