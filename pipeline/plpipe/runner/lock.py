@@ -3,6 +3,7 @@
 The lock is an ``flock`` on ``processed/<experiment>/.lock``: the kernel
 releases it when the holder exits, even on ``kill -9``, so no stale lock
 outlives a killed process (the empty file may stay; it means nothing).
+A filesystem that refuses ``flock`` is a LockError, never an unlocked run.
 """
 
 from __future__ import annotations
@@ -42,6 +43,8 @@ def experiment_lock(processed: Path, wait: bool = True, on_wait: Callable[[], No
             if on_wait is not None:
                 on_wait()
             fcntl.flock(fd, fcntl.LOCK_EX)
+        except OSError as error:  # e.g. ENOLCK: an NFS mount without a lock service, Lustre without -o flock
+            raise LockError(f"the filesystem refuses to lock {LOCK_NAME} ({error.strerror}); mount it with file locking (see the README on clusters)", processed) from None
         yield
     finally:
         os.close(fd)  # closing the descriptor releases the lock
