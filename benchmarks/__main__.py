@@ -36,6 +36,7 @@ def options_from(argv: list[str] | None = None) -> SuiteOptions:
     parser.add_argument("--sizes", type=lambda text: tuple(parse_size(s) for s in _list(text)), default=None, help="comma-separated sample counts, e.g. 10k,100k,1M,10M (default: all four)")
     parser.add_argument("--formats", type=lambda text: tuple(_list(text)), default=FORMATS, help="csv,parquet (default: both)")
     parser.add_argument("--skip-batch", action="store_true", help="do not run the batch of experiments")
+    parser.add_argument("--skip-dask", action="store_true", help="do not run the batch through a local Dask cluster")
     parser.add_argument("--skip-stages", action="store_true", help="only plpipe run end to end, not every stage alone")
     parser.add_argument("--skip-rls-core", action="store_true", help="do not run benchmarks/bench_rls.py")
     parser.add_argument("--rls-samples", type=parse_size, default=None, help=f"samples of the baseline's filterpy loop on long logs (default {RLS_SAMPLES})")
@@ -52,7 +53,7 @@ def options_from(argv: list[str] | None = None) -> SuiteOptions:
     if repeats < 1:
         parser.error("--repeats must be at least 1")
     return SuiteOptions(
-        sizes=sizes, formats=args.formats, rls_samples=rls, batch_experiments=batch, stages=not args.skip_stages,
+        sizes=sizes, formats=args.formats, rls_samples=rls, batch_experiments=batch, dask_batch=not args.skip_dask, stages=not args.skip_stages,
         rls_core=not args.skip_rls_core, repeats=repeats,
     )
 

@@ -81,11 +81,15 @@ def run_rows(run: dict[str, Any]) -> list[tuple[str, ...]]:
 
 
 def batch_rows(batch: dict[str, Any]) -> list[tuple[str, ...]]:
-    """Rows of the batch: from scratch, then the no-op rerun."""
+    """Rows of the batch: from scratch, then the no-op rerun; the same through Dask when it ran."""
     size = f"{batch['experiments']}x{batch['duration_s']:g}s"
+    runs = [(f"batch --jobs {batch['jobs']}", batch, "largest process")]
+    if batch.get("dask"):
+        runs.append((f"batch --scheduler ({batch['dask']['workers']} Dask workers)", batch["dask"], "plpipe batch process only"))
     return [
-        (size, "csv", f"batch --jobs {batch['jobs']} {label}", _seconds(batch[key]["seconds"]), _mb(batch[key]["peak_rss_mb"]), "-", "-",
-         f"largest process; {batch[key]['experiments_that_ran_a_stage']} experiments ran stages, {batch[key]['failed']} failed")
+        (size, "csv", f"{step} {label}", _seconds(outcome[key]["seconds"]), _mb(outcome[key]["peak_rss_mb"]), "-", "-",
+         f"{rss}; {outcome[key]['experiments_that_ran_a_stage']} experiments ran stages, {outcome[key]['failed']} failed")
+        for step, outcome, rss in runs
         for key, label in (("from_scratch", "from scratch"), ("noop", "no-op rerun"))
     ]
 

@@ -9,6 +9,7 @@ Order of work:
    (report included), then every stage alone in a fresh process, then the
    baseline in a fresh process (checked against plpipe's outputs again);
 3. the batch: ``plpipe batch --jobs 2`` from scratch, then a no-op rerun;
+   the same through a local two-worker Dask cluster (``--scheduler``);
 4. the RLS engine alone (benchmarks/bench_rls.py);
 5. the targets, the table, and JSON in benchmarks/results/.
 """
@@ -25,7 +26,7 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-from benchmarks import data
+from benchmarks import bench_dask, data
 from benchmarks.measure import Measurement, peak_command, python_command, run_measured
 from benchmarks.output import (
     TARGET_COLUMNS,
@@ -70,6 +71,8 @@ class SuiteOptions:
         Samples of the baseline's filterpy loop on logs longer than that.
     batch_experiments : int
         Experiments of the batch; 0 skips it.
+    dask_batch : bool
+        Also run the batch through a local Dask cluster (needs plpipe[dask]).
     stages : bool
         Also run every stage alone.
     rls_core : bool
@@ -83,6 +86,7 @@ class SuiteOptions:
     formats: tuple[str, ...] = FORMATS
     rls_samples: int = RLS_SAMPLES
     batch_experiments: int = BATCH_EXPERIMENTS
+    dask_batch: bool = True
     stages: bool = True
     rls_core: bool = True
     repeats: int = REPEATS
@@ -216,8 +220,8 @@ def _measure_size(samples: int, label: str, fmt: str, work: Path, options: Suite
     return run
 
 
-def measure_batch(experiments: int) -> dict[str, Any]:
-    """Step 3: ``plpipe batch --jobs 2`` from scratch on cached inputs, then a no-op rerun."""
+def measure_batch(experiments: int, dask_batch: bool = True) -> dict[str, Any]:
+    """Step 3: ``plpipe batch --jobs 2`` from scratch on cached inputs, then a no-op rerun; then through Dask."""
     _say(f"batch of {experiments}: inputs")
     raw_root = data.batch_experiments(experiments, BATCH_DURATION_S)
     work = WORK / f"batch-{experiments}"
@@ -225,12 +229,20 @@ def measure_batch(experiments: int) -> dict[str, Any]:
     command = peak_command(
         "plpipe", "batch", str(raw_root), "--jobs", str(BATCH_JOBS), "--processed", str(work / "processed"), "--reports", str(work / "reports"), "-q"
     )
-    outcomes = {}
+    outcomes: dict[str, Any] = {}
     for key, label in (("from_scratch", "from scratch"), ("noop", "no-op rerun")):
         _say(f"batch of {experiments}: {label}")
-        outcomes[key] = {**_outcome(run_measured(command)), **_batch_summary(work / "processed" / "batch-summary.json")}
+        outcomes[key] = _batch_outcome(run_measured(command), work / "processed" / "batch-summary.json")
     shutil.rmtree(work, ignore_errors=True)
+    if dask_batch and bench_dask.dask_available():
+        _say(f"batch of {experiments}: through a local Dask cluster of {bench_dask.DASK_WORKERS} workers")
+        outcomes["dask"] = bench_dask.measure_dask_batch(raw_root, work, _batch_outcome)
     return {"experiments": experiments, "duration_s": BATCH_DURATION_S, "jobs": BATCH_JOBS, **outcomes}
+
+
+def _batch_outcome(measurement: Measurement, summary: Path) -> dict[str, Any]:
+    """Time, peak and exit status of one batch, with what its summary says."""
+    return {**_outcome(measurement), **_batch_summary(summary)}
 
 
 def _batch_summary(path: Path) -> dict[str, Any]:
@@ -270,7 +282,7 @@ def run_suite(options: SuiteOptions, say_table: Callable[[str], None] = print) -
             runs.append(measure_size(samples, fmt, options, runs))
     results["runs"] = [run for run in runs if run["plpipe_run"]["returncode"] == 0]
     results["failed_runs"] = [run for run in runs if run["plpipe_run"]["returncode"] != 0]
-    results["batch"] = measure_batch(options.batch_experiments) if options.batch_experiments else None
+    results["batch"] = measure_batch(options.batch_experiments, options.dask_batch) if options.batch_experiments else None
     if options.rls_core:
         results["rls_core"] = measure_rls_core(min(max(options.sizes), BASELINE_LIMIT), options.rls_samples)
         results["kinematics_core"] = measure_kinematics_core()

@@ -22,6 +22,7 @@ LINEAR_FROM_SAMPLES = 100_000  # smaller logs are dominated by fixed costs (star
 BATCH_EXPERIMENTS = 100
 BATCH_SECONDS = 120.0  # [s] batch from scratch with --jobs 2
 NOOP_SECONDS = 5.0  # [s] no-op rerun of the batch
+DASK_OVERHEAD = 0.10  # [1] batch through a local two-worker Dask cluster against --jobs 2, from scratch
 
 
 @dataclass(frozen=True)
@@ -165,9 +166,27 @@ def batch_targets(batch: dict[str, Any] | None) -> list[Target]:
     return results
 
 
+def dask_targets(batch: dict[str, Any] | None) -> list[Target]:
+    """Issue 13: the batch of 100 through two Dask workers at most 10 % slower than --jobs 2; its no-op rerun < 5 s."""
+    overhead = f"batch of {BATCH_EXPERIMENTS} on a local two-worker Dask cluster vs --jobs 2, overhead"
+    noop = "batch no-op rerun through Dask"
+    dask = None if batch is None else batch.get("dask")
+    if dask is None or batch["experiments"] != BATCH_EXPERIMENTS:
+        why = "batch skipped" if batch is None else ("Dask batch skipped" if dask is None else f"batch of {batch['experiments']}")
+        return [_missing(overhead, f"< {DASK_OVERHEAD:.0%}", why), _missing(noop, f"< {NOOP_SECONDS:g} s", why)]
+    local, remote, rerun = batch["from_scratch"], dask["from_scratch"], dask["noop"]
+    if local["returncode"] != 0 or remote["returncode"] != 0:
+        first = Target(overhead, f"< {DASK_OVERHEAD:.0%}", "a batch failed", False)
+    else:
+        ratio = remote["seconds"] / local["seconds"] - 1.0
+        first = Target(overhead, f"< {DASK_OVERHEAD:.0%}", f"{ratio:+.1%}", ratio < DASK_OVERHEAD, ratio)
+    ok = rerun["returncode"] == 0 and rerun["seconds"] < NOOP_SECONDS
+    return [first, Target(noop, f"< {NOOP_SECONDS:g} s", f"{rerun['seconds']:.1f} s" + ("" if rerun["returncode"] == 0 else " (failed)"), ok, rerun["seconds"])]
+
+
 def evaluate_targets(runs: list[dict[str, Any]], batch: dict[str, Any] | None) -> list[Target]:
-    """Every target of issue 7, in the issue's order."""
-    return [bias_target(runs), *run_targets(runs), *linear_targets(runs), *long_log_targets(runs), *batch_targets(batch)]
+    """Every target of issues 7 and 13, in the issues' order."""
+    return [bias_target(runs), *run_targets(runs), *linear_targets(runs), *long_log_targets(runs), *batch_targets(batch), *dask_targets(batch)]
 
 
 def kinematics_target(core: dict[str, Any] | None) -> list[Target]:
