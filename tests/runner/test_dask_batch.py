@@ -13,6 +13,7 @@ import time
 
 import pytest
 from click.testing import CliRunner
+from plpipe import __version__
 from plpipe.cli import main
 from plpipe.simulate.writer import simulate_experiment
 from tests.helpers.cluster import free_port, start_cluster
@@ -106,20 +107,34 @@ def test_env_scheduler_where_nothing_listens_is_one_line_and_exit_2(tmp_path, si
     assert not (tmp_path / "processed" / "a").exists(), "nothing was processed"
 
 
-def test_a_folder_the_workers_cannot_see_is_named_with_the_worker(tmp_path, cluster):
+@pytest.mark.slow
+def test_what_a_worker_cannot_see_is_named_with_the_worker(tmp_path, simulated, cluster):
     from plpipe.errors import ClusterError
     from plpipe.io.experiment import RunOptions
-    from plpipe.runner.dask_batch import check_workers, connect
+    from plpipe.runner.dask_batch import check_workers, connect, run_one, visibility_markers
 
+    folder = lab(tmp_path, simulated, names=("a",)) / "a"
+    options = RunOptions(processed_root=tmp_path / "processed", reports_root=tmp_path / "reports")
     client = connect(cluster.address, 10.0)
     try:
-        options = RunOptions(processed_root=tmp_path / "processed", reports_root=tmp_path / "reports")
-        check_workers(client, cluster.address, [], options)  # the output roots are shared: no error
-        with pytest.raises(ClusterError, match=r"not visible at this path on worker tcp://127\.0\.0\.1:\d+") as caught:
-            check_workers(client, cluster.address, [tmp_path / "elsewhere" / "exp"], options)
+        with visibility_markers(options) as markers:
+            check_workers(client, cluster.address, [folder], markers)  # everything is shared here: no error
+            with pytest.raises(ClusterError, match=r"not visible at this path on worker tcp://127\.0\.0\.1:\d+") as caught:
+                check_workers(client, cluster.address, [tmp_path / "elsewhere" / "exp"], markers)
+            assert caught.value.file == str(tmp_path / "elsewhere" / "exp")
+            stale = {path: "another batch's token" for path in markers}
+            with pytest.raises(ClusterError, match="not visible at this path on worker") as caught:
+                check_workers(client, cluster.address, [folder], stale)
+            assert caught.value.file == str(tmp_path / "processed")
+            # a worker that joins after the check is checked by the task itself, on the same terms
+            unseen = client.submit(run_one, str(folder), options, stale, __version__, pure=False).result()
+            other = client.submit(run_one, str(folder), options, markers, "0.0.0", pure=False).result()
     finally:
         client.close()
-    assert caught.value.file == str(tmp_path / "elsewhere" / "exp")
+    assert unseen["status"] == "failed" and f"{tmp_path / 'processed'}: not visible at this path on worker tcp://127.0.0.1:" in unseen["error"]
+    assert other["status"] == "failed" and f"runs plpipe {__version__}, the batch 0.0.0" in other["error"]
+    assert not (tmp_path / "processed" / "a").exists(), "neither task processed the experiment"
+    assert not list((tmp_path / "processed").glob(".plpipe-visible-*")), "the markers are removed"
 
 
 @pytest.mark.slow

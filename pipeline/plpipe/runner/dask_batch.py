@@ -7,7 +7,8 @@ sees the experiment folders and the output roots at the same paths as this
 process (a marker file written here must be readable there) and runs the
 same plpipe version, so a worker writing to a disk of its own, or computing
 with other code, is an error up front rather than missing or different
-outputs.
+outputs. The markers stay until the batch ends and every task checks them
+again, for workers that join later.
 
 A worker that dies while it processes an experiment (killed, out of memory)
 leaves no output that a later run trusts (the experiment's lock dies with
@@ -91,7 +92,15 @@ def shared_options(options: RunOptions) -> RunOptions:
 
 
 def worker_view(folders: list[str], markers: dict[str, str]) -> dict[str, Any]:
-    """Run on a worker: its plpipe version, the first folder it cannot see, the first marker it cannot read."""
+    """Run on a worker: its plpipe version, the first folder it cannot see, the first marker it cannot read.
+
+    Parameters
+    ----------
+    folders : list of str
+        Absolute paths of experiment folders (each must hold experiment.toml).
+    markers : dict
+        Absolute path of each marker file -> the token it must hold.
+    """
     unseen = next((f for f in folders if not os.path.isfile(os.path.join(f, CONFIG_NAME))), None)
     unread = None
     for path, token in markers.items():
@@ -106,9 +115,19 @@ def worker_view(folders: list[str], markers: dict[str, str]) -> dict[str, Any]:
     return {"version": __version__, "unseen": unseen, "unread": unread}
 
 
+def _unseen(view: dict[str, Any]) -> str | None:
+    """The first folder a worker's view says it cannot see, or None."""
+    return view["unseen"] or view["unread"]
+
+
+def _not_visible(worker: str) -> str:
+    return f"not visible at this path on worker {worker}: raw, processed and reports must be on a filesystem every worker shares"
+
+
 @contextlib.contextmanager
-def _markers(roots: list[Path]) -> Iterator[dict[str, str]]:
-    """A file with a random token in each output root (created if missing), removed afterwards."""
+def visibility_markers(options: RunOptions) -> Iterator[dict[str, str]]:
+    """A file with a random token in each output root (created if missing) while the batch runs, removed afterwards."""
+    roots = [Path(options.processed_root), Path(options.reports_root)]
     token = secrets.token_hex(16)
     paths = [root / f"{MARKER_PREFIX}{token}" for root in roots]
     try:
@@ -120,29 +139,38 @@ def _markers(roots: list[Path]) -> Iterator[dict[str, str]]:
             path.unlink(missing_ok=True)
 
 
-def check_workers(client: Any, address: str, folders: list[Path], options: RunOptions) -> None:
-    """Refuse a cluster whose workers do not see the folders at the same paths or run another plpipe.
+def check_workers(client: Any, address: str, folders: list[Path], markers: dict[str, str]) -> None:
+    """Refuse a cluster whose workers do not see the folders and markers at the same paths or run another plpipe.
 
     Raises
     ------
     ClusterError
         Naming the worker and the folder (or the version) that differs.
     """
-    roots = [Path(options.processed_root), Path(options.reports_root)]
-    with _markers(roots) as markers:
-        answers = client.run(worker_view, [str(f.absolute()) for f in folders], markers, on_error="return")
+    answers = client.run(worker_view, [str(f.absolute()) for f in folders], markers, on_error="return")
     for worker, answer in sorted(answers.items()):
         if isinstance(answer, BaseException):
             raise ClusterError(f"worker {worker} cannot run plpipe ({type(answer).__name__}: {answer}); install plpipe {__version__} there", address)
         if answer["version"] != __version__:
             raise ClusterError(f"worker {worker} runs plpipe {answer['version']}, this is {__version__}: install one version everywhere", address)
-        missing = answer["unseen"] or answer["unread"]
-        if missing is not None:
-            raise ClusterError(f"not visible at this path on worker {worker}: raw, processed and reports must be on a filesystem every worker shares", missing)
+        if _unseen(answer) is not None:
+            raise ClusterError(_not_visible(worker), _unseen(answer))
 
 
-def run_one(folder: str, options: RunOptions) -> dict[str, Any]:
-    """The task: :func:`process_experiment`, one at a time in each worker process."""
+def run_one(folder: str, options: RunOptions, markers: dict[str, str], version: str) -> dict[str, Any]:
+    """The task: :func:`process_experiment`, one at a time in each worker process.
+
+    A worker that joined after :func:`check_workers` is checked here, on the
+    same terms: another plpipe version, or a folder or marker it cannot see,
+    makes the experiment a failed entry instead of outputs computed by other
+    code or written to a disk nobody else sees.
+    """
+    view = worker_view([folder], markers)
+    worker = importlib.import_module("distributed").get_worker().address
+    if view["version"] != version:
+        return failed_result(Path(folder), f"{folder}: worker {worker} runs plpipe {view['version']}, the batch {version}", options.raw_root)
+    if _unseen(view) is not None:
+        return failed_result(Path(folder), f"{_unseen(view)}: {_not_visible(worker)}", options.raw_root)
     with _ONE_AT_A_TIME:
         return process_experiment(folder, options)
 
@@ -160,13 +188,16 @@ def _outcome(future: Any, folder: Path, options: RunOptions, killed: type[BaseEx
     return {**result, "folder": str(folder)}  # the folder as given here, not the worker's absolute path
 
 
-def cluster_results(folders: list[Path], options: RunOptions, client: Any) -> Iterator[dict[str, Any]]:
+def cluster_results(folders: list[Path], options: RunOptions, client: Any, markers: dict[str, str]) -> Iterator[dict[str, Any]]:
     """Submit one task per folder; yield each result as its task completes."""
     distributed = _distributed()
     shared = shared_options(options)
     batch = secrets.token_hex(4)
     keys = [f"plpipe-{batch}-{i}-{folder.name}" for i, folder in enumerate(folders)]
-    futures = client.map(run_one, [str(f.absolute()) for f in folders], options=shared, key=keys, retries=TASK_RETRIES, pure=False)
+    futures = client.map(
+        run_one, [str(f.absolute()) for f in folders], options=shared, markers=markers, version=__version__,
+        key=keys, retries=TASK_RETRIES, pure=False,
+    )
     by_key = dict(zip(keys, folders))
     for future in distributed.as_completed(futures, loop=client.loop):
         yield _outcome(future, by_key[future.key], options, distributed.KilledWorker)
@@ -177,7 +208,8 @@ def cluster_source(address: str, timeout_s: float, folders: list[Path], options:
     """Connect to the scheduler, check its workers, and give a result source for :func:`plpipe.runner.batch.run_batch`."""
     client = connect(address, timeout_s)
     try:
-        check_workers(client, address, folders, shared_options(options))
-        yield functools.partial(cluster_results, client=client)
+        with visibility_markers(shared_options(options)) as markers:
+            check_workers(client, address, folders, markers)
+            yield functools.partial(cluster_results, client=client, markers=markers)
     finally:
         client.close()
