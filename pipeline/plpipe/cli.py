@@ -21,6 +21,7 @@ from typing import Any
 
 import click
 from plpipe import __version__
+from plpipe.core.rls_settings import RlsEngine, RlsKernel, RlsMode
 from plpipe.errors import PlpipeError
 from plpipe.simulate import defaults as simulation
 
@@ -65,6 +66,29 @@ def main(debug: bool) -> None:
     """
 
 
+@main.command()
+@click.argument("experiment_dir", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.option("--force", is_flag=True, help="Replace an existing experiment.toml.")
+@handle_errors
+def init(experiment_dir: Path, force: bool) -> None:
+    """Write a commented experiment.toml for a new folder of logs, to fill in.
+
+    It lists the CSV and Parquet logs found in the folder with their columns,
+    and every key of the contract with its default; values only you know are
+    marked FILL IN, and plpipe names those left until none is. An existing
+    experiment.toml is never overwritten (unless --force).
+
+    \b
+    Example:
+      plpipe init raw/exp-01 && $EDITOR raw/exp-01/experiment.toml
+    """
+    from plpipe.io.init_template import write_template
+    from plpipe.io.placeholders import PLACEHOLDER
+
+    target, template = write_template(experiment_dir, force)
+    click.echo(f"wrote {target}: {len(template.logs)} log file(s) listed, {len(template.unfilled)} value(s) to fill in (marked {PLACEHOLDER})")
+
+
 def emit_json(document: Any) -> None:
     """Print a JSON document on stdout."""
     click.echo(json.dumps(document, indent=2, sort_keys=False))
@@ -76,7 +100,7 @@ def emit_json(document: Any) -> None:
 @click.option("--duration", "duration_s", type=click.FloatRange(min=0, min_open=True), default=simulation.DEFAULT_DURATION_S, show_default=True, help="Length of the log [s].")
 @click.option("--rate", "rate_hz", type=click.FloatRange(min=0, min_open=True), default=simulation.DEFAULT_RATE_HZ, show_default=True, help="Sampling rate of the reference encoders [Hz].")
 @click.option(
-    "--biases", type=click.Choice(["drawn", "reference"]), default="drawn", show_default=True,
+    "--biases", type=click.Choice([b.value for b in simulation.Biases]), default=simulation.Biases.DRAWN.value, show_default=True,
     help="Homing biases drawn from the seed, each system's of the size of the demo's (seed 0 keeps the demo's own), or the demo's for every seed.",
 )
 @click.option("--bias-scale", type=click.FloatRange(min=0), default=simulation.DEFAULT_BIAS_SCALE, show_default=True, help="Factor on every injected homing bias (0: none).")
@@ -92,11 +116,27 @@ def simulate(out_dir: Path, seed: int, duration_s: float, rate_hz: float, biases
       plpipe simulate raw/sim-01 --seed 1 --duration 30 --rate 500
       plpipe simulate raw/sim-02 --seed 2 --bias-scale 3
     """
-    from plpipe.simulate.model import Biases
     from plpipe.simulate.writer import simulate_experiment
 
-    folder = simulate_experiment(out_dir, seed=seed, duration_s=duration_s, rate_hz=rate_hz, biases=Biases(biases), bias_scale=bias_scale)
+    folder = simulate_experiment(out_dir, seed=seed, duration_s=duration_s, rate_hz=rate_hz, biases=simulation.Biases(biases), bias_scale=bias_scale)
     click.echo(f"wrote {folder}")
+
+
+def _forgetting_factor(ctx: click.Context, param: click.Parameter, value: float | None) -> float | None:
+    """``--lambda``, checked by the rule of ``[rls] lambda`` (the one check of its range)."""
+    if value is None:
+        return None
+    from plpipe.io.config import check_forgetting_factor
+
+    try:
+        return check_forgetting_factor(value, None, "--lambda")
+    except PlpipeError as error:
+        raise click.BadParameter(error.message, ctx, param) from None
+
+
+def lambda_option(help_text: str) -> Callable[..., Any]:
+    """The ``--lambda`` option (``forgetting_factor`` in the code)."""
+    return click.option("--lambda", "forgetting_factor", type=float, default=None, callback=_forgetting_factor, help=help_text)
 
 
 DIRECTORY = click.Path(file_okay=False, path_type=Path)
@@ -121,9 +161,9 @@ STAGE_OPTIONS = option_group(
 )
 #: The RLS overrides: taken by the bias stage and every command that brings it up to date.
 RLS_OPTIONS = option_group(
-    click.option("--lambda", "forgetting_factor", type=click.FloatRange(0, 1, min_open=True), default=None, help="RLS forgetting factor, overrides [rls] lambda."),
-    click.option("--mode", type=click.Choice(["online", "offline"]), default=None, help="RLS mode, overrides [rls] mode."),
-    click.option("--engine", type=click.Choice(["fast", "filterpy"]), default=None, help="RLS engine, overrides [rls] engine."),
+    lambda_option("RLS forgetting factor in (0, 1], overrides [rls] lambda."),
+    click.option("--mode", type=click.Choice(RlsMode, case_sensitive=False), default=None, help="RLS mode, overrides [rls] mode."),
+    click.option("--engine", type=click.Choice(RlsEngine, case_sensitive=False), default=None, help="RLS engine, overrides [rls] engine."),
 )
 #: Where the reports go: taken by the report stage, run and batch.
 REPORT_OPTIONS = option_group(
@@ -175,10 +215,22 @@ def run_one(experiment_dir: Path, options: Any, until: str | None = None, verbos
             click.echo(f"{name}: waiting for another plpipe process to finish with it", err=True)
 
     result = run_experiment(experiment_dir, options, until=until, on_stage=on_stage, on_wait=on_wait)
-    if "bias" in result.ran and verbosity >= 0:
+    if "bias" in result.ran and not options.dry_run and verbosity >= 0:  # a dry run wrote no bias.parquet
+        if result.context.rls.engine is RlsEngine.FAST:
+            warn_fallback_kernel()
         for warning in rls_warnings(result.context):
             click.echo(f"warning: {name}: RLS: {warning}", err=True)
     return result
+
+
+@functools.cache
+def warn_fallback_kernel() -> None:
+    """Say once per process when the fast RLS engine runs its numpy kernel (not compiled, or forced)."""
+    from plpipe.core.rls_kernel import selected_kernel
+
+    choice = selected_kernel()
+    if choice.kernel is RlsKernel.NUMPY:
+        click.echo(f"warning: RLS: the fast engine runs its numpy kernel ({choice.reason}): slower, the same numbers", err=True)
 
 
 def rls_warnings(ctx: Any) -> list[str]:
@@ -448,20 +500,22 @@ def batch(raw_root: Path, jobs: int | None, scheduler: str | None, connect_timeo
         progress = Progress(len(folders), verbosity if not options.dry_run else -1)
         results = run_batch(folders, options, jobs or default_jobs(), on_result=progress, source=source)
         progress.close()
+    if not options.dry_run and verbosity >= 0 and options.engine is not RlsEngine.FILTERPY and any("bias" in r["ran"] for r in results):
+        warn_fallback_kernel()
     if options.dry_run:
         for result in results:
             reasons = result.get("reasons", {})
             todo = [f"{name} ({why})" for name, why in reasons.items() if name in result["ran"]]
             click.echo(f"{result['experiment']}: " + (result["error"] or ("would run " + ", ".join(todo) if todo else "up to date")))
-        return
-    summary = batch_summary(results, raw_root, options, time.perf_counter() - started, scheduler)
-    write_summary(summary, options)
-    index = write_index(summary, Path(options.reports_root))
-    if verbosity > -2:
-        click.echo(f"{summary['succeeded']} of {summary['experiments']} experiments succeeded, {summary['checks_failed']} check(s) failed; {index}")
-    status = exit_status(summary["experiments"], summary["failed"], gate_failed=False)
+    else:
+        summary = batch_summary(results, raw_root, options, time.perf_counter() - started, scheduler)
+        write_summary(summary, options)
+        index = write_index(summary, Path(options.reports_root))
+        if verbosity > -2:
+            click.echo(f"{summary['succeeded']} of {summary['experiments']} experiments succeeded, {summary['checks_failed']} check(s) failed; {index}")
+    status = exit_status(len(results), sum(result["status"] != "ok" for result in results), gate_failed=False)
     if status == EXIT_BAD_INPUT:
-        _fail(f"{raw_root}: none of the {summary['experiments']} experiment(s) could be processed")
+        _fail(f"{raw_root}: none of the {len(results)} experiment(s) could be processed")
     sys.exit(status)
 
 

@@ -6,6 +6,7 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from plpipe.core.rls_settings import RlsEngine, RlsMode
 from plpipe.errors import ConfigError
 from plpipe.io.config import ExperimentConfig, RlsConfig
 
@@ -27,9 +28,11 @@ class RunOptions:
         folder's path below it (``raw/2026-01/run1`` ->
         ``processed/2026-01/run1``). None: named after the folder alone.
     forgetting_factor : float, optional
-        Overrides ``[rls] lambda``.
-    mode, engine : str, optional
-        Override ``[rls] mode`` and ``[rls] engine``.
+        Overrides ``[rls] lambda``; already checked (``io.config.check_forgetting_factor``).
+    mode : RlsMode, optional
+        Overrides ``[rls] mode``.
+    engine : RlsEngine, optional
+        Overrides ``[rls] engine``.
     force : bool
         Rerun stages even when their inputs are unchanged.
     dry_run : bool
@@ -40,8 +43,8 @@ class RunOptions:
     reports_root: Path = DEFAULT_REPORTS
     raw_root: Path | None = None
     forgetting_factor: float | None = None
-    mode: str | None = None
-    engine: str | None = None
+    mode: RlsMode | None = None
+    engine: RlsEngine | None = None
     force: bool = False
     dry_run: bool = False
 
