@@ -146,7 +146,7 @@ def test_shell_completion_as_the_readme_documents_it():
     env = {"_PLPIPE_COMPLETE": "bash_complete", "COMP_WORDS": "plpipe ingest --", "COMP_CWORD": "2"}
     options = CliRunner().invoke(main, [], prog_name="plpipe", env=env)
     assert options.exit_code == 0
-    assert sorted(line.split(",")[1] for line in options.output.splitlines()) == ["--dry-run", "--force", "--help", "--processed"]
+    assert sorted(line.split(",")[1] for line in options.output.splitlines()) == ["--dry-run", "--force", "--help", "--processed", "--raw-root"]
 
 
 def test_readme_lists_every_command_and_the_exit_status_table():
