@@ -158,7 +158,7 @@ def test_an_experiment_inside_another_is_refused(tmp_path, simulated):
     shutil.copytree(simulated, tmp_path / "raw" / "outer")
     shutil.copytree(simulated, tmp_path / "raw" / "outer" / "inner")
     result = CliRunner().invoke(main, batch_args(tmp_path, "--jobs", "1", "--dry-run"))
-    assert result.exit_code == 0
+    assert result.exit_code == 1, result.output  # one of the two cannot be processed
     assert "outer/inner: " in result.output and "is inside the experiment folder" in result.output
     assert "outer: would run ingest" in result.output
 
