@@ -69,12 +69,13 @@ class SubprocessCluster:
         self.scheduler, log = self._spawn("scheduler", "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard")
         self.address = _wait_for(log, ADDRESS, self.scheduler).group(1)
 
-    def add_worker(self) -> subprocess.Popen:
-        """Start one more worker and wait until the scheduler has it."""
+    def add_worker(self, wait: bool = True) -> subprocess.Popen:
+        """Start one more worker; wait until the scheduler has it unless told not to."""
         name = f"worker-{len(self.workers)}"
         worker, log = self._spawn(name, "worker", self.address, "--nthreads", "1", "--no-nanny", "--no-dashboard", "--host", "127.0.0.1", "--name", name)
         self.workers.append(worker)
-        _wait_for(log, re.compile(r"Registered to:"), worker)
+        if wait:
+            _wait_for(log, re.compile(r"Registered to:"), worker)
         return worker
 
     def holder_of_a_lock(self, under: Path, timeout_s: float, lock: Path | None = None) -> tuple[subprocess.Popen, Path] | None:

@@ -150,7 +150,7 @@ def test_workers_killed_mid_experiment(tmp_path, simulated, cluster):
         pytest.fail(f"no worker took an experiment: {proc.communicate()[1]}")
     worker, lock = victim
     worker.send_signal(signal.SIGKILL)
-    cluster.add_worker()  # capacity for the rest; the task goes to a live worker
+    cluster.add_worker(wait=False)  # capacity for the rest; meanwhile the task may already rerun on the other worker
     again = cluster.holder_of_a_lock(under, timeout_s=120, lock=lock)
     assert again is not None, "the killed worker's experiment was taken up again"
     again[0].send_signal(signal.SIGKILL)
