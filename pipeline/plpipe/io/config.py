@@ -1,8 +1,15 @@
 """Loading and validating ``experiment.toml`` (the raw-data contract).
 
 The schema in ``schemas/experiment.schema.json`` checks types, ranges and
-unknown keys; the checks here cover what a schema cannot say (lengths that
-must agree, unique names, paths that must stay inside the folder).
+unknown keys; the checks here cover what a schema cannot say (every number
+finite and of a sane magnitude, nesting depth, lengths that must agree,
+unique names, paths that must stay inside the folder).
+
+The file is read once: its bytes are parsed and hashed together, so the
+hash a run records is that of the configuration it used, even if the file
+is edited meanwhile. ``experiment.toml`` must be a regular file in the
+experiment folder, not a symbolic link (a link would let one folder's name
+stand for another folder's logs).
 """
 
 from __future__ import annotations
@@ -10,17 +17,21 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
+import sys
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import jsonschema
-from plpipe.core.kinematics import Chain, encoder_resolution
+import numpy as np
+from plpipe.core.kinematics import TWO_PI, Chain, encoder_resolution
 from plpipe.core.rls_settings import RlsEngine, RlsMode
-from plpipe.errors import ConfigError
+from plpipe.errors import ConfigError, plain
+from plpipe.io.files import regular_file
 from plpipe.io.placeholders import require_filled_in
-from plpipe.io.schemas import load_schema, validate
+from plpipe.io.schemas import key_path, load_schema, validate
 
 CONFIG_NAME = "experiment.toml"
 RLS_RULES = load_schema("experiment")["properties"]["rls"]["properties"]  # [rls] keys: range, choices, default
@@ -29,6 +40,10 @@ DEFAULT_P0 = float(RLS_RULES["p0"]["default"])  # prior variance of each joint b
 DEFAULT_MODE = RlsMode(RLS_RULES["mode"]["default"])
 DEFAULT_ENGINE = RlsEngine(RLS_RULES["engine"]["default"])
 MM_PER_M = 1000.0
+MAX_NESTING = 16  # [1] levels of tables and arrays in a config (experiment.toml needs 3)
+MAX_MAGNITUDE = 1e12  # [SI unit of the key] largest |number| in a config: beyond any quantity of the set-up
+MIN_PRIOR_VARIANCE_RAD2 = 1e-30  # [rad^2] smallest p0 / rls_p0: a 1e-15 rad deviation, far below any encoder's resolution
+INT64_BITS = 64  # [bit] integers wider than this are shown by their size, not their digits
 
 
 @dataclass(frozen=True)
@@ -52,6 +67,7 @@ class SystemConfig:
     tool_angle_offset_rad: float
     elbow: int
     rls_p0: float | None
+    label: str | None = None  # display name in the report and tables; None: the name as written
 
     @property
     def resolution_rad(self) -> float:
@@ -135,6 +151,8 @@ class ExperimentConfig:
     check: CheckConfig
     metadata: dict[str, str] = field(default_factory=dict)
     document: dict[str, Any] = field(default_factory=dict, repr=False)
+    source_sha256: str = ""
+    source_bytes: int = 0
 
     @property
     def folder(self) -> Path:
@@ -156,12 +174,21 @@ class ExperimentConfig:
         """SHA-256 of the whole parsed document (comments and layout ignored)."""
         return hashlib.sha256(json.dumps(self.document, sort_keys=True).encode()).hexdigest()
 
+    def input_record(self) -> dict[str, Any]:
+        """The provenance entry of experiment.toml: the bytes that were parsed, not the file as it is now."""
+        return {"path": self.path.name, "sha256": self.source_sha256, "bytes": self.source_bytes}
+
 
 def _inside(folder: Path, relative: str, file: Path, key: str) -> Path:
     """Resolve ``relative`` in ``folder``; refuse paths that leave it."""
+    if "\0" in relative:
+        raise ConfigError("the file name contains a NUL character", file, key)
     if Path(relative).is_absolute():
         raise ConfigError(f"must be a path relative to the experiment folder, got {relative!r}", file, key)
-    resolved = (folder / relative).resolve()
+    try:
+        resolved = (folder / relative).resolve()
+    except OSError as exc:  # a name the OS refuses (too long) or a loop of links
+        raise ConfigError(f"cannot resolve {relative!r}: {exc.strerror or exc}", file, key) from None
     if not resolved.is_relative_to(folder.resolve()):
         raise ConfigError(f"path {relative!r} leaves the experiment folder", file, key)
     return resolved
@@ -179,7 +206,7 @@ def _system(entry: dict[str, Any], index: int, folder: Path, file: Path) -> Syst
         raise ConfigError("column names must be distinct", file, f"{key}.columns")
     if entry.get("time_column", "t") in entry["columns"]:
         raise ConfigError("the time column cannot also be a joint column", file, f"{key}.columns")
-    return SystemConfig(
+    system = SystemConfig(
         name=entry["name"],
         file=_inside(folder, entry["file"], file, f"{key}.file"),
         time_column=entry.get("time_column", "t"),
@@ -197,7 +224,23 @@ def _system(entry: dict[str, Any], index: int, folder: Path, file: Path) -> Syst
         tool_angle_offset_rad=float(entry.get("tool_angle_offset_rad", 0.0)),
         elbow=int(entry.get("elbow", -1)),
         rls_p0=None if "rls_p0" not in entry else float(entry["rls_p0"]),
+        label=entry.get("label"),
     )
+    if not np.all(np.asarray(system.resolution_rad) <= TWO_PI):
+        raise ConfigError(
+            f"encoder resolution 2 pi / (pulses_per_rev x quadrature x gear_ratio) = {plain(system.resolution_rad)} rad "
+            "per count is more than a turn: their product must be at least 1", file, f"{key}.pulses_per_rev",
+        )
+    if system.rls_p0 is not None:
+        _prior_variance(system.rls_p0, file, f"{key}.rls_p0")
+    return system
+
+
+def _prior_variance(value: float, file: Path, key: str) -> float:
+    """A prior variance of the joint biases, or ConfigError when it is too small to invert safely."""
+    if value < MIN_PRIOR_VARIANCE_RAD2:
+        raise ConfigError(f"must be at least {MIN_PRIOR_VARIANCE_RAD2:g} rad^2, got {plain(value)}", file, key)
+    return value
 
 
 def _laser(entry: dict[str, Any], folder: Path, file: Path) -> LaserConfig:
@@ -205,9 +248,13 @@ def _laser(entry: dict[str, Any], folder: Path, file: Path) -> LaserConfig:
     sensors = tuple(LaserSensor(s["column"], float(s["y_at_zero_m"]), int(s.get("sign", 1))) for s in entry["sensor"])
     if len({s.column for s in sensors}) != len(sensors):
         raise ConfigError("sensor columns must be distinct", file, "laser.sensor")
+    time_column = entry.get("time_column", "t")
+    clash = next((i for i, s in enumerate(sensors) if s.column == time_column), None)
+    if clash is not None:
+        raise ConfigError(f"the laser's time column {time_column!r} cannot also be a sensor column", file, f"laser.sensor[{clash}].column")
     return LaserConfig(
         file=_inside(folder, entry["file"], file, "laser.file"),
-        time_column=entry.get("time_column", "t"),
+        time_column=time_column,
         unit=entry.get("unit", "mm"),
         sensors=sensors,
     )
@@ -217,7 +264,7 @@ def _check(entry: dict[str, Any], file: Path) -> CheckConfig:
     """Build the CheckConfig; the window must not be empty."""
     check = CheckConfig(entry.get("t_start"), entry.get("t_end"))
     if check.t_start is not None and check.t_end is not None and check.t_end <= check.t_start:
-        raise ConfigError(f"t_end ({check.t_end}) must be after t_start ({check.t_start})", file, "check.t_end")
+        raise ConfigError(f"t_end ({plain(check.t_end)}) must be after t_start ({plain(check.t_start)})", file, "check.t_end")
     return check
 
 
@@ -245,35 +292,88 @@ def _rls(entry: dict[str, Any], file: Path) -> RlsConfig:
     """Build the RlsConfig of a validated ``[rls]`` table, choices as their enums."""
     return RlsConfig(
         forgetting_factor=check_forgetting_factor(entry.get("lambda", DEFAULT_FORGETTING_FACTOR), file, "rls.lambda"),
-        p0=float(entry.get("p0", DEFAULT_P0)),
+        p0=_prior_variance(float(entry.get("p0", DEFAULT_P0)), file, "rls.p0"),
         mode=RlsMode(entry.get("mode", DEFAULT_MODE)),
         engine=RlsEngine(entry.get("engine", DEFAULT_ENGINE)),
     )
 
 
-def parse_toml(path: Path) -> dict[str, Any]:
-    """Read a TOML file, turning every failure into a ConfigError."""
+def read_bytes(path: Path) -> bytes:
+    """The bytes of a config file (a regular file: never a FIFO or a folder), or ConfigError."""
+    regular_file(path, ConfigError)
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError("file not found", path) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"cannot read: {exc}", path) from None
+        return path.read_bytes()
+    except OSError as exc:
+        raise ConfigError(f"cannot read: {exc.strerror or exc}", path) from None
+
+
+def parse_toml_bytes(data: bytes, path: Path) -> dict[str, Any]:
+    """Parse the bytes of a TOML file, turning every failure into a ConfigError naming ``path``."""
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"not UTF-8 text: {exc}", path) from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"TOML syntax error: {exc}", path) from None
+    except ValueError:  # an integer literal of more digits than Python converts
+        raise ConfigError(f"TOML syntax error: an integer of more than {sys.get_int_max_str_digits()} digits", path) from None
+    except RecursionError:  # tomllib parses nested arrays and inline tables recursively
+        raise ConfigError(f"nested too deeply (at most {MAX_NESTING} levels of tables and arrays)", path) from None
 
 
-def _plain(value: Any) -> Any:
-    """TOML dates and times as ISO strings, so the document is plain JSON."""
+def parse_toml(path: Path) -> dict[str, Any]:
+    """Read and parse a TOML file, turning every failure into a ConfigError."""
+    return parse_toml_bytes(read_bytes(path), path)
+
+
+def _number(value: int | float, path: Path, parts: list[Any]) -> None:
+    """ConfigError unless a TOML number is finite and at most MAX_MAGNITUDE in magnitude."""
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ConfigError(f"must be a finite number, got {plain(value)}", path, key_path(parts))
+    if abs(value) > MAX_MAGNITUDE:
+        got = plain(value) if isinstance(value, float) or value.bit_length() <= INT64_BITS else f"an integer of {value.bit_length()} bits"
+        raise ConfigError(f"must be at most {MAX_MAGNITUDE:g} in magnitude, got {got}", path, key_path(parts))
+
+
+def plain_document(value: Any, path: Path, parts: list[Any] | None = None) -> Any:
+    """The parsed TOML as plain JSON data, every number checked.
+
+    Dates and times become ISO strings; a NaN, an infinity, a number larger
+    than MAX_MAGNITUDE or nesting deeper than MAX_NESTING is a ConfigError
+    naming its key (``system[1].weight``), before anything else uses it.
+    """
+    parts = parts or []
+    if len(parts) > MAX_NESTING:
+        raise ConfigError(f"nested too deeply (at most {MAX_NESTING} levels of tables and arrays)", path, key_path(parts))
     if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
+        return {k: plain_document(v, path, [*parts, k]) for k, v in value.items()}
     if isinstance(value, list):
-        return [_plain(v) for v in value]
+        return [plain_document(v, path, [*parts, i]) for i, v in enumerate(value)]
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        _number(value, path, parts)
     if hasattr(value, "isoformat"):
         return value.isoformat()
     return value
+
+
+def _config_file(experiment: str | Path) -> Path:
+    """The absolute path of experiment.toml (its folder resolved, the file itself not: links are refused)."""
+    path = Path(experiment)
+    try:
+        if path.is_dir():
+            path = path / CONFIG_NAME
+        folder = path.parent.resolve()
+    except (OSError, ValueError) as exc:  # a NUL character or a name the OS refuses
+        regular_file(path, ConfigError)
+        raise ConfigError(f"cannot read: {exc}", path) from None
+    if not folder.is_dir():
+        raise ConfigError("experiment folder not found", folder)
+    path = folder / path.name
+    if path.is_symlink():
+        raise ConfigError(f"is a symbolic link (to {os.readlink(path)}); plpipe reads only a real {CONFIG_NAME} in the experiment folder", path)
+    return path
 
 
 def load_config(experiment: str | Path) -> ExperimentConfig:
@@ -293,13 +393,9 @@ def load_config(experiment: str | Path) -> ExperimentConfig:
     ConfigError
         With the file and key of the first problem found.
     """
-    path = Path(experiment)
-    if path.is_dir():
-        path = path / CONFIG_NAME
-    path = path.resolve()
-    if not path.parent.is_dir():
-        raise ConfigError("experiment folder not found", path.parent)
-    document = _plain(parse_toml(path))
+    path = _config_file(experiment)
+    source = read_bytes(path)
+    document = plain_document(parse_toml_bytes(source, path), path)
     require_filled_in(document, path)  # a template of plpipe init: name what is left before the schema complains
     validate(document, "experiment", path)
     folder = path.parent
@@ -316,4 +412,6 @@ def load_config(experiment: str | Path) -> ExperimentConfig:
         check=_check(document.get("check", {}), path),
         metadata={k: str(v) for k, v in document.get("experiment", {}).items()},
         document=document,
+        source_sha256=hashlib.sha256(source).hexdigest(),
+        source_bytes=len(source),
     )

@@ -24,7 +24,7 @@ from plpipe.core.rls import UPDATE_BLOCK_SAMPLES, RlsStream, bias_regressors, pr
 from plpipe.core.tiles import tiles
 from plpipe.io.columns import bias_columns, fuse_block, numbered, pose_columns, theta_matrix, upstream_provenance
 from plpipe.io.experiment import StageContext
-from plpipe.io.overlap import prefetched
+from plpipe.io.overlap import read_ahead
 from plpipe.io.parquet import iter_chunks, read_metadata, write_chunks
 from plpipe.stages import ingest
 
@@ -74,12 +74,13 @@ def _blocks(ctx: StageContext) -> Iterator[Block]:
 
 def _regressors(ctx: StageContext, block: Block) -> Iterator[tuple[np.ndarray, np.ndarray]]:
     """H and z of Eq. 32 at the measured angles, REGRESSOR_ROWS samples at a time (never a whole block's H)."""
+    _, columns = block
     jacobians, points = [], []
     for system in ctx.config.systems:
-        x, y, _, jacobian = pose_and_jacobian(theta_matrix(system, block[1]), system.links_m, system.base_m, system.base_angle_rad)
+        x, y, _, jacobian = pose_and_jacobian(theta_matrix(system, columns), system.links_m, system.base_m, system.base_angle_rad)
         jacobians.append(jacobian)
         points.append(np.stack([x, y], axis=1))
-    for part in tiles(block[1]["t"].size, REGRESSOR_ROWS):
+    for part in tiles(columns["t"].size, REGRESSOR_ROWS):
         yield bias_regressors([j[part] for j in jacobians], [x[part] for x in points])
 
 
@@ -118,6 +119,6 @@ def run(ctx: StageContext) -> Path:
     )
     target = ctx.processed / OUTPUT
     # the next block's recursion (or, offline, its reading) runs in a thread while this one is corrected
-    corrected = (_corrected(ctx, block, bias) for block, bias in prefetched(stream))
+    corrected = (_corrected(ctx, block, bias) for block, bias in read_ahead(stream))
     write_chunks(target, corrected, TABLE, lambda: _metadata(ctx, stream))  # metadata after the last block: final state
     return target
