@@ -29,6 +29,7 @@ from plpipe.simulate import defaults as simulation
 EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
+CONNECT_TIMEOUT_S = 10.0  # [s] default of batch --connect-timeout: to reach the Dask scheduler and to see a first worker
 
 
 class FiniteFloatRange(click.FloatRange):
@@ -517,7 +518,7 @@ class Progress:
 @click.argument("raw_root", type=click.Path(exists=True, file_okay=False, path_type=Path))
 @click.option("--jobs", "-j", type=click.IntRange(min=1), default=None, help="Parallel local processes [default: number of cores]; not used with --scheduler.")
 @click.option("--scheduler", envvar="PLPIPE_SCHEDULER", default=None, metavar="tcp://HOST:PORT", help="Run the experiments on this Dask scheduler's workers (env: PLPIPE_SCHEDULER; needs plpipe[dask]).")
-@click.option("--connect-timeout", "connect_timeout_s", type=click.FloatRange(min=0, min_open=True), default=10.0, show_default=True, help="Seconds to reach the scheduler and to see a worker.")
+@click.option("--connect-timeout", "connect_timeout_s", type=click.FloatRange(min=0, min_open=True), default=CONNECT_TIMEOUT_S, show_default=True, help="Seconds to reach the scheduler and to see a worker.")
 @ALL_RUN_OPTIONS
 @VERBOSITY_OPTIONS
 @handle_errors

@@ -43,7 +43,6 @@ from plpipe.io.experiment import RunOptions
 from plpipe.runner.batch import ResultSource, failed_result, process_experiment
 
 INSTALL_HINT = "Dask is not installed: pip install 'plpipe[dask]'"
-CONNECT_TIMEOUT_S = 10.0  # [s] default time to reach the scheduler and to see a first worker
 TASK_RETRIES = 2  # [1] reruns of a task that raised on its worker (a worker's death is counted by the scheduler)
 MARKER_PREFIX = ".plpipe-visible-"
 
