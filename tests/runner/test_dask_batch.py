@@ -150,9 +150,11 @@ def test_workers_killed_mid_experiment(tmp_path, simulated, cluster):
         pytest.fail(f"no worker took an experiment: {proc.communicate()[1]}")
     worker, lock = victim
     worker.send_signal(signal.SIGKILL)
+    worker.wait()  # gone, and its descriptors with it, before anyone is looked for again
     cluster.add_worker(wait=False)  # capacity for the rest; meanwhile the task may already rerun on the other worker
     again = cluster.holder_of_a_lock(under, timeout_s=120, lock=lock)
     assert again is not None, "the killed worker's experiment was taken up again"
+    assert again[0] is not worker
     again[0].send_signal(signal.SIGKILL)
     _, err = proc.communicate(timeout=BATCH_TIMEOUT_S)
     assert proc.returncode == 1, err
