@@ -63,6 +63,10 @@ def handle_errors(command: Callable[..., Any]) -> Callable[..., Any]:
             if debug:
                 raise
             _fail(str(error))
+        except OSError as error:  # what the system refused outside plpipe's own mapping: still one line naming the file
+            if debug:
+                raise
+            _fail(f"{error.filename or 'plpipe'}: {error.strerror or error}")
         except KeyboardInterrupt:
             click.echo("interrupted", err=True)
             sys.exit(130)
@@ -120,12 +124,15 @@ def emit_json(document: Any) -> None:
     help="Homing biases drawn from the seed, each system's of the size of the demo's (seed 0 keeps the demo's own), or the demo's for every seed.",
 )
 @click.option("--bias-scale", type=NON_NEGATIVE, default=simulation.DEFAULT_BIAS_SCALE, show_default=True, help="Factor on every injected homing bias (0: none).")
+@click.option("--overwrite", is_flag=True, help="Replace the logs of an existing simulated experiment in OUT_DIR.")
 @handle_errors
-def simulate(out_dir: Path, seed: int, duration_s: float, rate_hz: float, biases: str, bias_scale: float) -> None:
+def simulate(out_dir: Path, seed: int, duration_s: float, rate_hz: float, biases: str, bias_scale: float, overwrite: bool) -> None:
     """Write a simulated experiment folder of the paper's set-up (plus truth.parquet).
 
     Every seed gives other tracking errors, clock jitter, laser noise and
-    homing biases; the same seed and options give the same bytes.
+    homing biases; the same seed and options give the same bytes. An
+    existing experiment folder is refused unless --overwrite is given (and
+    then only if it holds a simulation's truth.parquet).
 
     \b
     Example:
@@ -134,7 +141,7 @@ def simulate(out_dir: Path, seed: int, duration_s: float, rate_hz: float, biases
     """
     from plpipe.simulate.writer import simulate_experiment
 
-    folder = simulate_experiment(out_dir, seed=seed, duration_s=duration_s, rate_hz=rate_hz, biases=simulation.Biases(biases), bias_scale=bias_scale)
+    folder = simulate_experiment(out_dir, seed=seed, duration_s=duration_s, rate_hz=rate_hz, biases=simulation.Biases(biases), bias_scale=bias_scale, overwrite=overwrite)
     click.echo(f"wrote {folder}")
 
 
@@ -195,8 +202,12 @@ RAW_ROOT_OPTIONS = option_group(
     click.option("--raw-root", "raw_root", type=click.Path(exists=True, file_okay=False, path_type=Path), default=None,
                  help="Root of the lab's raw tree: outputs mirror the folder's path below it, as a batch of that root writes them [default: named after the folder]."),
 )
+#: How the cache verifies files (run and batch): by content with --rehash.
+REHASH_OPTIONS = option_group(
+    click.option("--rehash", is_flag=True, help="Verify every input and output by content, not by size and modification time (slower; e.g. weekly)."),
+)
 #: Every option that changes what a run computes or writes (run and batch).
-ALL_RUN_OPTIONS = option_group(STAGE_OPTIONS, RLS_OPTIONS, REPORT_OPTIONS)
+ALL_RUN_OPTIONS = option_group(STAGE_OPTIONS, RLS_OPTIONS, REPORT_OPTIONS, REHASH_OPTIONS)
 
 
 def _options(**kwargs: Any):
@@ -341,9 +352,11 @@ def run(experiment_dirs: tuple[Path, ...], strict: bool, quiet: int, verbose: in
       plpipe run raw/exp-01 raw/exp-02 --lambda 0.9999 --strict -q
     """
     from plpipe.report.summary import format_check_summary
+    from plpipe.runner.guard import refuse_overlaps
     from plpipe.stages import check, report
 
     options, verbosity = _options(**kwargs), verbose - quiet
+    refuse_overlaps(experiment_dirs, options)  # before any experiment is processed
     failed, bad = False, 0
     for folder in experiment_dirs:
         try:
@@ -545,12 +558,14 @@ def batch(raw_root: Path, jobs: int | None, scheduler: str | None, connect_timeo
 
     from plpipe.report.index import write_index
     from plpipe.runner.batch import batch_summary, default_jobs, find_experiments, run_batch, write_summary
+    from plpipe.runner.guard import refuse_overlaps
 
     options = _options(raw_root=raw_root, **kwargs)
     folders = find_experiments(raw_root)
     verbosity = verbose - quiet
     if not folders:
         _fail(f"{raw_root}: no experiment.toml in this folder or below")
+    refuse_overlaps([raw_root, *folders], options)  # nothing is written into raw data
     started = time.perf_counter()
     with contextlib.ExitStack() as stack:
         source = None

@@ -80,6 +80,10 @@ class ClusterError(PlpipeError):
     """The Dask cluster of ``plpipe batch --scheduler`` is unreachable, or its workers cannot do the work."""
 
 
+class OutputError(PlpipeError):
+    """An output cannot be written where asked (the disk or filesystem refused, or the place is not allowed)."""
+
+
 def plain(value: Any) -> str:
     """A value as a user reads it: numbers plainly (``0.055``, ``3``, ``nan``), sequences as ``[0.5, nan]``.
 

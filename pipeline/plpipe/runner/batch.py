@@ -24,11 +24,9 @@ from plpipe.errors import ConfigError, PlpipeError
 from plpipe.io.atomic import atomic_write_text
 from plpipe.io.config import CONFIG_NAME
 from plpipe.io.experiment import RunOptions, output_subpath
+from plpipe.runner.guard import SUMMARY_NAME, refuse_overlaps
 from plpipe.runner.pipeline import run_experiment
 from plpipe.stages import check, report
-
-SUMMARY_NAME = "batch-summary.json"
-INDEX_NAME = "index.html"
 
 
 def find_experiments(raw_root: Path) -> list[Path]:
@@ -121,7 +119,13 @@ def run_batch(
     ``jobs`` local processes; :func:`plpipe.runner.dask_batch.cluster_results`
     runs them on a Dask cluster). Folders nested inside another experiment
     folder are not processed and are reported as failed.
+
+    Raises
+    ------
+    OutputError
+        An output root overlaps one of the folders (nothing is written then).
     """
+    refuse_overlaps(folders, options)
     results = _nested(folders, options.raw_root)
     for item in results.values():
         if on_result is not None:
