@@ -29,6 +29,7 @@ from plpipe.simulate import defaults as simulation
 EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
+CONNECT_TIMEOUT_S = 10.0  # [s] default of batch --connect-timeout: to reach the Dask scheduler and to see a first worker
 
 
 class FiniteFloatRange(click.FloatRange):
@@ -196,6 +197,11 @@ VERBOSITY_OPTIONS = option_group(
     click.option("-q", "--quiet", count=True, help="Only failures (-qq: nothing but the exit status and an exit-2 error line)."),
     click.option("-v", "--verbose", count=True, help="A line for every stage or experiment, even unchanged ones, also when not on a terminal."),
 )
+#: Where one experiment's outputs go inside the roots: taken by run and every stage command (batch knows its root).
+RAW_ROOT_OPTIONS = option_group(
+    click.option("--raw-root", "raw_root", type=click.Path(exists=True, file_okay=False, path_type=Path), default=None,
+                 help="Root of the lab's raw tree: outputs mirror the folder's path below it, as a batch of that root writes them [default: named after the folder]."),
+)
 #: How the cache verifies files (run and batch): by content with --rehash.
 REHASH_OPTIONS = option_group(
     click.option("--rehash", is_flag=True, help="Verify every input and output by content, not by size and modification time (slower; e.g. weekly)."),
@@ -286,12 +292,12 @@ STAGE_HELP = {
 }
 #: The options of each stage command: its own and those of the earlier stages it brings up to date.
 STAGE_COMMAND_OPTIONS = {
-    "ingest": (STAGE_OPTIONS,),
-    "positions": (STAGE_OPTIONS,),
-    "fuse": (STAGE_OPTIONS,),
-    "bias": (STAGE_OPTIONS, RLS_OPTIONS),
-    "check": (STAGE_OPTIONS, RLS_OPTIONS),
-    "report": (STAGE_OPTIONS, RLS_OPTIONS, REPORT_OPTIONS),
+    "ingest": (STAGE_OPTIONS, RAW_ROOT_OPTIONS),
+    "positions": (STAGE_OPTIONS, RAW_ROOT_OPTIONS),
+    "fuse": (STAGE_OPTIONS, RAW_ROOT_OPTIONS),
+    "bias": (STAGE_OPTIONS, RAW_ROOT_OPTIONS, RLS_OPTIONS),
+    "check": (STAGE_OPTIONS, RAW_ROOT_OPTIONS, RLS_OPTIONS),
+    "report": (STAGE_OPTIONS, RAW_ROOT_OPTIONS, RLS_OPTIONS, REPORT_OPTIONS),
 }
 STAGE_NOTE = (
     "Earlier stages are brought up to date first when their inputs changed; up-to-date stages are skipped. "
@@ -325,6 +331,7 @@ for _name in STAGE_HELP:
 
 @main.command()
 @ALL_RUN_OPTIONS
+@RAW_ROOT_OPTIONS
 @VERBOSITY_OPTIONS
 @click.argument("experiment_dirs", nargs=-1, required=True, type=DIRECTORY)
 @click.option("--strict", is_flag=True, help="Exit 1 when a check fails (a mean outside the laser range after bias removal).")
@@ -522,39 +529,53 @@ class Progress:
 
 @main.command()
 @click.argument("raw_root", type=click.Path(exists=True, file_okay=False, path_type=Path))
-@click.option("--jobs", "-j", type=click.IntRange(min=1), default=None, help="Parallel processes [default: number of cores].")
+@click.option("--jobs", "-j", type=click.IntRange(min=1), default=None, help="Parallel local processes [default: number of cores]; not used with --scheduler.")
+@click.option("--scheduler", envvar="PLPIPE_SCHEDULER", default=None, metavar="tcp://HOST:PORT", help="Run the experiments on this Dask scheduler's workers (env: PLPIPE_SCHEDULER; needs plpipe[dask]).")
+@click.option("--connect-timeout", "connect_timeout_s", type=click.FloatRange(min=0, min_open=True), default=CONNECT_TIMEOUT_S, show_default=True, help="Seconds to reach the scheduler and to see a worker.")
 @ALL_RUN_OPTIONS
 @VERBOSITY_OPTIONS
 @handle_errors
-def batch(raw_root: Path, jobs: int | None, quiet: int, verbose: int, **kwargs: Any) -> None:
+def batch(raw_root: Path, jobs: int | None, scheduler: str | None, connect_timeout_s: float, quiet: int, verbose: int, **kwargs: Any) -> None:
     """Process every experiment folder under RAW_ROOT in parallel, skipping what is up to date.
 
-    One broken experiment never stops the others. Writes reports/index.html
-    and processed/batch-summary.json. Exit status: 0 all succeeded, 1 some
-    experiment failed (bad input or a crash; a failed check is not a
-    failure), 2 every experiment failed, or usage (as for run).
+    Outputs mirror each folder's path below RAW_ROOT (raw/2026-01/run1 ->
+    processed/2026-01/run1). One broken experiment never stops the others.
+    Writes reports/index.html and processed/batch-summary.json. With
+    --scheduler the experiments run on a Dask cluster whose workers see
+    RAW_ROOT, --processed and --reports at the same paths. Exit status: 0
+    all succeeded, 1 some experiment failed (bad input, a crash, a worker
+    that died; a failed check is not a failure), 2 every experiment failed,
+    or usage, or a cluster that cannot be used (as for run).
 
     \b
     Example:
       plpipe batch raw --jobs 2
       plpipe batch /data/lab/raw --processed /data/lab/processed --reports /data/lab/reports -q
+      plpipe batch /data/lab/raw --scheduler tcp://head-node:8786 --processed /data/lab/processed --reports /data/lab/reports
     """
+    import contextlib
     import time
 
     from plpipe.report.index import write_index
     from plpipe.runner.batch import batch_summary, default_jobs, find_experiments, run_batch, write_summary
     from plpipe.runner.guard import refuse_overlaps
 
-    options = _options(**kwargs)
+    options = _options(raw_root=raw_root, **kwargs)
     folders = find_experiments(raw_root)
     verbosity = verbose - quiet
     if not folders:
         _fail(f"{raw_root}: no experiment.toml in this folder or below")
     refuse_overlaps([raw_root, *folders], options)  # nothing is written into raw data
     started = time.perf_counter()
-    progress = Progress(len(folders), verbosity if not options.dry_run else -1)
-    results = run_batch(folders, options, jobs or default_jobs(), on_result=progress)
-    progress.close()
+    with contextlib.ExitStack() as stack:
+        source = None
+        if scheduler:
+            from plpipe.runner.dask_batch import cluster_source
+
+            source = stack.enter_context(cluster_source(scheduler, connect_timeout_s, folders, options))
+        progress = Progress(len(folders), verbosity if not options.dry_run else -1)
+        results = run_batch(folders, options, jobs or default_jobs(), on_result=progress, source=source)
+        progress.close()
     if not options.dry_run and verbosity >= 0 and options.engine is not RlsEngine.FILTERPY and any("bias" in r["ran"] for r in results):
         warn_fallback_kernel()
     if options.dry_run:
@@ -563,7 +584,7 @@ def batch(raw_root: Path, jobs: int | None, quiet: int, verbose: int, **kwargs: 
             todo = [f"{name} ({why})" for name, why in reasons.items() if name in result["ran"]]
             click.echo(f"{result['experiment']}: " + (result["error"] or ("would run " + ", ".join(todo) if todo else "up to date")))
     else:
-        summary = batch_summary(results, raw_root, options, time.perf_counter() - started)
+        summary = batch_summary(results, raw_root, options, time.perf_counter() - started, scheduler)
         write_summary(summary, options)
         index = write_index(summary, Path(options.reports_root))
         if verbosity > -2:

@@ -110,7 +110,7 @@ def compute(ctx: StageContext) -> dict[str, Any]:
     limits = (sums.sum_lo / sums.samples, sums.sum_hi / sums.samples)
     systems = {name: _statistics(sums.before[name].statistics(limits), sums.after[name].statistics(limits)) for name in names}
     return {
-        "experiment": ctx.config.name,
+        "experiment": ctx.label,
         "samples": sums.samples,
         "window_s": sums.window,
         "true_range_m": list(limits),
