@@ -167,3 +167,41 @@ def test_no_experiments_is_a_usage_error(tmp_path):
     (tmp_path / "raw").mkdir()
     result = CliRunner().invoke(main, batch_args(tmp_path))
     assert result.exit_code == 2 and "no experiment.toml" in result.output
+
+
+def test_parallel_local_batch_draws_reports_without_the_forked_worker(monkeypatch):
+    from concurrent.futures import Future
+    from pathlib import Path
+
+    from plpipe.io.experiment import RunOptions
+    from plpipe.runner import batch as batch_module
+
+    seen = []
+
+    class InlinePool:  # stands in for the process pool: runs each task at once, here
+        def __init__(self, max_workers):
+            self.max_workers = max_workers
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def submit(self, call, *args):
+            future = Future()
+            future.set_result(call(*args))
+            return future
+
+    def fake_process(folder, options):
+        seen.append(options.report_worker)
+        return {"folder": str(folder)}
+
+    monkeypatch.setattr(batch_module, "ProcessPoolExecutor", InlinePool)
+    monkeypatch.setattr(batch_module, "process_experiment", fake_process)
+    options = RunOptions()
+    list(batch_module.local_results([Path("a"), Path("b")], options, jobs=2))
+    assert seen == [False, False]  # the batch's processes fill the cores
+    seen.clear()
+    list(batch_module.local_results([Path("a"), Path("b")], options, jobs=1))
+    assert seen == [True, True]  # one process: a core is left for the worker

@@ -40,6 +40,11 @@ class RunOptions:
     rehash : bool
         Verify every input and output by content, not by size and
         modification time (a file replaced with its old size and mtime).
+    report_worker : bool
+        Draw half of the report's figures in a forked worker process. That
+        pays only while a core is idle (``plpipe run``); a batch whose
+        processes already fill the cores turns it off. The files are the
+        same either way.
     """
 
     processed_root: Path = DEFAULT_PROCESSED
@@ -51,6 +56,7 @@ class RunOptions:
     force: bool = False
     dry_run: bool = False
     rehash: bool = False
+    report_worker: bool = True
 
 
 def output_subpath(folder: str | Path, raw_root: str | Path | None) -> Path:

@@ -14,7 +14,7 @@ import time
 import traceback
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -143,6 +143,7 @@ def local_results(folders: list[Path], options: RunOptions, jobs: int) -> Iterat
     if jobs <= 1 or len(folders) <= 1:
         yield from (process_experiment(f, options) for f in folders)
         return
+    options = replace(options, report_worker=False)  # the processes fill the cores: a forked report worker would only compete
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         futures = [pool.submit(process_experiment, f, options) for f in folders]
         for future in as_completed(futures):

@@ -80,13 +80,14 @@ def connect(address: str, timeout_s: float) -> Any:
 
 
 def shared_options(options: RunOptions) -> RunOptions:
-    """The options with absolute roots: a worker's working directory is not this one's."""
+    """The options with absolute roots (a worker's working directory is not this one's), without the forked report worker (a cluster's workers fill their cores)."""
     raw_root = None if options.raw_root is None else Path(options.raw_root).absolute()
     return replace(
         options,
         processed_root=Path(options.processed_root).absolute(),
         reports_root=Path(options.reports_root).absolute(),
         raw_root=raw_root,
+        report_worker=False,
     )
 
 

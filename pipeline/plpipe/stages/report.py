@@ -106,4 +106,4 @@ def run(ctx: StageContext) -> Path:
     drawing = Background(_import_drawing)
     report_inputs = _inputs(ctx)
     page = drawing.result()  # an import error is raised here
-    return page.render_report(report_inputs, ctx.reports)
+    return page.render_report(report_inputs, ctx.reports, parallel=ctx.options.report_worker)
