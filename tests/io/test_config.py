@@ -14,13 +14,22 @@ def test_defaults_and_resolution(tmp_path):
     config = load_config(write_experiment(tmp_path / "exp"))
     manipulator, pl1 = config.systems
     assert config.name == "exp"
-    assert manipulator.resolution_rad == pytest.approx(2 * math.pi / (1000 * 4 * 10), rel=1e-15)
+    assert manipulator.resolution_rad == pytest.approx((2 * math.pi / (1000 * 4 * 10),) * 2, rel=1e-15)
     assert manipulator.direction == (1, 1) and manipulator.counter_bits == 0
     assert pl1.weight == 1.0 and manipulator.weight == 0.5
     assert pl1.base_m == (0.0, 0.0) and pl1.elbow == -1 and pl1.rls_p0 is None
     assert config.rls.forgetting_factor == 1.0 and config.rls.mode == "online"
     assert config.laser.metres_per_unit == 1e-3
     assert manipulator.chain.resolution_rad == manipulator.resolution_rad
+
+
+def test_encoders_per_joint(tmp_path):
+    config = base_config()
+    config["system"][1].update(pulses_per_rev=[1000, 2500], quadrature=4, gear_ratio=[10, 1])
+    pl1 = load_config(write_experiment(tmp_path / "exp", config)).systems[1]
+    assert pl1.pulses_per_rev == (1000.0, 2500.0) and pl1.quadrature == (4.0, 4.0) and pl1.gear_ratio == (10.0, 1.0)
+    assert pl1.resolution_rad == pytest.approx((2 * math.pi / 40_000, 2 * math.pi / 10_000), rel=1e-15)
+    assert pl1.chain.joint_resolutions_rad.tolist() == list(pl1.resolution_rad)
 
 
 def test_paper_encoders():
@@ -66,6 +75,11 @@ BAD = [
     ("system.1.direction", [1, 2], "system[1].direction[1]", "2"),
     ("system.0.links_m", [0.4, -0.3], "system[0].links_m[1]", "-0.3"),
     ("system.0.pulses_per_rev", None, "system[0].pulses_per_rev", "required key is missing"),
+    ("system.1.gear_ratio", [1, 2, 3], "system[1].gear_ratio", "has 3 values but links_m has 2"),
+    ("system.1.pulses_per_rev", [1000], "system[1].pulses_per_rev", "has 1 values but links_m has 2"),
+    ("system.0.quadrature", [4, 0], "system[0].quadrature[1]", "minimum of 0"),
+    ("system.0.quadrature", [], "system[0].quadrature", "one positive number or a list of one per joint"),
+    ("system.0.pulses_per_rev", "1000", "system[0].pulses_per_rev", "one positive number or a list of one per joint"),
     ("system.0.file", "../outside.csv", "system[0].file", "leaves the experiment folder"),
     ("system.0.file", "/etc/passwd", "system[0].file", "relative"),
     ("system.0.counter_bits", 2.5, "system[0].counter_bits", "integer"),

@@ -16,32 +16,67 @@ single pose (theta of shape (k,)).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from plpipe.core.tiles import TILE_SAMPLES, tiles
+from plpipe.errors import ConfigError
 
 TWO_PI = 2.0 * np.pi  # [rad] per revolution
 
 
-def encoder_resolution(pulses_per_rev: float, quadrature: float = 4.0, gear_ratio: float = 1.0) -> float:
-    """Joint-angle resolution of an incremental encoder (Section IV-A).
+def encoder_resolution(
+    pulses_per_rev: float | np.ndarray, quadrature: float | np.ndarray = 4.0, gear_ratio: float | np.ndarray = 1.0
+) -> float | np.ndarray:
+    """Joint-angle resolution of incremental encoders (Section IV-A, the r_j of Eq. 3).
 
     Parameters
     ----------
-    pulses_per_rev : float
-        Encoder lines per motor revolution [1].
-    quadrature : float
+    pulses_per_rev : float or ndarray, shape (k,)
+        Encoder lines per motor revolution [1], one number or one per joint.
+    quadrature : float or ndarray, shape (k,)
         Edge multiplication of the counter [1].
-    gear_ratio : float
+    gear_ratio : float or ndarray, shape (k,)
         Motor revolutions per joint revolution [1].
 
     Returns
     -------
-    float
-        ``r = 2 pi / (pulses_per_rev * quadrature * gear_ratio)`` [rad/count].
+    float or ndarray, shape (k,)
+        ``r_j = 2 pi / (pulses_per_rev_j * quadrature_j * gear_ratio_j)``
+        [rad/count]; a float when every argument is a number.
     """
-    return TWO_PI / (pulses_per_rev * quadrature * gear_ratio)
+    counts_per_rev = np.multiply(np.multiply(pulses_per_rev, quadrature), gear_ratio)
+    resolution = TWO_PI / counts_per_rev
+    return float(resolution) if np.ndim(resolution) == 0 else resolution
+
+
+def joint_resolutions(resolution: float | Sequence[float] | np.ndarray, joints: int) -> np.ndarray:
+    """The encoder resolution of every joint, ``diag(R)`` of Eq. 3.
+
+    Parameters
+    ----------
+    resolution : float or sequence of float, length k
+        r of every joint (one number), or r_j per joint [rad/count].
+    joints : int
+        Number of joints k.
+
+    Returns
+    -------
+    ndarray, shape (k,)
+        r_j [rad/count].
+
+    Raises
+    ------
+    ConfigError
+        A sequence whose length is not k.
+    """
+    values = np.asarray(resolution, dtype=float)
+    if values.ndim == 0:
+        return np.full(joints, float(values))
+    if values.shape != (joints,):
+        raise ConfigError(f"needs one encoder resolution per joint ({joints}), got {values.size}")
+    return values
 
 
 def _link_angle_rows(theta: np.ndarray, base_angle: float, out: np.ndarray) -> np.ndarray:
@@ -249,30 +284,37 @@ def pose_and_jacobian(
     return (*_pose(phi, rows, base_xy), _as_samples_first(rows))
 
 
-def _fill_covariance_rows(jx: np.ndarray, jy: np.ndarray, resolution: float, out: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
-    """``r^2 (J_x . J_x, J_x . J_y, J_y . J_y)`` from joint-major rows (k, m) into ``out`` (Eq. 3-5).
+def _fill_covariance_rows(jx: np.ndarray, jy: np.ndarray, r2: np.ndarray, out: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+    """``(J_x R^2 J_x, J_x R^2 J_y, J_y R^2 J_y)`` from joint-major rows (k, m) into ``out`` (Eq. 3-5).
 
-    Element-wise products added joint by joint, so every sample's sums are
-    the same whatever the layout or the tiling (einsum's are not).
+    ``r2`` holds r_j^2 (k,). Element-wise products added joint by joint, so
+    every sample's sums are the same whatever the layout or the tiling
+    (einsum's are not). r_1^2 is factored out; a joint whose r_j equals r_1
+    (every joint of a uniform encoder set) is scaled by exactly nothing.
     """
-    r2 = resolution * resolution
+    scale = r2 / r2[0]  # (r_j / r_1)^2
     term = np.empty_like(out[0])
     for entry, u, v in zip(out, (jx, jx, jy), (jx, jy, jy)):
         np.multiply(u[0], v[0], out=entry)
         for j in range(1, u.shape[0]):
-            entry += np.multiply(u[j], v[j], out=term)  # sum_j u_j v_j
-        entry *= r2  # Sigma = J (r I)(r I)^T J^T
+            np.multiply(u[j], v[j], out=term)
+            if scale[j] != 1.0:
+                term *= scale[j]
+            entry += term  # sum_j (r_j / r_1)^2 u_j v_j
+        entry *= r2[0]  # Sigma = J R R^T J^T, R = diag(r_j)
 
 
-def resolution_covariance(jacobian: np.ndarray, resolution: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Resolution covariance ``Sigma = J R R^T J^T`` with ``R = r I`` (Eq. 3-5).
+def resolution_covariance(
+    jacobian: np.ndarray, resolution: float | Sequence[float] | np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Resolution covariance ``Sigma = J R R^T J^T`` with ``R = diag(r_1 ... r_k)`` (Eq. 3-5).
 
     Parameters
     ----------
     jacobian : ndarray, shape (n, 2, k)
         Position Jacobian [m/rad].
-    resolution : float
-        Encoder resolution r of every joint of the chain [rad].
+    resolution : float or sequence of float, length k
+        Encoder resolution r of every joint, or r_j per joint [rad].
 
     Returns
     -------
@@ -280,10 +322,11 @@ def resolution_covariance(jacobian: np.ndarray, resolution: float) -> tuple[np.n
         The three distinct entries of the symmetric 2x2 Sigma [m^2].
     """
     jacobian = np.asarray(jacobian, dtype=float)
+    r2 = np.square(joint_resolutions(resolution, jacobian.shape[-1]))
     rows = np.moveaxis(jacobian, (-2, -1), (0, 1)).reshape(2, jacobian.shape[-1], -1)  # (2, k, n), joint-major
     entries = [np.empty(rows.shape[-1]) for _ in range(3)]
     for tile in tiles(rows.shape[-1]):  # a cache-sized tile at a time, as pose_and_covariance
-        _fill_covariance_rows(rows[0, :, tile], rows[1, :, tile], resolution, [entry[tile] for entry in entries])
+        _fill_covariance_rows(rows[0, :, tile], rows[1, :, tile], r2, [entry[tile] for entry in entries])
     sxx, sxy, syy = (entry.reshape(jacobian.shape[:-2]) for entry in entries)
     return sxx, sxy, syy
 
@@ -291,7 +334,7 @@ def resolution_covariance(jacobian: np.ndarray, resolution: float) -> tuple[np.n
 def pose_and_covariance(
     theta: np.ndarray,
     link_lengths: np.ndarray,
-    resolution: float,
+    resolution: float | Sequence[float] | np.ndarray,
     base_xy: tuple[float, float] = (0.0, 0.0),
     base_angle: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -307,8 +350,8 @@ def pose_and_covariance(
         Joint angles [rad].
     link_lengths : ndarray, shape (k,)
         Link lengths [m].
-    resolution : float
-        Encoder resolution r of every joint of the chain [rad].
+    resolution : float or sequence of float, length k
+        Encoder resolution r of every joint, or r_j per joint [rad].
     base_xy : (float, float)
         Base position [m].
     base_angle : float
@@ -325,6 +368,7 @@ def pose_and_covariance(
     """
     theta = np.asarray(theta, dtype=float)
     flat = theta.reshape(-1, theta.shape[-1])  # (n, k), samples of any leading shape in a row
+    r2 = np.square(joint_resolutions(resolution, flat.shape[1]))
     results = [np.empty(flat.shape[0]) for _ in range(6)]  # x, y, phi, sxx, sxy, syy
     scratch = np.empty((2, flat.shape[1], TILE_SAMPLES))  # one tile's Jacobian, reused
     for tile in tiles(flat.shape[0]):
@@ -332,7 +376,7 @@ def pose_and_covariance(
         rows = scratch[:, :, : x.size]
         _fill_jacobian_rows(flat[tile], link_lengths, base_angle, rows, phi)
         _pose(phi, rows, base_xy, out=(x, y))
-        _fill_covariance_rows(rows[0], rows[1], resolution, (sxx, sxy, syy))
+        _fill_covariance_rows(rows[0], rows[1], r2, (sxx, sxy, syy))
     x, y, phi, sxx, sxy, syy = (result.reshape(theta.shape[:-1]) for result in results)
     return x, y, phi, sxx, sxy, syy
 
@@ -351,8 +395,8 @@ class Chain:
         Base position [m].
     base_angle_rad : float
         Base frame angle [rad].
-    resolution_rad : float
-        Encoder resolution r of every joint [rad].
+    resolution_rad : float or tuple of float, length k
+        Encoder resolution r of every joint, or r_j per joint (Eq. 3) [rad].
     weight : float
         Weight n_i of the chain in the MLE (Eq. 6, 11-12) [1].
     tool_angle_offset_rad : float
@@ -365,7 +409,7 @@ class Chain:
     links_m: tuple[float, ...]
     base_m: tuple[float, float] = (0.0, 0.0)
     base_angle_rad: float = 0.0
-    resolution_rad: float = 0.0
+    resolution_rad: float | tuple[float, ...] = 0.0
     weight: float = 1.0
     tool_angle_offset_rad: float = 0.0
     elbow: int = -1
@@ -374,3 +418,8 @@ class Chain:
     def n_joints(self) -> int:
         """Number of joints k."""
         return len(self.links_m)
+
+    @property
+    def joint_resolutions_rad(self) -> np.ndarray:
+        """r_j of every joint, shape (k,) [rad] (:func:`joint_resolutions`)."""
+        return joint_resolutions(self.resolution_rad, self.n_joints)

@@ -97,7 +97,7 @@ def chain_covariance(chain: Chain, theta: np.ndarray) -> tuple[np.ndarray, np.nd
     Returns
     -------
     sxx, sxy, syy : ndarray, shape (n,)
-        Entries of ``Sigma = J R R^T J^T`` [m^2].
+        Entries of ``Sigma = J R R^T J^T``, ``R = diag(r_1 ... r_k)`` [m^2].
     """
     jacobian = position_jacobian(theta, chain.links_m, chain.base_angle_rad)
     return resolution_covariance(jacobian, chain.resolution_rad)
@@ -200,16 +200,20 @@ class ResolutionAnalysis:
 
 
 def _check_chains(chains: Sequence[Chain]) -> None:
-    """Raise ConfigError for no chains, repeated names or a non-positive resolution."""
+    """Raise ConfigError for no chains, repeated names, or resolutions that are not one positive r_j per joint."""
     if len(chains) == 0:
         raise ConfigError("the resolution analysis needs at least one chain")
     names = [chain.name for chain in chains]
     if len(set(names)) != len(names):
         raise ConfigError(f"chain names must be unique, got {names}")
     for chain in chains:
-        if not chain.resolution_rad > 0.0:
+        try:
+            resolutions = chain.joint_resolutions_rad
+        except ConfigError as error:
+            raise ConfigError(error.message, where=f"{chain.name}.resolution_rad") from error
+        if not np.all(resolutions > 0.0):
             raise ConfigError(
-                f"encoder resolution must be positive, got {chain.resolution_rad}", where=f"{chain.name}.resolution_rad"
+                f"encoder resolution must be positive, got {resolutions.tolist()}", where=f"{chain.name}.resolution_rad"
             )
 
 

@@ -22,6 +22,8 @@ CONFIG_NAME = "experiment.toml"
 DEFAULT_LAMBDA = 0.999999  # forgetting factor of the paper, 1 - 1e-6 (Eq. 36)
 DEFAULT_P0 = 0.15  # prior variance of each joint bias [rad^2] (Eq. 36)
 MM_PER_M = 1000.0
+ENCODER_KEYS = ("pulses_per_rev", "quadrature", "gear_ratio")  # a number, or a list of one per joint (Eq. 3)
+ENCODER_DEFAULTS = {"quadrature": 4.0, "gear_ratio": 1.0}  # [1]
 
 
 @dataclass(frozen=True)
@@ -36,9 +38,9 @@ class SystemConfig:
     base_m: tuple[float, float]
     base_angle_rad: float
     home_rad: tuple[float, ...]
-    pulses_per_rev: float
-    quadrature: float
-    gear_ratio: float
+    pulses_per_rev: tuple[float, ...]
+    quadrature: tuple[float, ...]
+    gear_ratio: tuple[float, ...]
     direction: tuple[int, ...]
     counter_bits: int
     weight: float
@@ -47,9 +49,9 @@ class SystemConfig:
     rls_p0: float | None
 
     @property
-    def resolution_rad(self) -> float:
-        """Encoder resolution r of every joint [rad/count]."""
-        return encoder_resolution(self.pulses_per_rev, self.quadrature, self.gear_ratio)
+    def resolution_rad(self) -> tuple[float, ...]:
+        """Encoder resolution r_j of each joint, the diagonal of R in Eq. 3 [rad/count]."""
+        return tuple(encoder_resolution(self.pulses_per_rev, self.quadrature, self.gear_ratio).tolist())
 
     @property
     def n_joints(self) -> int:
@@ -160,6 +162,21 @@ def _inside(folder: Path, relative: str, file: Path, key: str) -> Path:
     return resolved
 
 
+def per_joint(value: float | list[float], joints: int, file: Path | None, key: str) -> tuple[float, ...]:
+    """A setting given as one number for every joint or as a list of one per joint, as k floats.
+
+    Raises
+    ------
+    ConfigError
+        A list whose length is not the number of joints (naming ``key``).
+    """
+    if not isinstance(value, list):
+        return (float(value),) * joints
+    if len(value) != joints:
+        raise ConfigError(f"has {len(value)} values but links_m has {joints} (give one number, or one per joint)", file, key)
+    return tuple(float(v) for v in value)
+
+
 def _system(entry: dict[str, Any], index: int, folder: Path, file: Path) -> SystemConfig:
     """Build one SystemConfig, checking that per-joint lists agree in length."""
     key = f"system[{index}]"
@@ -181,9 +198,7 @@ def _system(entry: dict[str, Any], index: int, folder: Path, file: Path) -> Syst
         base_m=tuple(float(v) for v in entry.get("base_m", (0.0, 0.0))),
         base_angle_rad=float(entry.get("base_angle_rad", 0.0)),
         home_rad=tuple(float(v) for v in entry["home_rad"]),
-        pulses_per_rev=float(entry["pulses_per_rev"]),
-        quadrature=float(entry.get("quadrature", 4)),
-        gear_ratio=float(entry.get("gear_ratio", 1)),
+        **{name: per_joint(entry.get(name, ENCODER_DEFAULTS.get(name)), k, file, f"{key}.{name}") for name in ENCODER_KEYS},
         direction=tuple(int(v) for v in direction),
         counter_bits=int(entry.get("counter_bits", 0)),
         weight=float(entry.get("weight", 1.0)),

@@ -39,6 +39,11 @@ def _describe(error: jsonschema.ValidationError) -> tuple[str, str]:
         missing = error.message.split("'")[1]
         key = f"{where}.{missing}" if where else missing
         return key, "required key is missing"
+    if error.validator == "oneOf" and error.context:  # a number or a list of one per joint
+        deepest = max(error.context, key=lambda e: len(e.absolute_path))
+        if len(deepest.absolute_path) > len(error.absolute_path):
+            return _describe(deepest)  # a bad item of the list
+        return where, f"must be one positive number or a list of one per joint, got {error.instance!r}"
     if error.validator == "not":
         return where, f"{error.instance!r} is reserved"
     return where, error.message

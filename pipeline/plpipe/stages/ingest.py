@@ -68,9 +68,9 @@ def _system_counts(system: SystemConfig, log: dict[str, np.ndarray]) -> list[np.
 
 
 def _angles(system: SystemConfig, counts: list[np.ndarray]) -> list[np.ndarray]:
-    """Joint angles from absolute (possibly interpolated) counts, one array per joint."""
-    r = system.resolution_rad
-    return [counts_to_angles(c, home, direction, r) for c, home, direction in zip(counts, system.home_rad, system.direction)]
+    """Joint angles from absolute (possibly interpolated) counts, one array per joint, each with its own r_j."""
+    joints = zip(counts, system.home_rad, system.direction, system.resolution_rad)
+    return [counts_to_angles(c, home, direction, r) for c, home, direction, r in joints]
 
 
 @dataclass(frozen=True)
