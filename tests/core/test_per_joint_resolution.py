@@ -11,21 +11,12 @@ from plpipe.core.kinematics import Chain, encoder_resolution, joint_resolutions,
 from plpipe.core.resolution import chain_covariance, resolution_at_pose
 from plpipe.errors import ConfigError
 
+from tests.helpers.builders import two_link_by_hand
+
 LINKS = (0.4, 0.3)  # [m]
 R1 = encoder_resolution(1000, 4, 100)  # [rad] 9.0e-4 deg on joint 1
 R2 = encoder_resolution(300_000, 4, 1)  # [rad] 3.0e-4 deg on joint 2
 REL = 1e-12  # [1] the issue's tolerance
-
-
-def two_link_by_hand(t1, t2, l1, l2, r1, r2):
-    """Sigma of a 2-link arm written out: J = [[-l1 s1 - l2 s12, -l2 s12], [l1 c1 + l2 c12, l2 c12]], R = diag(r1, r2)."""
-    s1, c1 = math.sin(t1), math.cos(t1)
-    s12, c12 = math.sin(t1 + t2), math.cos(t1 + t2)
-    a, b = l1 * s1 + l2 * s12, l1 * c1 + l2 * c12  # -dx/dtheta1, dy/dtheta1
-    sxx = r1**2 * a**2 + r2**2 * (l2 * s12) ** 2
-    sxy = -(r1**2) * a * b - r2**2 * (l2 * s12) * (l2 * c12)
-    syy = r1**2 * b**2 + r2**2 * (l2 * c12) ** 2
-    return sxx, sxy, syy
 
 
 POSES = [(0.3, 1.2), (0.0, math.pi / 2), (2.1, -1.7), (-0.8, 0.45)]

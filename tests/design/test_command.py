@@ -12,7 +12,8 @@ import pytest
 from plpipe.core.kinematics import Chain, position_jacobian
 from plpipe.core.resolution import chain_joint_angles, resolution_at_pose
 from plpipe.design import config as design_config
-from plpipe.design.command import FRAGMENT_FILE, REPORT_FILE, format_design_summary, run_design
+from plpipe.design import optimise_design
+from plpipe.design.command import FRAGMENT_FILE, REPORT_FILE, experiment_fragment, format_design_summary, run_design
 from plpipe.design.config import load_design_config
 from plpipe.errors import ConfigError, NumericalError, OutOfReachError
 from plpipe.io.config import load_config
@@ -234,6 +235,18 @@ def test_finer_pl_encoders_improve_the_fusion(tmp_path, paper_run):
     assert result["ratio"]["x"] < paper["ratio"]["x"] and result["ratio"]["y"] < paper["ratio"]["y"]
 
 
+def test_per_joint_encoders_reach_the_problem_and_the_fragment(tmp_path):
+    pl = {"pulses_per_rev": [300000, 1000, 300000], "quadrature": 4, "gear_ratio": [1, 100, 1]}
+    document = {"manipulator": {"pulses_per_rev": [1000, 2000, 1000]}, "pl": [{**pl, "base_initial_m": [0.0, -0.02]}, {"base_initial_m": [0.0, 0.02]}]}
+    config = load_design_config(write_config(tmp_path, document))
+    np.testing.assert_allclose(np.rad2deg(config.problem.manipulator.resolution_rad), [9.0e-4, 4.5e-4, 9.0e-4], rtol=1e-12)
+    np.testing.assert_allclose(np.rad2deg(config.problem.pls[0].resolution_rad), [3.0e-4, 9.0e-4, 3.0e-4], rtol=1e-12)
+    np.testing.assert_allclose(np.rad2deg(config.problem.pls[1].resolution_rad), [9.0e-4] * 3, rtol=1e-12)
+    result = optimise_design(config.problem)
+    fragment = experiment_fragment(config, result.optimum)
+    assert "pulses_per_rev = [300000, 1000, 300000]" in fragment and "gear_ratio = [1, 100, 1]" in fragment
+
+
 @pytest.mark.parametrize(
     "document, error_class, where, message",
     [
@@ -252,6 +265,9 @@ def test_finer_pl_encoders_improve_the_fusion(tmp_path, paper_run):
         ({"pl": [{"base_initial_m": [0.0, 0.0], "tool_angle_offset_range_rad": [0.5, -0.5]}]}, ConfigError, "pl[0].tool_angle_offset_range_rad", "low < high"),
         ({"pl": [{"base_initial_m": [0.0, 0.0], "phi_initial_rad": 0.0}]}, ConfigError, "pl[0].phi_initial_rad", "outside tool_angle_offset_range_rad"),
         ({"weave": {"optimise": False}}, OutOfReachError, "weave.amplitude_m", "set weave.optimise = true"),
+        ({"manipulator": {"gear_ratio": [100, 100]}}, ConfigError, "manipulator.gear_ratio", "has 2 values for 3 joints"),
+        ({"pl": [{"base_initial_m": [0.0, 0.0], "pulses_per_rev": [1000, 1000, 1000, 1000]}]}, ConfigError, "pl[0].pulses_per_rev", "has 4 values for 3 joints"),
+        ({"pl": [{"base_initial_m": [0.0, 0.0], "quadrature": [4, -4, 4]}]}, ConfigError, "pl[0].quadrature[1]", "minimum of 0"),
     ],
 )
 def test_bad_configs_name_file_and_key(tmp_path, document, error_class, where, message):

@@ -38,6 +38,7 @@ from plpipe.design import (
     weave_resolution,
 )
 from plpipe.design.config import load_design_config
+from plpipe.design.setup import reference_resolution
 from plpipe.errors import ConfigError, NumericalError, OutOfReachError
 from scipy.optimize import minimize_scalar
 
@@ -69,6 +70,24 @@ def paper_problem(**changes):
     return with_scope(default_problem(**changes), DesignScope.CENTRE)
 
 
+PER_JOINT_RESOLUTIONS_RAD = (  # unequal encoders on every joint (Eq. 3: R = diag(r_1 ... r_k)) [rad]
+    (1.6e-5, 2.4e-5, 9.0e-6),
+    (5.2e-6, 1.1e-5, 3.0e-6),
+    (8.0e-6, 4.0e-6, 1.5e-5),
+)
+
+
+def per_joint_problem():
+    """The paper's problem with a different encoder on every joint of every chain."""
+    problem = paper_problem()
+    manipulator = dataclasses.replace(problem.manipulator, resolution_rad=PER_JOINT_RESOLUTIONS_RAD[0])
+    pls = tuple(dataclasses.replace(spec, resolution_rad=r) for spec, r in zip(problem.pls, PER_JOINT_RESOLUTIONS_RAD[1:]))
+    return dataclasses.replace(problem, manipulator=manipulator, pls=pls)
+
+
+PROBLEMS = {"equal encoders": paper_problem, "per-joint encoders": per_joint_problem}
+
+
 def with_offset_range(problem, offset_range):
     return dataclasses.replace(problem, pls=tuple(dataclasses.replace(spec, tool_angle_offset_range_rad=offset_range) for spec in problem.pls))
 
@@ -95,14 +114,18 @@ def independent_terms(z, context):
     alpha, links, base, theta = layout.split(z)
     manipulator = problem.manipulator
     sigma_r_inv = np.linalg.inv(np.array(problem.reference_covariance))
+    k = len(manipulator.links_m)
+    r0_squared = np.mean(np.broadcast_to(np.square(manipulator.resolution_rad), (k,)))  # the factored-out r_0^2
     i1 = []
     for s in range(layout.poses):
         theta0 = inverse_kinematics(context.x[s], context.y[s], problem.pose.phi_rad, manipulator.links_m, manipulator.base_m, manipulator.base_angle_rad, manipulator.elbow)
         j0 = position_jacobian(theta0, manipulator.links_m, manipulator.base_angle_rad)[0]
-        information = manipulator.weight * np.linalg.inv(j0 @ j0.T)
+        r_squared = np.diag(np.broadcast_to(np.square(manipulator.resolution_rad), (k,)))  # R R^T of Eq. 3
+        information = manipulator.weight * np.linalg.inv(j0 @ r_squared @ j0.T / r0_squared)  # r_0^2 n Sigma_0^-1
         for i, spec in enumerate(problem.pls):
             j = position_jacobian(theta[i, s:s + 1], links[i])[0]
-            information += (manipulator.resolution_rad / spec.resolution_rad) ** 2 * np.linalg.inv(j @ j.T)
+            r_squared = np.diag(np.broadcast_to(np.square(spec.resolution_rad), (k,)))
+            information += np.linalg.inv(j @ r_squared @ j.T / r0_squared)  # r_0^2 Sigma_i^-1
         i1.append(np.linalg.norm(alpha**2 * sigma_r_inv - information, "fro") ** 2)
     theta0 = inverse_kinematics(context.x[0], context.y[0], problem.pose.phi_rad, manipulator.links_m, manipulator.base_m, manipulator.base_angle_rad, manipulator.elbow)
     q = joint_positions(theta0, manipulator.links_m, manipulator.base_m, manipulator.base_angle_rad)[0]
@@ -144,7 +167,7 @@ def test_table_i_design_lies_within_the_default_bounds():
 def test_table_i_fused_information_gives_the_known_resolution():
     # r_0^2 M^-1 is the fused Sigma of Eq. 12: Table I gives x 3.22e-3 mm and y 5.66e-3 mm (Table II)
     context = prepare(paper_problem())
-    sigma = context.problem.manipulator.resolution_rad**2 * np.linalg.inv(design.fused_information(comparison_vector(context), context)[0])
+    sigma = reference_resolution(context.problem.manipulator) ** 2 * np.linalg.inv(design.fused_information(comparison_vector(context), context)[0])
     assert np.sqrt(sigma[0, 0]) * MM == pytest.approx(3.223e-3, abs=1e-6)
     assert np.sqrt(sigma[1, 1]) * MM == pytest.approx(5.656e-3, abs=1e-6)
 
@@ -173,9 +196,10 @@ def test_optimal_alpha_is_clipped_to_its_bounds(alpha_range, expected):
     assert optimal_alpha(comparison_vector(context), context) == pytest.approx(expected, abs=1e-12)
 
 
+@pytest.mark.parametrize("problem", list(PROBLEMS))
 @pytest.mark.parametrize("scope", list(DesignScope))
-def test_evaluation_terms_match_an_independent_computation(scope):
-    context = prepare(with_scope(paper_problem(), scope, points_per_side=2))
+def test_evaluation_terms_match_an_independent_computation(scope, problem):
+    context = prepare(with_scope(PROBLEMS[problem](), scope, points_per_side=2))
     rng = np.random.default_rng(0)
     for z in (initial_vector(context), comparison_vector(context) + rng.normal(0.0, 1e-2, context.layout.size)):
         terms = evaluation_terms(z, context)
@@ -197,17 +221,18 @@ def test_initial_objective_value():
 # --- gradients against finite differences ---------------------------------------------------------
 
 
-def design_points(scope):
-    """Initial, Table I and a perturbed design of the paper's problem, with a given scope."""
-    context = prepare(with_scope(paper_problem(), scope, points_per_side=2))
+def design_points(scope, problem=paper_problem):
+    """Initial, Table I and a perturbed design of the paper's problem (or another), with a given scope."""
+    context = prepare(with_scope(problem(), scope, points_per_side=2))
     rng = np.random.default_rng(0)
     z = comparison_vector(context)
     return context, [initial_vector(context), z, z + rng.normal(0.0, 0.05, z.size)]
 
 
+@pytest.mark.parametrize("problem", list(PROBLEMS))
 @pytest.mark.parametrize("scope", list(DesignScope))
-def test_objective_gradient_matches_central_differences(scope):
-    context, points = design_points(scope)
+def test_objective_gradient_matches_central_differences(scope, problem):
+    context, points = design_points(scope, PROBLEMS[problem])
     for z in points:
         analytic = evaluation_gradient(z, context)
         numeric = central_differences(lambda v: evaluation_function(v, context), z)

@@ -13,6 +13,7 @@ from plpipe.design import command as stage
 from plpipe.design import optimise_design
 from plpipe.design import report as report_design
 from plpipe.design.config import load_design_config
+from plpipe.design.setup import reference_resolution
 from plpipe.design.report import (
     DesignReport,
     checks,
@@ -120,7 +121,7 @@ def test_reference_ellipse_is_a_circle_of_radius_r_over_alpha_magnified(paper_re
     # Sigma_r = I: the reference ellipse r^2 alpha^-2 Sigma_r is a circle of radius r / alpha, drawn x magnification
     figure = design_figure(paper_report)
     magnification = ellipse_magnification(paper_report)
-    pose, r0 = paper_report.problem.pose, paper_report.problem.manipulator.resolution_rad
+    pose, r0 = paper_report.problem.pose, reference_resolution(paper_report.problem.manipulator)
     assert paper_report.points == ["initial", "optimum", "comparison"] and len(figure.axes) == 3
     for ax, name in zip(figure.axes, paper_report.points):
         line = next(line for line in ax.get_lines() if line.get_label().startswith("Reference"))

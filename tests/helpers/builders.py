@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -114,3 +115,14 @@ def table_i_config() -> dict[str, Any]:
         for name, (links, base, offset, weight) in TABLE_I.items()
     ]
     return config
+
+
+def two_link_by_hand(t1, t2, l1, l2, r1, r2):
+    """Sigma of a 2-link arm written out: J = [[-l1 s1 - l2 s12, -l2 s12], [l1 c1 + l2 c12, l2 c12]], R = diag(r1, r2)."""
+    s1, c1 = math.sin(t1), math.cos(t1)
+    s12, c12 = math.sin(t1 + t2), math.cos(t1 + t2)
+    a, b = l1 * s1 + l2 * s12, l1 * c1 + l2 * c12  # -dx/dtheta1, dy/dtheta1
+    sxx = r1**2 * a**2 + r2**2 * (l2 * s12) ** 2
+    sxy = -(r1**2) * a * b - r2**2 * (l2 * s12) * (l2 * c12)
+    syy = r1**2 * b**2 + r2**2 * (l2 * c12) ** 2
+    return sxx, sxy, syy

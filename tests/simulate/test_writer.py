@@ -91,7 +91,7 @@ def test_config_is_valid_and_matches_the_setup():
         assert system.weight == expected.weight and system.elbow == expected.elbow
         assert system.tool_angle_offset_rad == expected.tool_angle_offset_rad
         assert system.counter_bits == expected.encoder.counter_bits and system.rls_p0 == expected.rls_p0
-        assert system.resolution_rad == pytest.approx(expected.encoder.resolution_rad, rel=1e-15)
+        assert system.resolution_rad == pytest.approx((expected.encoder.resolution_rad,) * system.n_joints, rel=1e-15)
     assert [s.file.name for s in config.systems] == ["encoders.csv", "pl.csv", "pl.csv"]
     assert [(s.column, s.y_at_zero_m, s.sign) for s in config.laser.sensors] == [("L1", 0.048, 1), ("L2", 0.0495, -1)]
     assert config.laser.unit == "mm"
@@ -179,8 +179,8 @@ def mle_y(config, angles):
     for system in config.systems:
         theta = angles[system.name]
         jacobian = position_jacobian(theta, system.links_m)
-        r = encoder_resolution(system.pulses_per_rev, system.quadrature, system.gear_ratio)
-        inverse = system.weight * np.linalg.inv(r**2 * jacobian @ np.swapaxes(jacobian, 1, 2))  # n Sigma^-1
+        r = encoder_resolution(system.pulses_per_rev, system.quadrature, system.gear_ratio)  # r_j per joint
+        inverse = system.weight * np.linalg.inv((jacobian * r**2) @ np.swapaxes(jacobian, 1, 2))  # n Sigma^-1, Sigma = J R^2 J^T
         x, y, _ = forward_kinematics(theta, system.links_m, system.base_m)
         information = information + inverse
         weighted = weighted + inverse @ np.stack([x, y], axis=1)[:, :, None]
@@ -221,7 +221,7 @@ def test_reader_sees_the_truth_within_quantisation():
             axis=1,
         )
         # counts round to r/2; interpolating the PL clock adds a few counts at most
-        assert np.max(np.abs(angles[system.name] - sensed)) < 5 * system.resolution_rad
+        assert np.all(np.max(np.abs(angles[system.name] - sensed), axis=0) < 5 * np.asarray(system.resolution_rad))
 
 
 def test_laser_interval_contains_the_truth():

@@ -18,10 +18,11 @@ from typing import Any
 from plpipe.core.kinematics import Chain, encoder_resolution
 from plpipe.design import DesignProblem, DesignScope, PlGeometry, PlSpec, Pose, Weave, Weights
 from plpipe.errors import ConfigError
-from plpipe.io.config import parse_toml
+from plpipe.io.config import ENCODER_KEYS, parse_toml, per_joint
 from plpipe.io.schemas import validate
 
 SCHEMA = "design"
+EncoderValue = float | list[float]  # one number for every joint, or one per joint
 
 # the paper's set-up: Table I manipulator, Section III-C encoders (9.0e-4 deg), Eq. 20-24, Eq. 29
 MANIPULATOR_LINKS_M = (0.335, 0.4395, 0.25)  # Table I [m]
@@ -63,13 +64,14 @@ class DesignConfig:
         The DESIGN.toml read, None for the built-in paper set-up.
     problem : DesignProblem
         The optimisation problem.
-    encoders : dict of str to (float, float, float)
-        ``(pulses_per_rev, quadrature, gear_ratio)`` of every chain by name.
+    encoders : dict of str to tuple
+        ``(pulses_per_rev, quadrature, gear_ratio)`` of every chain by name,
+        each a number or a list of one per joint, as given.
     """
 
     path: Path | None
     problem: DesignProblem
-    encoders: dict[str, tuple[float, float, float]]
+    encoders: dict[str, tuple[EncoderValue, EncoderValue, EncoderValue]]
 
 
 def _pair(values: Any) -> tuple[float, float]:
@@ -80,22 +82,25 @@ def _floats(values: Any) -> tuple[float, ...]:
     return tuple(float(v) for v in values)
 
 
-def _encoder(entry: dict[str, Any]) -> tuple[float, float, float]:
-    """``(pulses_per_rev, quadrature, gear_ratio)`` of a chain, the paper's by default."""
-    return (
-        float(entry.get("pulses_per_rev", PULSES_PER_REV)),
-        float(entry.get("quadrature", QUADRATURE)),
-        float(entry.get("gear_ratio", GEAR_RATIO)),
-    )
+def _encoder(entry: dict[str, Any]) -> tuple[EncoderValue, EncoderValue, EncoderValue]:
+    """``(pulses_per_rev, quadrature, gear_ratio)`` of a chain as given (numbers or lists), the paper's by default."""
+    return tuple(entry.get(name, default) for name, default in zip(ENCODER_KEYS, (PULSES_PER_REV, QUADRATURE, GEAR_RATIO)))
 
 
-def _manipulator(entry: dict[str, Any]) -> Chain:
+def _resolution(entry: dict[str, Any], joints: int, file: Path | None, key: str) -> tuple[float, ...]:
+    """r_j of every joint of a chain (Eq. 3) from its encoder keys, each a number or one per joint [rad]."""
+    values = [per_joint(value, joints, file, f"{key}.{name}") for name, value in zip(ENCODER_KEYS, _encoder(entry))]
+    return tuple(encoder_resolution(*values).tolist())
+
+
+def _manipulator(entry: dict[str, Any], file: Path | None) -> Chain:
+    links = _floats(entry.get("links_m", MANIPULATOR_LINKS_M))
     return Chain(
         name="manipulator",
-        links_m=_floats(entry.get("links_m", MANIPULATOR_LINKS_M)),
+        links_m=links,
         base_m=_pair(entry.get("base_m", (0.0, 0.0))),
         base_angle_rad=float(entry.get("base_angle_rad", 0.0)),
-        resolution_rad=encoder_resolution(*_encoder(entry)),
+        resolution_rad=_resolution(entry, len(links), file, "manipulator"),
         weight=float(entry.get("weight", MANIPULATOR_WEIGHT)),
         tool_angle_offset_rad=0.0,
         elbow=int(entry.get("elbow", ELBOW)),
@@ -107,7 +112,8 @@ def _geometry(entry: dict[str, Any]) -> PlGeometry:
     return PlGeometry(_floats(entry["links_m"]), _pair(entry["base_m"]), float(entry["phi_rad"]), int(entry.get("elbow", ELBOW)))
 
 
-def _pl(entry: dict[str, Any], index: int, pose: Pose) -> PlSpec:
+def _pl(entry: dict[str, Any], index: int, pose: Pose, joints: int, file: Path | None) -> PlSpec:
+    """One PL; its encoders have one value, or one per joint of the manipulator (``joints``)."""
     base = _pair(entry["base_initial_m"])
     return PlSpec(
         name=entry.get("name", f"pl{index + 1}"),
@@ -122,7 +128,7 @@ def _pl(entry: dict[str, Any], index: int, pose: Pose) -> PlSpec:
         base_x_range_m=_pair(entry.get("base_x_range_m", (base[0] - BASE_HALF_WIDTH_M, base[0] + BASE_HALF_WIDTH_M))),
         base_y_range_m=_pair(entry.get("base_y_range_m", (base[1] - BASE_HALF_WIDTH_M, base[1] + BASE_HALF_WIDTH_M))),
         tool_angle_offset_range_rad=_pair(entry.get("tool_angle_offset_range_rad", TOOL_ANGLE_OFFSET_RANGE_RAD)),
-        resolution_rad=encoder_resolution(*_encoder(entry)),
+        resolution_rad=_resolution(entry, joints, file, f"pl[{index}]"),
     )
 
 
@@ -168,14 +174,15 @@ def design_problem(document: dict[str, Any], file: Path | None = None) -> Design
         y_m=float(pose_entry.get("y_m", WEAVING_CENTRE[1])),
         phi_rad=float(pose_entry.get("phi_rad", WEAVING_CENTRE[2])),
     )
+    manipulator_entry = document.get("manipulator", {})
+    manipulator = _manipulator(manipulator_entry, file)
     entries = document.get("pl", list(DEFAULT_PLS))
-    pls = tuple(_pl(entry, index, pose) for index, entry in enumerate(entries))
+    pls = tuple(_pl(entry, index, pose, manipulator.n_joints, file) for index, entry in enumerate(entries))
     _check_names([spec.name for spec in pls], file)
     weave, weights = document.get("weave", {}), document.get("weights", {})
     reference, bounds = document.get("reference", {}), document.get("bounds", {})
-    manipulator = document.get("manipulator", {})
     problem = DesignProblem(
-        manipulator=_manipulator(manipulator),
+        manipulator=manipulator,
         pose=pose,
         pls=pls,
         weights=Weights(_floats(weights.get("joints", JOINT_WEIGHTS)), float(weights.get("alpha", ALPHA_WEIGHT))),
@@ -192,7 +199,7 @@ def design_problem(document: dict[str, Any], file: Path | None = None) -> Design
         ),
         comparison=_comparison(entries, file),
     )
-    encoders = {"manipulator": _encoder(manipulator)} | {spec.name: _encoder(entry) for spec, entry in zip(pls, entries)}
+    encoders = {"manipulator": _encoder(manipulator_entry)} | {spec.name: _encoder(entry) for spec, entry in zip(pls, entries)}
     return DesignConfig(path=file, problem=problem, encoders=encoders)
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from plpipe.core.ik import wrap_angle
 from plpipe.core.kinematics import position_jacobian
-from plpipe.design.jacobian import jacobian_gram, jacobian_pullback, jacobians_and_informations, link_unit_vectors
+from plpipe.design.jacobian import jacobian_gram, jacobian_pullback, link_unit_vectors, pl_jacobians
 from plpipe.design.problem import VectorLayout
 from plpipe.design.setup import DesignContext
 
@@ -87,8 +87,7 @@ def equality_jacobian(z: np.ndarray, context: DesignContext) -> np.ndarray:
 def smallest_singular_values(z: np.ndarray, context: DesignContext) -> np.ndarray:
     """``sigma_min(J_i)`` of every PL at every design pose, shape (m, S) [m/rad]."""
     _, links, _, theta = context.layout.split(z)
-    jacobians, _ = jacobians_and_informations(links, theta)
-    return np.sqrt(np.linalg.eigvalsh(jacobian_gram(jacobians))[..., 0])
+    return np.sqrt(np.linalg.eigvalsh(jacobian_gram(pl_jacobians(links, theta)))[..., 0])
 
 
 def singularity_margins(z: np.ndarray, context: DesignContext) -> np.ndarray:

@@ -14,20 +14,22 @@ def symmetric_matrix(sxx: np.ndarray, sxy: np.ndarray, syy: np.ndarray) -> np.nd
     return np.stack([np.stack([sxx, sxy], -1), np.stack([sxy, syy], -1)], -2)
 
 
-def jacobian_gram(jacobian: np.ndarray) -> np.ndarray:
-    """``J J^T`` of position Jacobians (Eq. 5 with R = I).
+def jacobian_gram(jacobian: np.ndarray, scales: np.ndarray | float = 1.0) -> np.ndarray:
+    """``J S^2 J^T`` of position Jacobians, ``S = diag(s_j)`` (Eq. 5 with R = S; R = I by default).
 
     Parameters
     ----------
     jacobian : ndarray, shape (..., 2, k)
         [m/rad].
+    scales : float or ndarray, shape (k,)
+        s_j of every joint [1] (the encoders' r_j over the reference resolution).
 
     Returns
     -------
     ndarray, shape (..., 2, 2)
         [m^2/rad^2].
     """
-    return symmetric_matrix(*resolution_covariance(jacobian, 1.0))
+    return symmetric_matrix(*resolution_covariance(jacobian, scales))
 
 
 def link_unit_vectors(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -95,7 +97,16 @@ def joints_pullback(position_gradient: np.ndarray, theta: np.ndarray, link_lengt
     return grad_theta, grad_links, position_gradient.sum(axis=0)
 
 
-def jacobians_and_informations(links: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Jacobians (m, S, 2, k) and ``(J J^T)^-1`` (m, S, 2, 2) of every PL at every pose."""
-    jacobians = np.stack([position_jacobian(theta[i], links[i]) for i in range(links.shape[0])])  # a few PLs
-    return jacobians, np.linalg.inv(jacobian_gram(jacobians))
+def pl_jacobians(links: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """Jacobians (m, S, 2, k) of every PL at every pose [m/rad]."""
+    return np.stack([position_jacobian(theta[i], links[i]) for i in range(links.shape[0])])  # a few PLs
+
+
+def jacobians_and_informations(links: np.ndarray, theta: np.ndarray, scales: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Jacobians (m, S, 2, k) and ``(J_i S_i^2 J_i^T)^-1`` (m, S, 2, 2) of every PL at every pose.
+
+    ``scales`` (m, k) holds each PL's ``S_i = diag(r_ij / r_0)`` (Eq. 3, see :mod:`plpipe.design.objective`).
+    """
+    jacobians = pl_jacobians(links, theta)
+    grams = np.stack([jacobian_gram(jacobians[i], scales[i]) for i in range(links.shape[0])])  # a few PLs
+    return jacobians, np.linalg.inv(grams)

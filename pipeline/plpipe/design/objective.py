@@ -3,12 +3,15 @@
 With the encoder resolution factored out, i.e. every covariance divided by
 the manipulator's ``r_0^2``::
 
-    M_s  = n (J_0 J_0^T)^-1 + sum_i rho_i^2 (J_i J_i^T)^-1    fused Sigma^-1 r_0^2 (Eq. 12)
-    I1   = mean_s || alpha^2 Sigma_r^-1 - M_s ||_F^2           (Eq. 14)
-    I2   = -w_alpha alpha^2                                     (Eq. 15)
-    I3.. = sum_i sum_j w_j || x_j^0 - x_j^i ||  at pose 0        (Eq. 16-17)
+    M_s  = n (J_0 S_0^2 J_0^T)^-1 + sum_i (J_i S_i^2 J_i^T)^-1   fused Sigma^-1 r_0^2 (Eq. 12)
+    I1   = mean_s || alpha^2 Sigma_r^-1 - M_s ||_F^2              (Eq. 14)
+    I2   = -w_alpha alpha^2                                        (Eq. 15)
+    I3.. = sum_i sum_j w_j || x_j^0 - x_j^i ||  at pose 0           (Eq. 16-17)
 
-with ``rho_i = r_0 / r_i`` (1 with equal encoders).
+with ``S_i = diag(r_ij / r_0)``, so that ``r_0^2 J_i S_i^2 J_i^T`` is Sigma_i of
+Eq. 3-5 with ``R = diag(r_i1 ... r_ik)``. With one resolution per chain this
+is the paper's ``rho_i^2 (J_i J_i^T)^-1``, ``rho_i = r_0 / r_i`` (1 with equal
+encoders); r_0 is :func:`plpipe.design.setup.reference_resolution`.
 """
 
 from __future__ import annotations
@@ -46,7 +49,7 @@ class EvaluationTerms:
 
 
 def fused_information(z: np.ndarray, context: DesignContext) -> np.ndarray:
-    """``M_s = r_0^2 Sigma_s^-1 = n (J0 J0^T)^-1 + sum_i rho_i^2 (J_i J_i^T)^-1`` (Eq. 12).
+    """``M_s = r_0^2 Sigma_s^-1 = n (J0 S0^2 J0^T)^-1 + sum_i (J_i S_i^2 J_i^T)^-1`` (Eq. 12).
 
     Parameters
     ----------
@@ -60,13 +63,13 @@ def fused_information(z: np.ndarray, context: DesignContext) -> np.ndarray:
         [rad^2/m^2].
     """
     _, links, _, theta = context.layout.split(z)
-    _, information = jacobians_and_informations(links, theta)
+    _, information = jacobians_and_informations(links, theta, context.joint_scales)
     return _fuse(information, context)
 
 
 def _fuse(information: np.ndarray, context: DesignContext) -> np.ndarray:
-    """``M_s`` from the PLs' ``(J J^T)^-1`` (m, S, 2, 2): add ``rho_i^2`` times each to the manipulator's."""
-    return context.manipulator_information + np.einsum("i,isab->sab", context.resolution_weights, information)
+    """``M_s`` from the PLs' ``(J S^2 J^T)^-1`` (m, S, 2, 2): their sum added to the manipulator's."""
+    return context.manipulator_information + information.sum(axis=0)
 
 
 def _shape_distances(links: np.ndarray, base: np.ndarray, theta: np.ndarray, context: DesignContext) -> np.ndarray:
@@ -109,8 +112,9 @@ def evaluation_function(z: np.ndarray, context: DesignContext) -> float:
 def evaluation_gradient(z: np.ndarray, context: DesignContext) -> np.ndarray:
     """Analytic gradient ``dI/dz`` of Eq. 13.
 
-    ``dI1/dJ_i = (4 rho_i^2 / S) A_i E A_i J_i`` with ``A_i = (J_i J_i^T)^-1``
-    (from ``dA = -A dS A``, ``dS = dJ J^T + J dJ^T``); ``dI1/dalpha =
+    ``dI1/dJ_i = (4 / S) A_i E A_i J_i S_i^2`` with ``A_i = (J_i S_i^2 J_i^T)^-1``
+    (from ``dA = -A dG A``, ``dG = dJ S^2 J^T + J S^2 dJ^T``; equal encoders:
+    ``(4 rho_i^2 / S) A E A J`` with ``A = (J J^T)^-1``); ``dI1/dalpha =
     4 alpha mean_s <E_s, Sigma_r^-1>``; the distance terms pull back through
     the joint positions with ``d||v||/dv = v / ||v||`` (0 at v = 0).
 
@@ -126,13 +130,13 @@ def evaluation_gradient(z: np.ndarray, context: DesignContext) -> np.ndarray:
     """
     layout, problem = context.layout, context.problem
     alpha, links, base, theta = layout.split(z)
-    jacobians, information = jacobians_and_informations(links, theta)
+    jacobians, information = jacobians_and_informations(links, theta, context.joint_scales)
     error = alpha * alpha * context.reference_information - _fuse(information, context)  # E_s
     grad_alpha = 4.0 * alpha * np.mean(np.einsum("sab,ab->s", error, context.reference_information))  # 2 alpha dI1/dbeta
     grad_alpha -= 2.0 * problem.weights.alpha * alpha  # dI2/dalpha
-    scale = 4.0 * context.resolution_weights / layout.poses
-    # dI1/dJ_i = (4 rho_i^2 / S) A_i E A_i J_i
-    jacobian_gradient = scale[:, None, None, None] * information @ error[None] @ information @ jacobians
+    scaled = jacobians * np.square(context.joint_scales)[:, None, None, :]  # J_i S_i^2
+    # dI1/dJ_i = (4 / S) A_i E A_i J_i S_i^2
+    jacobian_gradient = (4.0 / layout.poses) * information @ error[None] @ information @ scaled
     distances = _shape_distances(links, base, theta, context)
     norms = np.linalg.norm(distances, axis=-1, keepdims=True)
     unit = np.divide(distances, norms, out=np.zeros_like(distances), where=norms > 0.0)

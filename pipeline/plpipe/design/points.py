@@ -51,7 +51,7 @@ class PlDesign:
         """``phi^i - phi`` in (-pi, pi]: the last link's angle to the tool [rad]."""
         return float(wrap_angle(self.phi_rad - reference_phi_rad))
 
-    def chain(self, resolution_rad: float, reference_phi_rad: float) -> Chain:
+    def chain(self, resolution_rad: float | tuple[float, ...], reference_phi_rad: float) -> Chain:
         """The PL as a :class:`Chain` (weight 1, Eq. 7-8) whose tool follows the reference pose."""
         offset = self.tool_angle_offset_rad(reference_phi_rad)
         return Chain(self.name, self.links_m, self.base_m, 0.0, resolution_rad, 1.0, offset, self.elbow)

@@ -118,8 +118,8 @@ class PlSpec:
     tool_angle_offset_range_rad : (float, float)
         Bounds of the tool angle offset ``phi^i - phi``, the PL's last-link
         angle minus the reference posture angle, within [-pi, pi] [rad].
-    resolution_rad : float
-        Encoder resolution r_i of every joint [rad].
+    resolution_rad : float or tuple of float, length k
+        Encoder resolution r_i of every joint, or r_ij per joint (Eq. 3) [rad].
     """
 
     name: str
@@ -129,7 +129,7 @@ class PlSpec:
     base_x_range_m: tuple[float, float]
     base_y_range_m: tuple[float, float]
     tool_angle_offset_range_rad: tuple[float, float]
-    resolution_rad: float
+    resolution_rad: float | tuple[float, ...]
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ from markupsafe import Markup
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from plpipe.core.kinematics import joint_positions
+from plpipe.core.kinematics import joint_positions, joint_resolutions
 from plpipe.core.resolution import ResolutionAnalysis
 from plpipe.design import (
     EQUALITY_TOLERANCE,
@@ -31,6 +31,7 @@ from plpipe.design import (
     DesignScope,
     WeaveResolution,
 )
+from plpipe.design.setup import reference_resolution
 from plpipe.report.ellipses import display_scale, ellipse_outline, largest_semi_axis
 from plpipe.report.figure_files import inline_svg
 from plpipe.report.html import environment
@@ -112,7 +113,7 @@ def panel_ellipses(report: DesignReport, name: str) -> dict[str, tuple[float, fl
     The reference ``r_0^2 alpha^-2 Sigma_r`` (the target of Eq. 14 in metres),
     the manipulator's Sigma_0 (Eq. 5) and the fused Sigma (Eq. 12).
     """
-    r0 = report.problem.manipulator.resolution_rad
+    r0 = reference_resolution(report.problem.manipulator)
     reference = np.asarray(report.problem.reference_covariance, dtype=float) * (r0 / report.point(name).alpha) ** 2
     analysis = report.analyses[name]
     manipulator, mle = analysis.systems[0].covariance, analysis.mle
@@ -335,7 +336,7 @@ def settings_rows(report: DesignReport) -> list[tuple[str, str]]:
         ("w_α, α_ini (Eq. 20-21)", f"{problem.weights.alpha:g}, {problem.alpha_initial:g}"),
         ("Σ_r (Eq. 24)", str([list(row) for row in problem.reference_covariance])),
         ("n (Eq. 24)", f"{problem.manipulator.weight:g}"),
-        ("Encoder resolution, manipulator", f"{np.rad2deg(problem.manipulator.resolution_rad):.2e} deg"),
+        ("Encoder resolution, manipulator", _degrees(problem.manipulator.joint_resolutions_rad)),
         ("Bounds: α", _range(problem.alpha_range, "")),
         ("Bounds: σ_min floor of every PL", f"{problem.singular_value_floor_m:g} m/rad"),
         ("Bounds: joint margin from 0 and ±π", f"{problem.joint_margin_rad:g} rad"),
@@ -345,9 +346,15 @@ def settings_rows(report: DesignReport) -> list[tuple[str, str]]:
             f"{display_name(spec.name)}: L, links, base region, tool angle offset, encoders",
             f"L = {spec.length_sum_m:g} m; links in {_range(spec.link_range_m, 'm')}; x0 in {_range(spec.base_x_range_m, 'm')}, "
             f"y0 in {_range(spec.base_y_range_m, 'm')}; φ − φ_tool in {_range(spec.tool_angle_offset_range_rad, 'rad')}; "
-            f"{np.rad2deg(spec.resolution_rad):.2e} deg",
+            f"{_degrees(joint_resolutions(spec.resolution_rad, len(problem.manipulator.links_m)))}",
         ))
     return rows
+
+
+def _degrees(resolutions: np.ndarray) -> str:
+    """Encoder resolutions r_j [rad] as text in degrees: one value when the joints share it, else one per joint."""
+    values = [f"{v:.2e}" for v in np.rad2deg(resolutions)]
+    return f"{values[0]} deg" if len(set(values)) == 1 else f"{', '.join(values)} deg (per joint)"
 
 
 def _group(value: float) -> str:

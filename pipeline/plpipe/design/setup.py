@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from plpipe.core.ik import wrap_angle
-from plpipe.core.kinematics import Chain, joint_positions, position_jacobian
+from plpipe.core.kinematics import Chain, joint_positions, joint_resolutions, position_jacobian
 from plpipe.core.resolution import chain_joint_angles
 from plpipe.design.jacobian import jacobian_gram
 from plpipe.design.problem import DesignProblem, PlSpec, VectorLayout, design_offsets
@@ -29,13 +29,14 @@ class DesignContext:
         Design positions [m]; index 0 is the centre. The posture angle is
         the pose's at every design pose.
     manipulator_information : ndarray, shape (S, 2, 2)
-        ``n (J_0 J_0^T)^-1`` at every pose [rad^2/m^2].
+        ``n (J_0 S_0^2 J_0^T)^-1`` at every pose [rad^2/m^2].
     manipulator_joints : ndarray, shape (k + 1, 2)
         Manipulator base and joint positions at the centre [m].
     reference_information : ndarray, shape (2, 2)
         ``Sigma_r^-1`` [1].
-    resolution_weights : ndarray, shape (m,)
-        ``rho_i^2 = (r_0 / r_i)^2`` [1].
+    joint_scales : ndarray, shape (m, k)
+        ``S_i = diag(r_ij / r_0)`` of every PL [1] (:func:`reference_resolution`);
+        with equal encoders ``1 / rho_i`` on every joint.
     """
 
     problem: DesignProblem
@@ -45,7 +46,21 @@ class DesignContext:
     manipulator_information: np.ndarray
     manipulator_joints: np.ndarray
     reference_information: np.ndarray
-    resolution_weights: np.ndarray
+    joint_scales: np.ndarray
+
+
+def reference_resolution(manipulator: Chain) -> float:
+    """r_0, the resolution factored out of the design's covariances: ``sqrt(mean_j r_0j^2)`` [rad].
+
+    The manipulator's encoder resolution when its joints share one; with
+    per-joint encoders the root mean square of its r_j (Eq. 3).
+    """
+    return float(np.sqrt(np.mean(np.square(manipulator.joint_resolutions_rad))))
+
+
+def joint_scales(resolution_rad: float | tuple[float, ...], joints: int, r0: float) -> np.ndarray:
+    """``diag(S) = r_j / r_0`` of a chain's encoders (one r, or r_j per joint [rad]), shape (k,) [1]."""
+    return joint_resolutions(resolution_rad, joints) / r0
 
 
 def reworded_error(error: PlpipeError, where: str, what: str) -> PlpipeError:
@@ -87,16 +102,17 @@ def prepare(problem: DesignProblem) -> DesignContext:
         _check_reach(spec, index, x, y)
     _check_initial(problem)
     joints0 = joint_positions(theta0[:1], manipulator.links_m, manipulator.base_m, manipulator.base_angle_rad)[0]
-    resolutions = np.array([spec.resolution_rad for spec in problem.pls])
+    r0, k = reference_resolution(manipulator), len(manipulator.links_m)
     return DesignContext(
         problem=problem,
-        layout=VectorLayout(len(problem.pls), len(manipulator.links_m), x.size),
+        layout=VectorLayout(len(problem.pls), k, x.size),
         x=x,
         y=y,
-        manipulator_information=manipulator.weight * np.linalg.inv(jacobian_gram(jacobian0)),  # n (J0 J0^T)^-1
+        # n (J0 S0^2 J0^T)^-1
+        manipulator_information=manipulator.weight * np.linalg.inv(jacobian_gram(jacobian0, joint_scales(manipulator.resolution_rad, k, r0))),
         manipulator_joints=joints0,
         reference_information=np.linalg.inv(np.asarray(problem.reference_covariance, dtype=float)),
-        resolution_weights=(manipulator.resolution_rad / resolutions) ** 2,  # rho_i^2 = (r_0 / r_i)^2
+        joint_scales=np.stack([joint_scales(spec.resolution_rad, k, r0) for spec in problem.pls]),  # S_i = diag(r_ij / r_0)
     )
 
 
@@ -143,6 +159,7 @@ def _check_sizes(problem: DesignProblem) -> None:
         raise ConfigError(f"must be a symmetric positive definite 2x2 matrix, got {sigma.tolist()}", where="reference.sigma_r")
     if problem.comparison is not None and len(problem.comparison) != len(problem.pls):
         raise ConfigError(f"{len(problem.comparison)} comparison designs for {len(problem.pls)} PLs", where="pl")
+    _check_encoders(problem.manipulator.resolution_rad, k, "manipulator.pulses_per_rev")
     for index, spec in enumerate(problem.pls):
         _check_spec(spec, index, k)
 
@@ -162,8 +179,17 @@ def _check_spec(spec: PlSpec, index: int, joints: int) -> None:
             f"L = {spec.length_sum_m} m cannot be split into {joints} links within link_range_m [{low}, {high}] m",
             where=f"{key}.length_sum_m",
         )
-    if not spec.resolution_rad > 0.0:
-        raise ConfigError(f"encoder resolution must be positive, got {spec.resolution_rad}", where=f"{key}.pulses_per_rev")
+    _check_encoders(spec.resolution_rad, joints, f"{key}.pulses_per_rev")
+
+
+def _check_encoders(resolution_rad: float | tuple[float, ...], joints: int, where: str) -> None:
+    """Raise ConfigError unless the encoders give one positive r_j per joint."""
+    try:
+        resolutions = joint_resolutions(resolution_rad, joints)
+    except ConfigError as error:
+        raise ConfigError(error.message, where=where) from error
+    if not np.all(resolutions > 0.0):
+        raise ConfigError(f"encoder resolution must be positive, got {resolutions.tolist()}", where=where)
 
 
 def _check_initial(problem: DesignProblem) -> None:

@@ -173,7 +173,7 @@ def per_joint(value: float | list[float], joints: int, file: Path | None, key: s
     if not isinstance(value, list):
         return (float(value),) * joints
     if len(value) != joints:
-        raise ConfigError(f"has {len(value)} values but links_m has {joints} (give one number, or one per joint)", file, key)
+        raise ConfigError(f"has {len(value)} values for {joints} joints (give one number, or one per joint)", file, key)
     return tuple(float(v) for v in value)
 
 
