@@ -65,6 +65,28 @@ def counts_to_angles(counts: np.ndarray, home_rad: float, direction: int, resolu
     return angles
 
 
+def to_seconds(logged: np.ndarray, per_second: float, offset_s: float) -> np.ndarray:
+    """A log's time column on the reference clock: ``t = logged / per_second + offset_s``.
+
+    Parameters
+    ----------
+    logged : ndarray, shape (n,)
+        Times as logged, in the log's unit.
+    per_second : float
+        Logged units per second (1, 1e3, 1e6 or 1e9) [1/s].
+    offset_s : float
+        Offset of the log's clock to the reference clock [s].
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        Time [s]; a logged value in seconds with no offset is returned unchanged.
+    """
+    seconds = np.divide(logged, per_second, dtype=np.float64)
+    seconds += offset_s
+    return seconds
+
+
 def span_of(timeline: np.ndarray, t: np.ndarray) -> slice:
     """The samples of a strictly increasing timeline inside the span [t[0], t[-1]] of another clock.
 

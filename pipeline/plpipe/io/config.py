@@ -11,6 +11,7 @@ import hashlib
 import json
 import tomllib
 from dataclasses import dataclass, field
+from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +27,20 @@ ENCODER_KEYS = ("pulses_per_rev", "quadrature", "gear_ratio")  # a number, or a 
 ENCODER_DEFAULTS = {"quadrature": 4.0, "gear_ratio": 1.0}  # [1]
 
 
+class TimeUnit(StrEnum):
+    """Unit of a log's time column (``time_unit``)."""
+
+    S = "s"
+    MS = "ms"
+    US = "us"
+    NS = "ns"
+
+    @property
+    def per_second(self) -> float:
+        """Logged units per second [1/s] (an exact integer, so ``logged / per_second`` rounds once)."""
+        return {TimeUnit.S: 1.0, TimeUnit.MS: 1e3, TimeUnit.US: 1e6, TimeUnit.NS: 1e9}[self]
+
+
 @dataclass(frozen=True)
 class SystemConfig:
     """One link system: where its counts are logged and its geometry."""
@@ -33,6 +48,8 @@ class SystemConfig:
     name: str
     file: Path
     time_column: str
+    time_unit: TimeUnit
+    time_offset_s: float
     columns: tuple[str, ...]
     links_m: tuple[float, ...]
     base_m: tuple[float, float]
@@ -92,6 +109,8 @@ class LaserConfig:
 
     file: Path
     time_column: str
+    time_unit: TimeUnit
+    time_offset_s: float
     unit: str
     sensors: tuple[LaserSensor, ...]
 
@@ -193,6 +212,8 @@ def _system(entry: dict[str, Any], index: int, folder: Path, file: Path) -> Syst
         name=entry["name"],
         file=_inside(folder, entry["file"], file, f"{key}.file"),
         time_column=entry.get("time_column", "t"),
+        time_unit=TimeUnit(entry.get("time_unit", TimeUnit.S)),
+        time_offset_s=float(entry.get("time_offset_s", 0.0)),
         columns=tuple(entry["columns"]),
         links_m=tuple(float(v) for v in entry["links_m"]),
         base_m=tuple(float(v) for v in entry.get("base_m", (0.0, 0.0))),
@@ -208,6 +229,19 @@ def _system(entry: dict[str, Any], index: int, folder: Path, file: Path) -> Syst
     )
 
 
+def _check_shared_clocks(systems: tuple[SystemConfig, ...], file: Path) -> None:
+    """Systems read from the same log and time column must agree on its time_unit and time_offset_s."""
+    first: dict[tuple[Path, str], SystemConfig] = {}
+    for index, system in enumerate(systems):
+        owner = first.setdefault((system.file, system.time_column), system)
+        for key in ("time_unit", "time_offset_s"):
+            if getattr(system, key) != getattr(owner, key):
+                raise ConfigError(
+                    f"'{getattr(system, key)}' differs from '{getattr(owner, key)}' of system {owner.name!r}, "
+                    "which reads the same log's time column", file, f"system[{index}].{key}",
+                )
+
+
 def _laser(entry: dict[str, Any], folder: Path, file: Path) -> LaserConfig:
     """Build the LaserConfig."""
     sensors = tuple(LaserSensor(s["column"], float(s["y_at_zero_m"]), int(s.get("sign", 1))) for s in entry["sensor"])
@@ -216,6 +250,8 @@ def _laser(entry: dict[str, Any], folder: Path, file: Path) -> LaserConfig:
     return LaserConfig(
         file=_inside(folder, entry["file"], file, "laser.file"),
         time_column=entry.get("time_column", "t"),
+        time_unit=TimeUnit(entry.get("time_unit", TimeUnit.S)),
+        time_offset_s=float(entry.get("time_offset_s", 0.0)),
         unit=entry.get("unit", "mm"),
         sensors=sensors,
     )
@@ -285,6 +321,7 @@ def load_config(experiment: str | Path) -> ExperimentConfig:
     duplicate = next((n for n in names if names.count(n) > 1), None)
     if duplicate:
         raise ConfigError(f"system name {duplicate!r} is used twice", path, "system.name")
+    _check_shared_clocks(systems, path)
     rls = document.get("rls", {})
     return ExperimentConfig(
         path=path,

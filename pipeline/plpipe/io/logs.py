@@ -6,8 +6,10 @@ file and the column and line (CSV, 1 = header) or row (Parquet, 1 = first).
 
 from __future__ import annotations
 
+import os
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, BinaryIO
 
 import numpy as np
 import pyarrow as pa
@@ -21,6 +23,90 @@ if TYPE_CHECKING:
 
 CSV_SUFFIXES = (".csv",)
 PARQUET_SUFFIXES = (".parquet", ".pq")
+TAIL_BLOCK_BYTES = 65_536  # [byte] read backwards this much at a time to find the start of a CSV's last line
+COUNT_BLOCK_BYTES = 1 << 20  # [byte] read this much at a time to count the lines before it
+
+
+@dataclass(frozen=True)
+class PartialLine:
+    """The unterminated, malformed last line of a CSV: a logger stopped while writing it.
+
+    Attributes
+    ----------
+    start : int
+        Byte offset of the line; everything before it is the well-formed part [byte].
+    line : int
+        Its line number (1 = the header).
+    """
+
+    start: int
+    line: int
+
+    def warning(self, path: Path) -> str:
+        """The plain sentence stored with the outputs."""
+        return (
+            f"{path}: line {self.line} is incomplete (the log ends in the middle of a line, as when the logger "
+            "is stopped while writing) and was dropped"
+        )
+
+
+def _last_line_start(handle: BinaryIO, size: int) -> int | None:
+    """Byte offset just after the last newline of the file, or None when it has none."""
+    end = size
+    while end > 0:
+        begin = max(0, end - TAIL_BLOCK_BYTES)
+        handle.seek(begin)
+        newline = handle.read(end - begin).rfind(b"\n")
+        if newline >= 0:
+            return begin + newline + 1
+        end = begin
+    return None
+
+
+def _is_number(field: str) -> bool:
+    """A CSV cell that reads as a number (an empty or cut-off one does not)."""
+    try:
+        float(field)
+    except ValueError:
+        return False
+    return True
+
+
+def _count_newlines(handle: BinaryIO, stop: int) -> int:
+    """Newlines in the first ``stop`` bytes, read a block at a time."""
+    handle.seek(0)
+    count, left = 0, stop
+    while left > 0:
+        block = handle.read(min(COUNT_BLOCK_BYTES, left))
+        count += block.count(b"\n")
+        left -= len(block)
+    return count
+
+
+def partial_last_line(path: Path) -> PartialLine | None:
+    """The last line of a CSV when it is cut off: no newline after it, and not as many numbers as the header has names.
+
+    A last line that ends with a newline was written completely, and one
+    with every field a number cannot be told from a complete line: both
+    are read as usual (and a malformed one is an error).
+    """
+    with path.open("rb") as handle:
+        size = handle.seek(0, os.SEEK_END)
+        if size == 0:
+            return None
+        handle.seek(size - 1)
+        if handle.read(1) == b"\n":
+            return None
+        start = _last_line_start(handle, size)
+        if start is None:  # the header alone, unterminated
+            return None
+        handle.seek(0)
+        header = handle.readline().decode("utf-8", "replace").rstrip("\r\n").split(",")
+        handle.seek(start)
+        fields = handle.read(size - start).decode("utf-8", "replace").rstrip("\r").split(",")
+        if len(fields) == len(header) and all(_is_number(field) for field in fields):
+            return None
+        return PartialLine(start, _count_newlines(handle, start) + 1)
 
 
 def _position(path: Path, index: int) -> str:
@@ -28,7 +114,12 @@ def _position(path: Path, index: int) -> str:
     return f"line {index + 2}" if path.suffix.lower() in CSV_SUFFIXES else f"row {index + 1}"
 
 
-def _read_csv_fast(path: Path, columns: list[str]) -> dict[str, np.ndarray] | None:
+def _csv_source(path: Path, limit: int | None) -> Path | pa.BufferReader:
+    """What the CSV readers read: the file, or only its first ``limit`` bytes (a memory map, not a copy)."""
+    return path if limit is None else pa.BufferReader(pa.memory_map(str(path)).read_buffer(limit))
+
+
+def _read_csv_fast(path: Path, columns: list[str], limit: int | None = None) -> dict[str, np.ndarray] | None:
     """The columns of a well-formed CSV as float64 with pyarrow's (multithreaded) reader.
 
     None when the file is anything but plain: a missing column, a row of the
@@ -38,7 +129,7 @@ def _read_csv_fast(path: Path, columns: list[str]) -> dict[str, np.ndarray] | No
     """
     convert = pa_csv.ConvertOptions(include_columns=columns, column_types={name: pa.float64() for name in columns})
     try:
-        table = pa_csv.read_csv(path, convert_options=convert)
+        table = pa_csv.read_csv(_csv_source(path, limit), convert_options=convert)
     except (pa.ArrowException, OSError):
         return None
     return _finite_values(table, columns)
@@ -52,11 +143,11 @@ def _finite_values(table: pa.Table, columns: list[str]) -> dict[str, np.ndarray]
     return values if all(np.isfinite(column).all() for column in values.values()) else None
 
 
-def _read_csv(path: Path, columns: list[str], as_text: bool = False) -> pd.DataFrame:
-    """Read columns of a CSV with pandas: as float64, or as text (to explain a failure)."""
+def _read_csv(path: Path, columns: list[str], as_text: bool = False, limit: int | None = None) -> pd.DataFrame:
+    """Read columns of a CSV (its first ``limit`` bytes if given) with pandas: as float64, or as text (to explain a failure)."""
     import pandas as pd  # only off the Arrow fast paths: pandas stays out of the stages' start-up
     try:
-        header = pd.read_csv(path, nrows=0).columns
+        header = pd.read_csv(_csv_source(path, limit), nrows=0).columns
     except pd.errors.EmptyDataError:
         raise InputError("file is empty", path) from None
     except (OSError, UnicodeDecodeError, pd.errors.ParserError) as exc:
@@ -64,15 +155,16 @@ def _read_csv(path: Path, columns: list[str], as_text: bool = False) -> pd.DataF
     _require_columns(path, columns, [str(c).strip() for c in header])
     try:
         if as_text:
-            return pd.read_csv(path, dtype=str, keep_default_na=False, engine="c")[columns]
+            return pd.read_csv(_csv_source(path, limit), dtype=str, keep_default_na=False, engine="c")[columns]
         # every column is parsed (not usecols) so a row with extra fields is an error, not a shift
-        return pd.read_csv(path, dtype=np.float64, engine="c", float_precision="round_trip")[columns]  # as the fast path rounds
+        frame = pd.read_csv(_csv_source(path, limit), dtype=np.float64, engine="c", float_precision="round_trip")
+        return frame[columns]  # rounded as the fast path rounds
     except (OSError, UnicodeDecodeError, pd.errors.ParserError) as exc:
         raise InputError(f"cannot read CSV: {' '.join(str(exc).split())}", path) from None
     except ValueError:  # a cell that is not a float: re-read as text to name it
         if as_text:
             raise
-    return _read_csv(path, columns, as_text=True)
+    return _read_csv(path, columns, as_text=True, limit=limit)
 
 
 def _read_parquet_fast(path: Path, columns: list[str]) -> dict[str, np.ndarray] | None:
@@ -138,8 +230,12 @@ def _numeric(path: Path, name: str, values: pd.Series) -> np.ndarray:
     return number
 
 
-def read_columns(path: str | Path, columns: list[str]) -> dict[str, np.ndarray]:
+def read_columns(path: str | Path, columns: list[str], warnings: list[str] | None = None) -> dict[str, np.ndarray]:
     """Read the named numeric columns of a CSV or Parquet log.
+
+    A CSV whose last line was cut off (:func:`partial_last_line`) is read
+    without it, and a sentence naming the file and the line is appended to
+    ``warnings``; a malformed line anywhere else is an error.
 
     Parameters
     ----------
@@ -147,6 +243,8 @@ def read_columns(path: str | Path, columns: list[str]) -> dict[str, np.ndarray]:
         The log; the format is chosen by its extension.
     columns : list of str
         The columns to read, all of which must be present.
+    warnings : list of str, optional
+        Receives one plain sentence for every problem the reader tolerated.
 
     Returns
     -------
@@ -165,10 +263,17 @@ def read_columns(path: str | Path, columns: list[str]) -> dict[str, np.ndarray]:
     if not path.is_file():
         raise InputError("file not found", path)
     if suffix in CSV_SUFFIXES:
-        fast = _read_csv_fast(path, columns)
+        try:
+            partial = partial_last_line(path)
+        except OSError:  # unreadable: the readers below name the problem
+            partial = None
+        if partial is not None and warnings is not None:
+            warnings.append(partial.warning(path))
+        limit = None if partial is None else partial.start
+        fast = _read_csv_fast(path, columns, limit)
         if fast is not None:
             return fast
-        frame = _read_csv(path, columns)
+        frame = _read_csv(path, columns, limit=limit)
     elif suffix in PARQUET_SUFFIXES:
         fast = _read_parquet_fast(path, columns)
         if fast is not None:
@@ -179,7 +284,7 @@ def read_columns(path: str | Path, columns: list[str]) -> dict[str, np.ndarray]:
     if len(frame) == 0:
         raise InputError("file has a header but no data rows", path)
     if suffix in CSV_SUFFIXES and frame.dtypes.eq(np.float64).all() and not np.isfinite(frame.to_numpy()).all():
-        frame = _read_csv(path, columns, as_text=True)  # re-read to name the bad cell
+        frame = _read_csv(path, columns, as_text=True, limit=limit)  # re-read to name the bad cell
     return {name: _numeric(path, name, frame[name]) for name in columns}
 
 

@@ -12,11 +12,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from plpipe.core.signals import counts_to_angles, laser_interval, resample, span_of, unwrap_counts
+from plpipe.core.signals import counts_to_angles, laser_interval, resample, span_of, to_seconds, unwrap_counts
 from plpipe.core.tiles import tiles
 from plpipe.errors import InputError
 from plpipe.io.columns import CHUNK_ROWS
-from plpipe.io.config import SystemConfig
+from plpipe.io.config import LaserConfig, SystemConfig
 from plpipe.io.experiment import StageContext
 from plpipe.io.logs import check_increasing, check_integral, read_columns
 from plpipe.io.parquet import write_chunks
@@ -24,9 +24,10 @@ from plpipe.io.provenance import input_record, provenance
 
 NAME = "ingest"
 OUTPUT = "ingest.parquet"
+WARNINGS_KEY = "warnings"  # file metadata: what ingest tolerated in the raw logs, one plain sentence each
 
 
-INGEST_KEYS = ("name", "file", "time_column", "columns", "home_rad", "pulses_per_rev", "quadrature", "gear_ratio", "direction", "counter_bits")
+INGEST_KEYS = ("name", "file", "time_column", "time_unit", "time_offset_s", "columns", "home_rad", "pulses_per_rev", "quadrature", "gear_ratio", "direction", "counter_bits")
 
 
 def inputs(ctx: StageContext) -> list[Path]:
@@ -46,16 +47,25 @@ def params(ctx: StageContext) -> dict[str, Any]:
     return {"systems": systems, "laser": asdict(ctx.config.laser)}
 
 
-def _read_logs(systems: tuple[SystemConfig, ...]) -> dict[tuple[Path, str], dict[str, np.ndarray]]:
-    """Each log file read once, with every column its systems use, its time checked."""
+def _read_logs(systems: tuple[SystemConfig, ...], warnings: list[str]) -> dict[tuple[Path, str], dict[str, np.ndarray]]:
+    """Each log file read once, with every column its systems use, its time checked and put in seconds on the reference clock."""
     wanted: dict[tuple[Path, str], list[str]] = {}
+    clocks: dict[tuple[Path, str], SystemConfig] = {}
     for system in systems:
         wanted.setdefault((system.file, system.time_column), []).extend(system.columns)
+        clocks.setdefault((system.file, system.time_column), system)  # systems sharing a log share its clock (config)
     logs = {}
     for (file, time_column), columns in wanted.items():
-        logs[file, time_column] = read_columns(file, [time_column, *dict.fromkeys(columns)])
-        check_increasing(file, time_column, logs[file, time_column][time_column])
+        log = read_columns(file, [time_column, *dict.fromkeys(columns)], warnings)
+        log[time_column] = _on_reference_clock(clocks[file, time_column], file, log[time_column])
+        logs[file, time_column] = log
     return logs
+
+
+def _on_reference_clock(clock: SystemConfig | LaserConfig, file: Path, logged: np.ndarray) -> np.ndarray:
+    """A log's time column, checked to increase, in seconds with its offset added (``time_unit``, ``time_offset_s``)."""
+    check_increasing(file, clock.time_column, logged)
+    return to_seconds(logged, clock.time_unit.per_second, clock.time_offset_s)
 
 
 def _system_counts(system: SystemConfig, log: dict[str, np.ndarray]) -> list[np.ndarray]:
@@ -102,12 +112,12 @@ class _Sources:
     laser_y: list[np.ndarray]
 
 
-def _laser_readings(ctx: StageContext) -> tuple[np.ndarray, list[np.ndarray]]:
-    """Laser times and every sensor's y (``y_at_zero + sign * reading * metres_per_unit``), checked."""
+def _laser_readings(ctx: StageContext, warnings: list[str]) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Laser times on the reference clock and every sensor's y (``y_at_zero + sign * reading * metres_per_unit``), checked."""
     laser = ctx.config.laser
-    data = read_columns(laser.file, [laser.time_column, *[s.column for s in laser.sensors]])
-    check_increasing(laser.file, laser.time_column, data[laser.time_column])
-    return data[laser.time_column], [s.y_at_zero_m + s.sign * data[s.column] * laser.metres_per_unit for s in laser.sensors]
+    data = read_columns(laser.file, [laser.time_column, *[s.column for s in laser.sensors]], warnings)
+    t = _on_reference_clock(laser, laser.file, data[laser.time_column])
+    return t, [s.y_at_zero_m + s.sign * data[s.column] * laser.metres_per_unit for s in laser.sensors]
 
 
 def _common_span(ctx: StageContext, logs: dict[tuple[Path, str], dict[str, np.ndarray]], timeline: np.ndarray) -> slice:
@@ -124,16 +134,16 @@ def _common_span(ctx: StageContext, logs: dict[tuple[Path, str], dict[str, np.nd
     return slice(start, stop)
 
 
-def _sources(ctx: StageContext) -> _Sources:
-    """Read and check every raw log (raising any input error before writing starts)."""
+def _sources(ctx: StageContext, warnings: list[str]) -> _Sources:
+    """Read and check every raw log (raising any input error before writing starts); what was tolerated goes to ``warnings``."""
     reference = ctx.config.reference
-    logs = _read_logs(ctx.config.systems)
+    logs = _read_logs(ctx.config.systems, warnings)
     reference_log = logs[reference.file, reference.time_column]
     own_logs = [logs[system.file, system.time_column] for system in ctx.config.systems]
     counts = [_system_counts(system, log) for system, log in zip(ctx.config.systems, own_logs)]
     span = _common_span(ctx, logs, reference_log[reference.time_column])
     clocks = [None if log is reference_log else log[system.time_column] for system, log in zip(ctx.config.systems, own_logs)]
-    return _Sources(reference_log[reference.time_column][span], counts, clocks, span, *_laser_readings(ctx))
+    return _Sources(reference_log[reference.time_column][span], counts, clocks, span, *_laser_readings(ctx, warnings))
 
 
 def _rows(ctx: StageContext, sources: _Sources, block: slice) -> dict[str, np.ndarray]:
@@ -164,9 +174,10 @@ def _blocks(ctx: StageContext, sources: _Sources) -> Iterator[dict[str, np.ndarr
 
 def run(ctx: StageContext) -> Path:
     """Ingest the raw logs and write ingest.parquet; return its path."""
-    sources = _sources(ctx)
+    warnings: list[str] = []  # plain sentences, kept in the metadata for the later stages and the check
+    sources = _sources(ctx, warnings)
     records = [input_record(f, ctx.config.folder) for f in [ctx.config.path, *inputs(ctx)]]
-    meta = {"provenance": provenance(ctx.config.config_hash, records), "samples": int(sources.timeline.size)}
+    meta = {"provenance": provenance(ctx.config.config_hash, records), "samples": int(sources.timeline.size), WARNINGS_KEY: warnings}
     target = ctx.processed / OUTPUT
     write_chunks(target, _blocks(ctx, sources), NAME, meta)
     return target
