@@ -2,6 +2,11 @@
 
 Joint angles of every system on the reference system's timeline, and the
 laser interval of Eq. 31 (``yr_lo``, ``yr_hi``).
+
+Every log's time is put on the reference clock in seconds first
+(``time_unit``, ``time_offset_s``). What the readers tolerated (a CSV's
+cut-off last line) is stored as plain sentences under ``warnings`` in the
+file metadata.
 """
 
 from __future__ import annotations
