@@ -65,6 +65,29 @@ def main(debug: bool) -> None:
     """
 
 
+@main.command()
+@click.argument("experiment_dir", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.option("--force", is_flag=True, help="Replace an existing experiment.toml.")
+@handle_errors
+def init(experiment_dir: Path, force: bool) -> None:
+    """Write a commented experiment.toml for a new folder of logs, to fill in.
+
+    It lists the CSV and Parquet logs found in the folder with their columns,
+    and every key of the contract with its default; values only you know are
+    marked FILL IN, and plpipe names those left until none is. An existing
+    experiment.toml is never overwritten (unless --force).
+
+    \b
+    Example:
+      plpipe init raw/exp-01 && $EDITOR raw/exp-01/experiment.toml
+    """
+    from plpipe.io.init_template import write_template
+    from plpipe.io.placeholders import PLACEHOLDER
+
+    target, template = write_template(experiment_dir, force)
+    click.echo(f"wrote {target}: {len(template.logs)} log file(s) listed, {len(template.unfilled)} value(s) to fill in (marked {PLACEHOLDER})")
+
+
 def emit_json(document: Any) -> None:
     """Print a JSON document on stdout."""
     click.echo(json.dumps(document, indent=2, sort_keys=False))
@@ -76,7 +99,7 @@ def emit_json(document: Any) -> None:
 @click.option("--duration", "duration_s", type=click.FloatRange(min=0, min_open=True), default=simulation.DEFAULT_DURATION_S, show_default=True, help="Length of the log [s].")
 @click.option("--rate", "rate_hz", type=click.FloatRange(min=0, min_open=True), default=simulation.DEFAULT_RATE_HZ, show_default=True, help="Sampling rate of the reference encoders [Hz].")
 @click.option(
-    "--biases", type=click.Choice(["drawn", "reference"]), default="drawn", show_default=True,
+    "--biases", type=click.Choice([b.value for b in simulation.Biases]), default=simulation.Biases.DRAWN.value, show_default=True,
     help="Homing biases drawn from the seed, each system's of the size of the demo's (seed 0 keeps the demo's own), or the demo's for every seed.",
 )
 @click.option("--bias-scale", type=click.FloatRange(min=0), default=simulation.DEFAULT_BIAS_SCALE, show_default=True, help="Factor on every injected homing bias (0: none).")
@@ -92,10 +115,9 @@ def simulate(out_dir: Path, seed: int, duration_s: float, rate_hz: float, biases
       plpipe simulate raw/sim-01 --seed 1 --duration 30 --rate 500
       plpipe simulate raw/sim-02 --seed 2 --bias-scale 3
     """
-    from plpipe.simulate.model import Biases
     from plpipe.simulate.writer import simulate_experiment
 
-    folder = simulate_experiment(out_dir, seed=seed, duration_s=duration_s, rate_hz=rate_hz, biases=Biases(biases), bias_scale=bias_scale)
+    folder = simulate_experiment(out_dir, seed=seed, duration_s=duration_s, rate_hz=rate_hz, biases=simulation.Biases(biases), bias_scale=bias_scale)
     click.echo(f"wrote {folder}")
 
 
@@ -170,7 +192,7 @@ def run_one(experiment_dir: Path, options: Any, until: str | None = None, verbos
             click.echo(f"{name}: waiting for another plpipe process to finish with it", err=True)
 
     result = run_experiment(experiment_dir, options, until=until, on_stage=on_stage, on_wait=on_wait)
-    if "bias" in result.ran and verbosity >= 0:
+    if "bias" in result.ran and not options.dry_run and verbosity >= 0:  # a dry run wrote no bias.parquet
         for warning in rls_warnings(result.context):
             click.echo(f"warning: {name}: RLS: {warning}", err=True)
     return result
@@ -433,15 +455,15 @@ def batch(raw_root: Path, jobs: int | None, quiet: int, verbose: int, **kwargs: 
             reasons = result.get("reasons", {})
             todo = [f"{name} ({why})" for name, why in reasons.items() if name in result["ran"]]
             click.echo(f"{result['experiment']}: " + (result["error"] or ("would run " + ", ".join(todo) if todo else "up to date")))
-        return
-    summary = batch_summary(results, raw_root, options, time.perf_counter() - started)
-    write_summary(summary, options)
-    index = write_index(summary, Path(options.reports_root))
-    if verbosity > -2:
-        click.echo(f"{summary['succeeded']} of {summary['experiments']} experiments succeeded, {summary['checks_failed']} check(s) failed; {index}")
-    status = exit_status(summary["experiments"], summary["failed"], gate_failed=False)
+    else:
+        summary = batch_summary(results, raw_root, options, time.perf_counter() - started)
+        write_summary(summary, options)
+        index = write_index(summary, Path(options.reports_root))
+        if verbosity > -2:
+            click.echo(f"{summary['succeeded']} of {summary['experiments']} experiments succeeded, {summary['checks_failed']} check(s) failed; {index}")
+    status = exit_status(len(results), sum(result["status"] != "ok" for result in results), gate_failed=False)
     if status == EXIT_BAD_INPUT:
-        _fail(f"{raw_root}: none of the {summary['experiments']} experiment(s) could be processed")
+        _fail(f"{raw_root}: none of the {len(results)} experiment(s) could be processed")
     sys.exit(status)
 
 

@@ -117,6 +117,24 @@ def table_i_config() -> dict[str, Any]:
     return config
 
 
+def fill_in(template: dict[str, Any], values: dict[str, Any]) -> dict[str, Any]:
+    """A parsed ``plpipe init`` template with ``values`` written over it, as a user fills it in.
+
+    Tables are merged key by key, arrays of tables entry by entry (entries
+    beyond the template's blocks are appended, as a user copies a block).
+    """
+    merged = copy.deepcopy(template)
+    for key, value in values.items():
+        if isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key] = fill_in(merged[key], value)
+        elif isinstance(value, list) and value and isinstance(value[0], dict) and isinstance(merged.get(key), list):
+            blocks = merged[key]
+            merged[key] = [fill_in(blocks[i], entry) if i < len(blocks) else copy.deepcopy(entry) for i, entry in enumerate(value)]
+        else:
+            merged[key] = copy.deepcopy(value)
+    return merged
+
+
 def two_link_by_hand(t1, t2, l1, l2, r1, r2):
     """Sigma of a 2-link arm written out: J = [[-l1 s1 - l2 s12, -l2 s12], [l1 c1 + l2 c12, l2 c12]], R = diag(r1, r2)."""
     s1, c1 = math.sin(t1), math.cos(t1)
