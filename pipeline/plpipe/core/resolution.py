@@ -5,6 +5,10 @@ from inverse kinematics, its resolution covariance from Eq. 3-5, and the
 fused covariance from Eq. 12. The resolution along x and y is the projection
 of the ellipse ``dx^T Sigma^-1 dx = 1`` on each axis (Fig. 6): ``sqrt(Sigma_xx)``
 and ``sqrt(Sigma_yy)``. The ratios fused / reference are Eq. 27-28.
+
+``Sigma = J R R^T J^T`` with ``R = diag(r_1 ... r_k)`` (Eq. 3) carries the
+squares of the encoder resolutions; the paper prints Eq. 25's factor as r
+where its Table II needs r^2 (docs/paper-notes.md).
 """
 
 from __future__ import annotations
