@@ -10,8 +10,25 @@ Theta is estimated by RLS with forgetting factor lambda (Eq. 34)::
     Theta_n = Theta_{n-1} + K_n (z_n - H_n Theta_{n-1})
     P_n     = (P_{n-1} - K_n H_n P_{n-1}) / lambda,     Theta_0 = 0,  P_0 = diag(p0)
 
-The measurement covariance is I [m^2], so P is the covariance of Theta
-[rad^2]. The corrected angles are ``theta + dtheta`` (Eq. 35).
+Every residual is weighted with the identity, so P (and P_0) is a gain in
+rad^2 per m^2 of residual, not a covariance in rad^2: it is the covariance of
+Theta only if the residual noise of Eq. 32 has a variance of 1 m^2. With a
+residual noise sigma [m] the covariance is sigma^2 P, and a prior of
+standard deviation s [rad] is p0 = (s / sigma)^2. The corrected angles are
+``theta + dtheta`` (Eq. 35).
+
+What the estimate can and cannot see
+------------------------------------
+Eq. 32 holds only differences of the chains' positions. A bias change that
+moves every end-effector by the same vector at one posture leaves no
+difference there, yet it is weakly observable, not undetectable: at another
+posture each chain's Jacobian has changed in its own way, so the same change
+leaves differences first order in the bias and in the change of posture,
+and its information (their square) is second order in the posture
+variation. These are the weak and unobservable directions of the
+diagnostics (:mod:`plpipe.core.rls_diagnostics`); a small prior of a chain
+known to be accurate (``rls_p0``) anchors them. The paper prints Eq. 25's
+factor as r where Table II needs r^2 (:mod:`plpipe.core.resolution`).
 
 Engines
 -------

@@ -5,7 +5,10 @@ processed in blocks needs no more memory than one block: Theta decimated to
 about TRACE_POINTS blocks (with each block's range, for the settling
 sample), diag(P) / diag(P_0) at the probe samples (wind-up), and at the end
 the eigen-analysis of the accumulated information S_N (excitation, weak and
-unobservable directions).
+unobservable directions). An "unobservable" direction is only very weakly
+observable: the posture changes give it information of second order in the
+posture variation (see :mod:`plpipe.core.rls`). Variances are P's, a gain
+in rad^2 per m^2 of residual, not rad^2.
 """
 
 from __future__ import annotations
