@@ -179,3 +179,12 @@ def test_untrusted_names_are_escaped(paper_report):
 
 def test_report_module_draws_without_pyplot():
     assert "matplotlib.pyplot" not in report_design.__dict__ and not hasattr(report_design, "plt")
+
+
+def test_settings_show_one_resolution_or_one_per_joint(paper_report):
+    rows = dict(report_design.settings_rows(paper_report))
+    assert rows["Encoder resolution, manipulator"] == "9.00e-04 deg"  # the paper's encoders on every joint
+    manipulator = dataclasses.replace(paper_report.problem.manipulator, resolution_rad=tuple(np.radians([9.0e-4, 4.5e-4, 9.0e-4])))
+    problem = dataclasses.replace(paper_report.problem, manipulator=manipulator)
+    rows = dict(report_design.settings_rows(dataclasses.replace(paper_report, problem=problem)))
+    assert rows["Encoder resolution, manipulator"] == "9.00e-04, 4.50e-04, 9.00e-04 deg (per joint)"
