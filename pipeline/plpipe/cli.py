@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import functools
 import json
+import math
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -28,6 +29,20 @@ from plpipe.simulate import defaults as simulation
 EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
+
+
+class FiniteFloatRange(click.FloatRange):
+    """click's FloatRange that also refuses NaN (it fails no comparison, so no range excludes it)."""
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        number = super().convert(value, param, ctx)
+        if not math.isfinite(number):
+            self.fail(f"{value} is not a finite number", param, ctx)
+        return number
+
+
+POSITIVE = FiniteFloatRange(min=0, min_open=True)
+NON_NEGATIVE = FiniteFloatRange(min=0)
 
 
 def _fail(message: str) -> None:
@@ -97,13 +112,13 @@ def emit_json(document: Any) -> None:
 @main.command()
 @click.argument("out_dir", type=click.Path(file_okay=False, path_type=Path))
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the random errors, noise and homing biases.")
-@click.option("--duration", "duration_s", type=click.FloatRange(min=0, min_open=True), default=simulation.DEFAULT_DURATION_S, show_default=True, help="Length of the log [s].")
-@click.option("--rate", "rate_hz", type=click.FloatRange(min=0, min_open=True), default=simulation.DEFAULT_RATE_HZ, show_default=True, help="Sampling rate of the reference encoders [Hz].")
+@click.option("--duration", "duration_s", type=POSITIVE, default=simulation.DEFAULT_DURATION_S, show_default=True, help="Length of the log [s].")
+@click.option("--rate", "rate_hz", type=POSITIVE, default=simulation.DEFAULT_RATE_HZ, show_default=True, help="Sampling rate of the reference encoders [Hz].")
 @click.option(
     "--biases", type=click.Choice([b.value for b in simulation.Biases]), default=simulation.Biases.DRAWN.value, show_default=True,
     help="Homing biases drawn from the seed, each system's of the size of the demo's (seed 0 keeps the demo's own), or the demo's for every seed.",
 )
-@click.option("--bias-scale", type=click.FloatRange(min=0), default=simulation.DEFAULT_BIAS_SCALE, show_default=True, help="Factor on every injected homing bias (0: none).")
+@click.option("--bias-scale", type=NON_NEGATIVE, default=simulation.DEFAULT_BIAS_SCALE, show_default=True, help="Factor on every injected homing bias (0: none).")
 @handle_errors
 def simulate(out_dir: Path, seed: int, duration_s: float, rate_hz: float, biases: str, bias_scale: float) -> None:
     """Write a simulated experiment folder of the paper's set-up (plus truth.parquet).
@@ -346,6 +361,8 @@ def parse_pose(value: str) -> tuple[float, float, float]:
     """Parse ``X,Y,PHI`` (m, m, rad)."""
     try:
         x, y, phi = (float(part) for part in value.split(","))
+        if not all(map(math.isfinite, (x, y, phi))):
+            raise ValueError(value)
     except ValueError:
         raise click.BadParameter(f"expected X,Y,PHI in m, m, rad (e.g. 0.444,0.050,-1.571), got {value!r}") from None
     return x, y, phi
@@ -376,43 +393,86 @@ def resolution(experiment_dir: Path, pose: str, as_json: bool) -> None:
     try:
         analysis = resolution_at_pose([s.chain for s in config.systems], x, y, phi)
     except PlpipeError as error:  # say which file and option the pose came from
-        if error.file is not None:
-            raise
-        raise type(error)(error.message, config.path, f"--at {pose}") from error
+        raise error.located(config.path, f"--at {pose}")
     if as_json:
         emit_json(analysis.to_dict())
     else:
         click.echo(format_resolution_table(analysis))
 
 
+TABLE_FORMATS = ("csv", "latex", "markdown")
+FIGURE_FORMATS = ("pdf", "svg", "png")
+
+
 @main.command()
 @click.argument("processed_dirs", nargs=-1, required=True, type=click.Path(file_okay=False, path_type=Path))
-@click.option("--table", "kind", type=click.Choice(["means", "resolution"]), required=True, help="means: Table III; resolution: Table II.")
-@click.option("--format", "fmt", type=click.Choice(["csv", "latex", "markdown"]), default="csv", show_default=True, help="Output format.")
+@click.option("--table", "kind", type=click.Choice(["means", "resolution"]), default=None, help="means: Table III; resolution: Table II.")
+@click.option("--figures", "figures_dir", type=click.Path(file_okay=False, path_type=Path), default=None, help="Redraw the report's figures for a journal into DIR/<experiment>/.")
+@click.option("--format", "fmt", type=click.Choice([*TABLE_FORMATS, *FIGURE_FORMATS]), default=None, help="Table: csv (default), latex, markdown. Figures: pdf (default), svg, png.")
+@click.option("--layout", type=click.Choice(["paper", "long"]), default=None, help="LaTeX tables: paper (default, as the paper prints them) or long (one row per experiment and system, as CSV).")
+@click.option("--width", default="single", show_default=True, help="Figures: single (3.5 in), double (7.16 in) or a width in inches.")
 @click.option("--decimals", type=click.IntRange(min=0), default=2, show_default=True, help="Decimals of LaTeX and Markdown (CSV keeps full precision).")
-@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), default=None, help="Write to FILE instead of stdout.")
+@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), default=None, help="Write the table to FILE instead of stdout.")
 @handle_errors
-def export(processed_dirs: tuple[Path, ...], kind: str, fmt: str, decimals: int, output: Path | None) -> None:
-    """One paper table across experiments, one row per experiment and system (the MLE included).
+def export(processed_dirs: tuple[Path, ...], kind: str | None, figures_dir: Path | None, fmt: str | None,
+           layout: str | None, width: str, decimals: int, output: Path | None) -> None:
+    """A paper table across experiments, or the report's figures at a journal's column width.
 
     Each PROCESSED_DIR is a processed root (every experiment under it) or one
-    experiment's folder.
+    experiment's folder. Give --table or --figures.
 
     \b
     Example:
       plpipe export processed --table means --format latex -o table3.tex
       plpipe export processed/demo-weaving --table resolution --format markdown
+      plpipe export processed --figures paper-figures --width single --format pdf
     """
+    if (kind is None) == (figures_dir is None):
+        raise click.UsageError("give either --table or --figures")
+    _refuse_given(("layout", "decimals", "output") if figures_dir is not None else ("width",),
+                  "--figures" if figures_dir is not None else "--table")
+    if figures_dir is not None:
+        _export_figures(processed_dirs, figures_dir, fmt or "pdf", width)
+        return
     from plpipe.io.atomic import atomic_write_text
     from plpipe.report.export import TableKind, export_table, load_checks
     from plpipe.report.formatting import TableFormat
+    from plpipe.report.latex_layout import Layout
 
-    text = export_table(load_checks(list(processed_dirs)), TableKind(kind), TableFormat(fmt), decimals)
+    if fmt not in (None, *TABLE_FORMATS):
+        raise click.UsageError(f"--format {fmt} is for figures; a table is csv, latex or markdown")
+    text = export_table(load_checks(list(processed_dirs)), TableKind(kind), TableFormat(fmt or "csv"), decimals,
+                        None if layout is None else Layout(layout))
     if output is None:
         click.echo(text, nl=not text.endswith("\n"))
     else:
         atomic_write_text(output, text)
         click.echo(f"wrote {output}", err=True)
+
+
+def _refuse_given(names: tuple[str, ...], mode: str) -> None:
+    """Usage error for an option given on the command line that ``mode`` does not use."""
+    context = click.get_current_context()
+    given = [name for name in names if context.get_parameter_source(name) is click.core.ParameterSource.COMMANDLINE]
+    if given:
+        options = ", ".join(f"--{name}" for name in given)
+        raise click.UsageError(f"{options} {'has' if len(given) == 1 else 'have'} no effect with {mode}")
+
+
+def _export_figures(processed_dirs: tuple[Path, ...], figures_dir: Path, fmt: str, width: str) -> None:
+    """``export --figures``: every experiment's figures at the journal width, one folder each."""
+    from plpipe.report.export import check_files
+    from plpipe.report.journal import FigureFormat, export_figures, parse_width
+    from plpipe.report.load import inputs_from_processed
+    from plpipe.stages.report import processed_files
+
+    if fmt not in FIGURE_FORMATS:
+        raise click.UsageError(f"--format {fmt} is for tables; figures are pdf, svg or png")
+    style = parse_width(width)
+    for folder in [path.parent for directory in processed_dirs for path in check_files(directory)]:
+        written = export_figures(inputs_from_processed(processed_files(folder)), figures_dir / folder.name, style,
+                                 FigureFormat(fmt))
+        click.echo(f"wrote {len(written)} figures to {figures_dir / folder.name}", err=True)
 
 
 class Progress:

@@ -154,7 +154,7 @@ def test_each_file_is_hashed_once_per_version(experiment, tmp_path, monkeypatch)
     ran(experiment, tmp_path, until=None)
     assert len(hashed) == len(set(hashed)), "ingest.parquet is read by four stages, a raw log by the cache and the provenance"
     assert any(h.endswith("ingest.parquet") for h in hashed)
-    assert any(h.endswith("experiment.toml") for h in hashed)
+    assert not any(h.endswith("experiment.toml") for h in hashed), "the config is hashed from the bytes parsed, never re-read"
 
 
 def test_records_are_json_with_hashes(experiment, tmp_path):
@@ -162,3 +162,15 @@ def test_records_are_json_with_hashes(experiment, tmp_path):
     record = json.loads((tmp_path / "processed" / "exp" / ".stages" / "ingest.json").read_text())
     assert record["stage"] == "ingest" and len(record["inputs"]) == 3
     assert all(len(entry["sha256"]) == 64 for entry in record["inputs"])
+
+
+def test_input_hasher_refuses_a_fifo_without_opening_it(tmp_path):
+    import os
+
+    from plpipe.errors import InputError
+    from plpipe.runner.cache import stamp
+
+    os.mkfifo(tmp_path / "log.csv")
+    with pytest.raises(InputError, match="named pipe"):
+        stamp(tmp_path / "log.csv", {"size": 0, "mtime_ns": 0, "sha256": "x"})
+    assert stamp(tmp_path / "missing.csv") is None

@@ -181,7 +181,7 @@ def run(ctx: StageContext) -> Path:
     """Ingest the raw logs and write ingest.parquet; return its path."""
     warnings: list[str] = []  # plain sentences, kept in the metadata for the later stages and the check
     sources = _sources(ctx, warnings)
-    records = [input_record(f, ctx.config.folder) for f in [ctx.config.path, *inputs(ctx)]]
+    records = [ctx.config.input_record(), *(input_record(f, ctx.config.folder) for f in inputs(ctx))]  # the config as parsed
     meta = {"provenance": provenance(ctx.config.config_hash, records), "samples": int(sources.timeline.size), WARNINGS_KEY: warnings}
     target = ctx.processed / OUTPUT
     write_chunks(target, _blocks(ctx, sources), NAME, meta)
