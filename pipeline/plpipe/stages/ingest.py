@@ -107,6 +107,8 @@ class _Sources:
         Laser log times [s].
     laser_y : list of ndarray, shape (m,)
         y seen by each laser sensor [m].
+    warnings : list of str
+        What the log readers tolerated, one plain sentence each.
     """
 
     timeline: np.ndarray
@@ -115,6 +117,7 @@ class _Sources:
     span: slice
     laser_t: np.ndarray
     laser_y: list[np.ndarray]
+    warnings: list[str]
 
 
 def _laser_readings(ctx: StageContext, warnings: list[str]) -> tuple[np.ndarray, list[np.ndarray]]:
@@ -139,16 +142,18 @@ def _common_span(ctx: StageContext, logs: dict[tuple[Path, str], dict[str, np.nd
     return slice(start, stop)
 
 
-def _sources(ctx: StageContext, warnings: list[str]) -> _Sources:
-    """Read and check every raw log (raising any input error before writing starts); what was tolerated goes to ``warnings``."""
+def _sources(ctx: StageContext) -> _Sources:
+    """Read and check every raw log (raising any input error before writing starts)."""
     reference = ctx.config.reference
+    warnings: list[str] = []  # plain sentences, kept in the metadata for the later stages and the check
     logs = _read_logs(ctx.config.systems, warnings)
     reference_log = logs[reference.file, reference.time_column]
     own_logs = [logs[system.file, system.time_column] for system in ctx.config.systems]
     counts = [_system_counts(system, log) for system, log in zip(ctx.config.systems, own_logs)]
     span = _common_span(ctx, logs, reference_log[reference.time_column])
     clocks = [None if log is reference_log else log[system.time_column] for system, log in zip(ctx.config.systems, own_logs)]
-    return _Sources(reference_log[reference.time_column][span], counts, clocks, span, *_laser_readings(ctx, warnings))
+    laser_t, laser_y = _laser_readings(ctx, warnings)
+    return _Sources(reference_log[reference.time_column][span], counts, clocks, span, laser_t, laser_y, warnings)
 
 
 def _rows(ctx: StageContext, sources: _Sources, block: slice) -> dict[str, np.ndarray]:
@@ -179,10 +184,9 @@ def _blocks(ctx: StageContext, sources: _Sources) -> Iterator[dict[str, np.ndarr
 
 def run(ctx: StageContext) -> Path:
     """Ingest the raw logs and write ingest.parquet; return its path."""
-    warnings: list[str] = []  # plain sentences, kept in the metadata for the later stages and the check
-    sources = _sources(ctx, warnings)
+    sources = _sources(ctx)
     records = [ctx.config.input_record(), *(input_record(f, ctx.config.folder) for f in inputs(ctx))]  # the config as parsed
-    meta = {"provenance": provenance(ctx.config.config_hash, records), "samples": int(sources.timeline.size), WARNINGS_KEY: warnings}
+    meta = {"provenance": provenance(ctx.config.config_hash, records), "samples": int(sources.timeline.size), WARNINGS_KEY: sources.warnings}
     target = ctx.processed / OUTPUT
     write_chunks(target, _blocks(ctx, sources), NAME, meta)
     return target
