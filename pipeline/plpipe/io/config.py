@@ -41,6 +41,7 @@ DEFAULT_P0 = float(RLS_RULES["p0"]["default"])  # prior variance of each joint b
 DEFAULT_MODE = RlsMode(RLS_RULES["mode"]["default"])
 DEFAULT_ENGINE = RlsEngine(RLS_RULES["engine"]["default"])
 MM_PER_M = 1000.0
+MIN_LINKS = 2  # a chain of one link has a singular resolution covariance Sigma_i (rank 1)
 MAX_NESTING = 16  # [1] levels of tables and arrays in a config (experiment.toml needs 3)
 MAX_MAGNITUDE = 1e12  # [SI unit of the key] largest |number| in a config: beyond any quantity of the set-up
 MIN_PRIOR_VARIANCE_RAD2 = 1e-30  # [rad^2] smallest p0 / rls_p0: a 1e-15 rad deviation, far below any encoder's resolution
@@ -234,6 +235,8 @@ def _system(entry: dict[str, Any], index: int, folder: Path, file: Path) -> Syst
     """Build one SystemConfig, checking that per-joint lists agree in length."""
     key = f"system[{index}]"
     k = len(entry["links_m"])
+    if k < MIN_LINKS:
+        raise ConfigError(f"a chain needs at least {MIN_LINKS} links: the resolution ellipse of one link is flat (Eq. 5), it cannot be fused", file, f"{key}.links_m")
     direction = entry.get("direction", [1] * k)
     for name, values in (("columns", entry["columns"]), ("home_rad", entry["home_rad"]), ("direction", direction)):
         if len(values) != k:
@@ -333,7 +336,7 @@ def check_forgetting_factor(value: float, file: str | Path | None, where: str) -
     rule = jsonschema.Draft202012Validator(RLS_RULES["lambda"])
     error = jsonschema.exceptions.best_match(rule.iter_errors(value))
     if error is None and not math.isfinite(value):  # NaN satisfies any range of a JSON Schema
-        error = jsonschema.ValidationError(f"{value!r} is not a finite number")
+        error = jsonschema.ValidationError(f"{plain(value)} is not a finite number")
     if error is not None:
         raise ConfigError(f"forgetting factor: {error.message}", file, where)
     return float(value)
