@@ -94,6 +94,6 @@ def test_reserved_experiment_names(lab, simulated, reserved):
     batch = CliRunner().invoke(main, ["batch", str(lab / "raw"), "--jobs", "1", *args])
     assert batch.exit_code == 1, batch.output  # the bad folder failed, the other one was processed
     summary = json.loads((lab / "processed" / "batch-summary.json").read_text())
-    assert [(r["experiment"], r["status"]) for r in summary["results"]] == [("exp", "ok"), (reserved, "failed")]
+    assert [(r["experiment"], r["status"]) for r in summary["results"]] == [("exp", "ok"), (f"nested/{reserved}", "failed")]  # named by its path below the raw root
     assert "reserved" in summary["results"][1]["error"]
     assert (lab / "reports" / "index.html").is_file() and (lab / "processed" / "batch-summary.json").is_file()
