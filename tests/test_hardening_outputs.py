@@ -160,7 +160,8 @@ def test_an_os_error_outside_plpipe_mapping_is_still_one_line(lab, monkeypatch):
         ({"check": {"t_start": 5.0}}, "laser.csv:t: no time in common with the reference log enc.csv inside the check window [5, inf] s"),
         ({"laser_offset_s": 10.0}, "laser.csv:t: no time in common with the reference log enc.csv inside the check window [-inf, inf] s"),
         ({"y_at_zero_m": float("nan")}, "experiment.toml:laser.sensor[0].y_at_zero_m: "),
-        ({"y_at_zero_m": 1e308, "unit": "m", "laser_cells": "1e308"}, "laser.csv:L1: y_at_zero_m + sign * reading is not finite anywhere"),
+        # y that would overflow: refused at load already (|y_at_zero_m| <= 1e12, readings <= 1e150 in magnitude)
+        ({"y_at_zero_m": 1e308, "unit": "m", "laser_cells": "1e308"}, "experiment.toml:laser.sensor[0].y_at_zero_m: must be at most 1e+12 in magnitude"),
     ],
 )
 def test_what_would_fail_late_is_refused_before_any_output(tmp_path, change, message):
