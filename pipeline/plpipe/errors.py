@@ -76,6 +76,10 @@ class LockError(PlpipeError):
     """Another plpipe process holds the experiment's lock."""
 
 
+class ClusterError(PlpipeError):
+    """The Dask cluster of ``plpipe batch --scheduler`` is unreachable, or its workers cannot do the work."""
+
+
 class OutputError(PlpipeError):
     """An output cannot be written where asked (the disk or filesystem refused, or the place is not allowed)."""
 

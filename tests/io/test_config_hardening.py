@@ -108,7 +108,7 @@ def test_encoder_coarser_than_a_turn_per_count_is_refused(tmp_path, pulses, quad
     config["system"][1].update(pulses_per_rev=pulses, quadrature=quadrature, gear_ratio=gear)
     folder = write_experiment(tmp_path / "exp", config)
     if not refused:
-        assert load_config(folder).systems[1].resolution_rad == pytest.approx(2 * 3.141592653589793, rel=1e-15)
+        assert load_config(folder).systems[1].resolution_rad == pytest.approx((2 * 3.141592653589793,) * 2, rel=1e-15)  # one r_j per joint
         return
     with pytest.raises(ConfigError, match="more than a turn") as caught:
         load_config(folder)

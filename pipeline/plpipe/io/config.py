@@ -21,6 +21,7 @@ import os
 import sys
 import tomllib
 from dataclasses import dataclass, field
+from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
@@ -48,6 +49,22 @@ MAX_NESTING = 16  # [1] levels of tables and arrays in a config (experiment.toml
 MAX_MAGNITUDE = 1e12  # [SI unit of the key] largest |number| in a config: beyond any quantity of the set-up
 MIN_PRIOR_VARIANCE_RAD2 = 1e-30  # [rad^2] smallest p0 / rls_p0: a 1e-15 rad deviation, far below any encoder's resolution
 INT64_BITS = 64  # [bit] integers wider than this are shown by their size, not their digits
+ENCODER_KEYS = ("pulses_per_rev", "quadrature", "gear_ratio")  # a number, or a list of one per joint (Eq. 3)
+ENCODER_DEFAULTS = {"quadrature": 4.0, "gear_ratio": 1.0}  # [1]
+
+
+class TimeUnit(StrEnum):
+    """Unit of a log's time column (``time_unit``)."""
+
+    S = "s"
+    MS = "ms"
+    US = "us"
+    NS = "ns"
+
+    @property
+    def per_second(self) -> float:
+        """Logged units per second [1/s] (an exact integer, so ``logged / per_second`` rounds once)."""
+        return {TimeUnit.S: 1.0, TimeUnit.MS: 1e3, TimeUnit.US: 1e6, TimeUnit.NS: 1e9}[self]
 
 
 @dataclass(frozen=True)
@@ -57,14 +74,16 @@ class SystemConfig:
     name: str
     file: Path
     time_column: str
+    time_unit: TimeUnit
+    time_offset_s: float
     columns: tuple[str, ...]
     links_m: tuple[float, ...]
     base_m: tuple[float, float]
     base_angle_rad: float
     home_rad: tuple[float, ...]
-    pulses_per_rev: float
-    quadrature: float
-    gear_ratio: float
+    pulses_per_rev: tuple[float, ...]
+    quadrature: tuple[float, ...]
+    gear_ratio: tuple[float, ...]
     direction: tuple[int, ...]
     counter_bits: int
     weight: float
@@ -74,9 +93,9 @@ class SystemConfig:
     label: str | None = None  # display name in the report and tables; None: the name as written
 
     @property
-    def resolution_rad(self) -> float:
-        """Encoder resolution r of every joint [rad/count]."""
-        return encoder_resolution(self.pulses_per_rev, self.quadrature, self.gear_ratio)
+    def resolution_rad(self) -> tuple[float, ...]:
+        """Encoder resolution r_j of each joint, the diagonal of R in Eq. 3 [rad/count]."""
+        return tuple(encoder_resolution(self.pulses_per_rev, self.quadrature, self.gear_ratio).tolist())
 
     @property
     def n_joints(self) -> int:
@@ -117,6 +136,8 @@ class LaserConfig:
 
     file: Path
     time_column: str
+    time_unit: TimeUnit
+    time_offset_s: float
     unit: str
     sensors: tuple[LaserSensor, ...]
 
@@ -212,6 +233,21 @@ def _inside(folder: Path, relative: str, file: Path, key: str) -> Path:
     return resolved
 
 
+def per_joint(value: float | list[float], joints: int, file: Path | None, key: str) -> tuple[float, ...]:
+    """A setting given as one number for every joint or as a list of one per joint, as k floats.
+
+    Raises
+    ------
+    ConfigError
+        A list whose length is not the number of joints (naming ``key``).
+    """
+    if not isinstance(value, list):
+        return (float(value),) * joints
+    if len(value) != joints:
+        raise ConfigError(f"has {len(value)} values for {joints} joints (give one number, or one per joint)", file, key)
+    return tuple(float(v) for v in value)
+
+
 def _system(entry: dict[str, Any], index: int, folder: Path, file: Path) -> SystemConfig:
     """Build one SystemConfig, checking that per-joint lists agree in length."""
     key = f"system[{index}]"
@@ -230,14 +266,14 @@ def _system(entry: dict[str, Any], index: int, folder: Path, file: Path) -> Syst
         name=entry["name"],
         file=_inside(folder, entry["file"], file, f"{key}.file"),
         time_column=entry.get("time_column", "t"),
+        time_unit=TimeUnit(entry.get("time_unit", TimeUnit.S)),
+        time_offset_s=float(entry.get("time_offset_s", 0.0)),
         columns=tuple(entry["columns"]),
         links_m=tuple(float(v) for v in entry["links_m"]),
         base_m=tuple(float(v) for v in entry.get("base_m", (0.0, 0.0))),
         base_angle_rad=float(entry.get("base_angle_rad", 0.0)),
         home_rad=tuple(float(v) for v in entry["home_rad"]),
-        pulses_per_rev=float(entry["pulses_per_rev"]),
-        quadrature=float(entry.get("quadrature", 4)),
-        gear_ratio=float(entry.get("gear_ratio", 1)),
+        **{name: per_joint(entry.get(name, ENCODER_DEFAULTS.get(name)), k, file, f"{key}.{name}") for name in ENCODER_KEYS},
         direction=tuple(int(v) for v in direction),
         counter_bits=int(entry.get("counter_bits", 0)),
         weight=float(entry.get("weight", 1.0)),
@@ -263,6 +299,19 @@ def _prior_variance(value: float, file: Path, key: str) -> float:
     return value
 
 
+def _check_shared_clocks(systems: tuple[SystemConfig, ...], file: Path) -> None:
+    """Systems read from the same log and time column must agree on its time_unit and time_offset_s."""
+    first: dict[tuple[Path, str], SystemConfig] = {}
+    for index, system in enumerate(systems):
+        owner = first.setdefault((system.file, system.time_column), system)
+        for key in ("time_unit", "time_offset_s"):
+            if getattr(system, key) != getattr(owner, key):
+                raise ConfigError(
+                    f"'{getattr(system, key)}' differs from '{getattr(owner, key)}' of system {owner.name!r}, "
+                    "which reads the same log's time column", file, f"system[{index}].{key}",
+                )
+
+
 def _laser(entry: dict[str, Any], folder: Path, file: Path) -> LaserConfig:
     """Build the LaserConfig."""
     sensors = tuple(LaserSensor(s["column"], float(s["y_at_zero_m"]), int(s.get("sign", 1))) for s in entry["sensor"])
@@ -275,6 +324,8 @@ def _laser(entry: dict[str, Any], folder: Path, file: Path) -> LaserConfig:
     return LaserConfig(
         file=_inside(folder, entry["file"], file, "laser.file"),
         time_column=time_column,
+        time_unit=TimeUnit(entry.get("time_unit", TimeUnit.S)),
+        time_offset_s=float(entry.get("time_offset_s", 0.0)),
         unit=entry.get("unit", "mm"),
         sensors=sensors,
     )
@@ -429,6 +480,7 @@ def load_config(experiment: str | Path) -> ExperimentConfig:
     duplicate = next((n for n in names if names.count(n) > 1), None)
     if duplicate:
         raise ConfigError(f"system name {duplicate!r} is used twice", path, "system.name")
+    _check_shared_clocks(systems, path)
     return ExperimentConfig(
         path=path,
         systems=systems,

@@ -227,7 +227,7 @@ def compute(ctx: StageContext) -> dict[str, Any]:
     coverage = _coverage(ctx, sums)
     outcome = decide(inconsistent, coverage_reasons(coverage, check.min_coverage), outside_reasons(systems, limits))
     return {
-        "experiment": ctx.config.name,
+        "experiment": ctx.label,
         "samples": sums.samples,
         "window_s": sums.span,
         "true_range_m": list(limits),
