@@ -3,7 +3,9 @@
 from pathlib import Path
 
 import pytest
+from plpipe.io.experiment import RunOptions
 from plpipe.report.index import write_index
+from plpipe.runner.batch import batch_summary
 
 from tests.helpers.html_tree import parse
 
@@ -13,14 +15,12 @@ ENTRY = {"mean_y_before_m": 0.05, "mean_y_after_m": 0.0487, "inside_before": Fal
 def result(label: str, reports: Path, error: str | None = None) -> dict:
     if error is not None:
         return {"experiment": label, "status": "failed", "error": error}
-    check = {"passed": True, "true_range_m": [0.0483, 0.0489], "systems": {"mle": ENTRY}}
+    check = {"passed": True, "verdict": "passed", "reasons": [], "warnings": [], "true_range_m": [0.0483, 0.0489], "systems": {"mle": ENTRY}}
     return {"experiment": label, "status": "ok", "error": None, "check": check, "report": str(reports.absolute() / label / "report.html")}
 
 
 def summary(results: list[dict]) -> dict:
-    failed = sum(r["status"] != "ok" for r in results)
-    return {"raw_root": "raw", "finished_utc": "2026-12-18T00:00:00+00:00", "seconds": 1.0, "experiments": len(results),
-            "checks_failed": 0, "failed": failed, "results": results}
+    return batch_summary(results, Path("raw"), RunOptions(), 1.0)
 
 
 def body_rows(page: str) -> list[list[str]]:
