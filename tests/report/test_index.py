@@ -3,7 +3,9 @@
 from pathlib import Path
 
 import pytest
+from plpipe.io.experiment import RunOptions
 from plpipe.report.index import write_index
+from plpipe.runner.batch import batch_summary
 
 from tests.helpers.html_tree import parse
 
@@ -19,10 +21,7 @@ def result(label: str, reports: Path, error: str | None = None) -> dict:
 
 
 def summary(results: list[dict]) -> dict:
-    failed = sum(r["status"] != "ok" for r in results)
-    return {"raw_root": "raw", "finished_utc": "2026-12-18T00:00:00+00:00", "seconds": 1.0, "experiments": len(results),
-            "checks_failed": 0, "verdicts": {"inconsistent": 0, "incomplete": 0, "failed": 0, "passed": len(results) - failed},
-            "failed": failed, "results": results}
+    return batch_summary(results, Path("raw"), RunOptions(), 1.0)
 
 
 def body_rows(page: str) -> list[list[str]]:
