@@ -45,7 +45,7 @@ def test_relative_url_encodes_every_segment(segments, url):
 
 def summary(root: Path, names: tuple[str, ...]) -> dict:
     """A batch summary with one good experiment per name (its report.html written under root/reports)."""
-    check = {"passed": True, "true_range_m": [0.048, 0.049],
+    check = {"verdict": "passed", "passed": True, "reasons": [], "warnings": [], "suspects": [], "true_range_m": [0.048, 0.049],
              "systems": {"mle": {"mean_y_before_m": 0.0485, "mean_y_after_m": 0.0486, "inside_before": True, "inside_after": True}}}
     results = []
     for name in names:
@@ -54,7 +54,8 @@ def summary(root: Path, names: tuple[str, ...]) -> dict:
         report.write_text(f"<title>{name}</title>", encoding="utf-8")
         results.append({"experiment": name, "folder": f"raw/{name}", "status": "ok", "error": None, "check": check, "report": str(report)})
     return {"raw_root": "raw", "finished_utc": "2026-12-18T00:00:00+00:00", "seconds": 1.0,
-            "experiments": len(results), "failed": 0, "checks_failed": 0, "results": results}
+            "experiments": len(results), "failed": 0, "checks_failed": 0, "results": results,
+            "verdicts": {"inconsistent": 0, "incomplete": 0, "failed": 0, "passed": len(results)}}
 
 
 @pytest.fixture
