@@ -42,7 +42,6 @@ from plpipe.errors import InputError, PlpipeError
 from plpipe.io.atomic import atomic_write_text
 from plpipe.io.columns import CHUNK_ROWS, COVARIANCE_KEYS, upstream_provenance
 from plpipe.io.experiment import StageContext
-from plpipe.io.overlap import read_ahead
 from plpipe.io.parquet import iter_chunks, read_metadata
 from plpipe.stages import bias, fuse, ingest, positions
 
@@ -215,7 +214,7 @@ def compute(ctx: StageContext) -> dict[str, Any]:
     """The check document (see the module docstring), reading the tables chunk by chunk."""
     check = ctx.config.check
     sums = _Accumulator(_chains(ctx), ctx.config.reference.name, (check.t_start, check.t_end))
-    for block in read_ahead(_blocks(ctx)):  # the next chunks are read while these are summed
+    for block in _blocks(ctx):  # no read-ahead: it measured no gain here (docs/performance.md)
         sums.add(block)
     if sums.samples == 0:
         raise InputError(
