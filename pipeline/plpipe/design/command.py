@@ -22,6 +22,7 @@ from plpipe.design.config import DesignConfig, load_design_config
 from plpipe.design.report import DesignReport, render_design_report
 from plpipe.errors import PlpipeError
 from plpipe.io.atomic import atomic_write_text
+from plpipe.io.toml_text import toml_value
 
 REPORT_FILE = "design.html"
 FRAGMENT_FILE = "experiment.fragment.toml"
@@ -112,15 +113,6 @@ def design_document(result: DesignResult, analysis: ResolutionAnalysis, weave: W
     return document
 
 
-def _toml_value(value: Any) -> str:
-    """TOML literal of a number, string or list of numbers."""
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    return repr(value)
-
-
 def experiment_fragment(config: DesignConfig, point: DesignPoint) -> str:
     """``[[system]]`` entries of the designed PLs, to append after the manipulator's in experiment.toml.
 
@@ -146,9 +138,9 @@ def experiment_fragment(config: DesignConfig, point: DesignPoint) -> str:
             "tool_angle_offset_rad": chain.tool_angle_offset_rad,
             "elbow": chain.elbow,
         }
-        lines += ["", "[[system]]"] + [f"{key} = {_toml_value(value)}" for key, value in entry.items()]
+        lines += ["", "[[system]]"] + [f"{key} = {toml_value(value)}" for key, value in entry.items()]
         columns = [f"{chain.name}_{j}" for j in range(1, chain.n_joints + 1)]
-        lines += [f"# file = {_toml_value(chain.name + '.csv')}", f"# columns = {_toml_value(columns)}", f"# home_rad = {_toml_value([0.0] * chain.n_joints)}"]
+        lines += [f"# file = {toml_value(chain.name + '.csv')}", f"# columns = {toml_value(columns)}", f"# home_rad = {toml_value([0.0] * chain.n_joints)}"]
     return "\n".join(lines) + "\n"
 
 
