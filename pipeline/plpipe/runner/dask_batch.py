@@ -17,6 +17,12 @@ written last); the scheduler reruns the task on another worker and, after
 ``distributed.scheduler.allowed-failures`` deaths (Dask's default: 3), gives
 up with ``KilledWorker``, which becomes a failed entry of the batch.
 
+While the batch runs, the workers' statistical profiler is paused
+(:mod:`plpipe.runner.dask_plugin`: it cost a worker 5 to 7 % of its CPU),
+and the results are fetched by the client's event loop as the tasks finish
+(``as_completed(..., with_results=True)``), not by one round trip from this
+thread per experiment.
+
 Dask is an optional extra (``pip install 'plpipe[dask]'``) imported only here,
 only when a scheduler is given.
 """
@@ -175,17 +181,22 @@ def run_one(folder: str, options: RunOptions, markers: dict[str, str], version: 
         return process_experiment(folder, options)
 
 
-def _outcome(future: Any, folder: Path, options: RunOptions, killed: type[BaseException]) -> dict[str, Any]:
-    """The result of one task, or a failed entry saying why the cluster gave none."""
-    try:
-        result = future.result()
-    except killed as error:
+def _outcome(future: Any, result: Any, folder: Path, options: RunOptions, killed: type[BaseException]) -> dict[str, Any]:
+    """The result of one task, or a failed entry saying why the cluster gave none.
+
+    ``result`` is what ``as_completed(..., with_results=True, raise_errors=False)``
+    gives with the future: its value when it finished, the (type, exception,
+    traceback) of its error, or the CancelledError of a cancelled one.
+    """
+    if future.status == "finished":
+        return {**result, "folder": str(folder)}  # the folder as given here, not the worker's absolute path
+    error = result[1] if isinstance(result, tuple) else result
+    if isinstance(error, killed):
         tries = getattr(error, "allowed_failures", 0) + 1
         why = f"each of the {tries} Dask workers that took it died (killed, or out of memory); nothing they left half-written is trusted: rerun the batch"
         return failed_result(folder, f"{folder}: {why}", options.raw_root)
-    except Exception as error:  # the cluster lost the task: one failed entry, the others go on
-        return failed_result(folder, f"{folder}: the Dask cluster could not run it ({type(error).__name__}: {error})", options.raw_root)
-    return {**result, "folder": str(folder)}  # the folder as given here, not the worker's absolute path
+    # the cluster lost the task: one failed entry, the others go on
+    return failed_result(folder, f"{folder}: the Dask cluster could not run it ({type(error).__name__}: {error})", options.raw_root)
 
 
 def cluster_results(folders: list[Path], options: RunOptions, client: Any, markers: dict[str, str]) -> Iterator[dict[str, Any]]:
@@ -199,8 +210,21 @@ def cluster_results(folders: list[Path], options: RunOptions, client: Any, marke
         key=keys, retries=TASK_RETRIES, pure=False,
     )
     by_key = dict(zip(keys, folders))
-    for future in distributed.as_completed(futures, loop=client.loop):
-        yield _outcome(future, by_key[future.key], options, distributed.KilledWorker)
+    for future, result in distributed.as_completed(futures, with_results=True, raise_errors=False, loop=client.loop):
+        yield _outcome(future, result, by_key[future.key], options, distributed.KilledWorker)
+
+
+@contextlib.contextmanager
+def paused_profiler(client: Any) -> Iterator[None]:
+    """The workers' profile sampling paused while the block runs (workers joining meanwhile too); resumed after."""
+    from plpipe.runner.dask_plugin import PLUGIN_NAME, PausedProfiler
+
+    client.register_plugin(PausedProfiler(), name=PLUGIN_NAME)
+    try:
+        yield
+    finally:
+        with contextlib.suppress(OSError, TimeoutError):  # a scheduler gone meanwhile took its plugins with it
+            client.unregister_worker_plugin(PLUGIN_NAME)
 
 
 @contextlib.contextmanager
@@ -210,6 +234,7 @@ def cluster_source(address: str, timeout_s: float, folders: list[Path], options:
     try:
         with visibility_markers(shared_options(options)) as markers:
             check_workers(client, address, folders, markers)
-            yield functools.partial(cluster_results, client=client, markers=markers)
+            with paused_profiler(client):
+                yield functools.partial(cluster_results, client=client, markers=markers)
     finally:
         client.close()
