@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
@@ -135,6 +136,62 @@ def test_what_a_worker_cannot_see_is_named_with_the_worker(tmp_path, simulated, 
     assert other["status"] == "failed" and f"runs plpipe {__version__}, the batch 0.0.0" in other["error"]
     assert not (tmp_path / "processed" / "a").exists(), "neither task processed the experiment"
     assert not list((tmp_path / "processed").glob(".plpipe-visible-*")), "the markers are removed"
+
+
+@pytest.mark.slow
+def test_profiler_paused_while_a_batch_runs_on_every_worker_and_resumed_after(cluster):
+    from plpipe.runner.dask_batch import connect, paused_profiler
+    from plpipe.runner.dask_plugin import PROFILER_CALLBACKS
+
+    def sampling(dask_worker):  # defined here, so that it is pickled by value for the workers
+        return sorted(name for name in PROFILER_CALLBACKS if name in dask_worker.periodic_callbacks and dask_worker.periodic_callbacks[name].is_running())
+
+    client = connect(cluster.address, 10.0)
+    late = None
+    try:
+        before = client.run(sampling)
+        with paused_profiler(client):
+            during = client.run(sampling)
+            late = cluster.add_worker()  # joins while the batch runs: paused too
+            client.wait_for_workers(len(before) + 1, timeout=60)
+            joined = client.run(sampling)
+        after = client.run(sampling)
+    finally:
+        client.close()
+        if late is not None:
+            cluster.workers.remove(late)
+            late.terminate()
+            late.wait()
+    assert len(before) == 2 and all(names == sorted(PROFILER_CALLBACKS) for names in before.values())
+    assert list(during.values()) == [[], []] and list(joined.values()) == [[], [], []]
+    assert len(after) == 3 and all(names == sorted(PROFILER_CALLBACKS) for names in after.values())
+
+
+class _Killed(Exception):
+    allowed_failures = 1
+
+
+@pytest.mark.parametrize(
+    ("status", "result", "error"),
+    [
+        ("finished", {"status": "ok", "folder": "/abs/raw/a", "error": None}, None),
+        ("error", (_Killed, _Killed("gone"), None), "raw/a: each of the 2 Dask workers that took it died (killed, or out of memory)"),
+        ("error", (OSError, OSError("lost connection"), None), "raw/a: the Dask cluster could not run it (OSError: lost connection)"),
+        ("cancelled", RuntimeError("cancelled by the scheduler"), "raw/a: the Dask cluster could not run it (RuntimeError: cancelled by the scheduler)"),
+    ],
+)
+def test_outcome_of_each_way_a_task_ends(tmp_path, status, result, error):
+    from types import SimpleNamespace
+
+    from plpipe.io.experiment import RunOptions
+    from plpipe.runner.dask_batch import _outcome
+
+    outcome = _outcome(SimpleNamespace(status=status), result, Path("raw/a"), RunOptions(raw_root=Path("raw")), _Killed)
+    assert outcome["folder"] == "raw/a", "the folder as the batch named it, not the worker's absolute path"
+    if error is None:
+        assert outcome == {"status": "ok", "folder": "raw/a", "error": None}
+    else:
+        assert outcome["status"] == "failed" and outcome["experiment"] == "a" and outcome["error"].startswith(error)
 
 
 @pytest.mark.slow
