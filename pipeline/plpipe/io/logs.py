@@ -7,12 +7,21 @@ are taken without the blanks around them (``t, m1,m2`` names ``m1``); a
 column asked for that the file holds twice is an error, as is a value beyond
 MAX_LOG_MAGNITUDE or a count that float64 cannot hold exactly. A CSV's
 cut-off last line (a logger stopped mid-write) is dropped with a warning.
+
+:func:`open_log` reads a log a block at a time (Parquet: LOG_BLOCK_ROWS rows,
+CSV: about CSV_BLOCK_BYTES cut at a line end), with the same checks and
+messages as a whole read: rows and lines are counted across blocks, so
+memory stays bounded however long the log is. :func:`read_columns` is the
+whole log at once, its blocks joined.
 """
 
 from __future__ import annotations
 
 import csv
+import io
 import os
+import re
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, BinaryIO
@@ -34,6 +43,8 @@ MAX_LOG_MAGNITUDE = 1e150  # [unit of the column] beyond this the square of a va
 MAX_EXACT_COUNT = 2**53 - 1  # [count] float64 holds every integer up to this exactly, and none that rounds to it
 TAIL_BLOCK_BYTES = 65_536  # [byte] read backwards this much at a time to find the start of a CSV's last line
 COUNT_BLOCK_BYTES = 1 << 20  # [byte] read this much at a time to count the lines before it
+LOG_BLOCK_ROWS = 131_072  # [row] rows of a Parquet log per block (a row group may hold many blocks)
+CSV_BLOCK_BYTES = 16 << 20  # [byte] bytes of a CSV log per block, extended to the end of a line
 
 
 @dataclass(frozen=True)
@@ -57,6 +68,27 @@ class PartialLine:
             f"{path}: line {self.line} is incomplete (the log ends in the middle of a line, as when the logger "
             "is stopped while writing) and was dropped"
         )
+
+
+@dataclass(frozen=True)
+class LogBlock:
+    """Consecutive rows of a log, each asked column as float64.
+
+    Attributes
+    ----------
+    start : int
+        Index of the block's first row in the log (0 = the first data row).
+    values : dict of str to ndarray, shape (m,)
+        Every asked column, m >= 1 rows.
+    """
+
+    start: int
+    values: dict[str, np.ndarray]
+
+    @property
+    def rows(self) -> int:
+        """m, the rows of the block."""
+        return len(next(iter(self.values.values())))
 
 
 def _last_line_start(handle: BinaryIO, size: int) -> int | None:
@@ -137,29 +169,78 @@ def _csv_header(path: Path) -> list[str]:
     return [name.strip() for name in names]
 
 
-def _csv_source(path: Path, limit: int | None) -> Path | pa.BufferReader:
-    """What the CSV readers read: the file, or only its first ``limit`` bytes (a memory map, not a copy)."""
-    return path if limit is None else pa.BufferReader(pa.memory_map(str(path)).read_buffer(limit))
+@dataclass(frozen=True)
+class _CsvBlock:
+    """Whole lines of a CSV and where they sit in the file.
+
+    Attributes
+    ----------
+    data : bytes
+        The lines; the first block starts with the header line.
+    head : bytes
+        The file's header line (with its newline), put before a later block for pandas.
+    rows : int
+        Data rows of the file before the block [1].
+    lines : int
+        Physical lines of the file before the block, the header included [1].
+    """
+
+    data: bytes
+    head: bytes
+    rows: int
+    lines: int
+
+    @property
+    def first(self) -> bool:
+        """The block that starts with the header line."""
+        return self.lines == 0
+
+    def pandas_source(self) -> io.BytesIO:
+        """The block as pandas reads it: always under the header line."""
+        return io.BytesIO(self.data if self.first else self.head + self.data)
+
+    def file_line(self, message: str) -> str:
+        """A pandas message with its line numbers (counted in :meth:`pandas_source`) made the file's."""
+        shift = 0 if self.first else self.lines - 1  # pandas' line 1 is the header put in front
+        return re.sub(r"\bline (\d+)", lambda match: f"line {int(match.group(1)) + shift}", message)
 
 
-def _read_csv_fast(path: Path, columns: list[str], header: list[str], limit: int | None = None) -> dict[str, np.ndarray] | None:
-    """The columns of a well-formed CSV as float64 with pyarrow's (multithreaded) reader.
+def _line_chunks(handle: BinaryIO, size: int) -> Iterator[bytes]:
+    """The first ``size`` bytes in pieces of about CSV_BLOCK_BYTES, each ending just after a newline (but the last)."""
+    left, carry = size, b""
+    while left > 0:
+        chunk = handle.read(min(CSV_BLOCK_BYTES, left))
+        if not chunk:  # the file shrank while being read
+            break
+        left -= len(chunk)
+        end = chunk.rfind(b"\n") + 1 if left > 0 else len(chunk)
+        if end == 0:  # a line longer than a block: read on
+            carry += chunk
+            continue
+        yield carry + chunk[:end]
+        carry = chunk[end:]
+    if carry:
+        yield carry
 
-    None when the file is anything but plain: a row of the wrong length, a
+
+def _read_csv_fast(block: _CsvBlock, columns: list[str], header: list[str]) -> dict[str, np.ndarray] | None:
+    """The columns of a well-formed CSV block as float64 with pyarrow's (multithreaded) reader.
+
+    None when the block is anything but plain: a row of the wrong length, a
     value that is not a number within MAX_LOG_MAGNITUDE, no data rows. The
-    pandas path then reads the file, or names the problem, exactly as
+    pandas path then reads the block, or names the problem, exactly as
     without this shortcut.
     """
-    read = pa_csv.ReadOptions(column_names=header, skip_rows=1)  # the stripped names
+    read = pa_csv.ReadOptions(column_names=header, skip_rows=1 if block.first else 0)  # the stripped names
     convert = pa_csv.ConvertOptions(include_columns=columns, column_types={name: pa.float64() for name in columns})
     try:
-        table = pa_csv.read_csv(_csv_source(path, limit), read_options=read, convert_options=convert)
+        table = pa_csv.read_csv(pa.BufferReader(block.data), read_options=read, convert_options=convert)
     except (pa.ArrowException, OSError):
         return None
     return _finite_values(table, columns)
 
 
-def _finite_values(table: pa.Table, columns: list[str]) -> dict[str, np.ndarray] | None:
+def _finite_values(table: pa.Table | pa.RecordBatch, columns: list[str]) -> dict[str, np.ndarray] | None:
     """The columns as float64 (through their buffers: no pandas), or None without rows, with a null or a value out of range."""
     if table.num_rows == 0 or any(table.column(name).null_count for name in columns):
         return None
@@ -167,47 +248,53 @@ def _finite_values(table: pa.Table, columns: list[str]) -> dict[str, np.ndarray]
     return values if all((np.abs(column) <= MAX_LOG_MAGNITUDE).all() for column in values.values()) else None  # NaN fails too
 
 
-def _read_csv(path: Path, columns: list[str], as_text: bool = False, limit: int | None = None) -> pd.DataFrame:
-    """Read columns of a CSV (its first ``limit`` bytes if given) with pandas: as float64, or as text (to explain a failure)."""
+def _read_csv(path: Path, block: _CsvBlock, columns: list[str], as_text: bool = False) -> pd.DataFrame:
+    """Read columns of a CSV block with pandas: as float64, or as text (to explain a failure)."""
     import pandas as pd  # only off the Arrow fast paths: pandas stays out of the stages' start-up
     try:
-        header = pd.read_csv(_csv_source(path, limit), nrows=0).columns
+        header = pd.read_csv(block.pandas_source(), nrows=0).columns
     except pd.errors.EmptyDataError:
         raise InputError("file is empty", path) from None
     except (OSError, UnicodeDecodeError, pd.errors.ParserError) as exc:
-        raise InputError(f"cannot read CSV: {exc}", path) from None
+        raise InputError(f"cannot read CSV: {block.file_line(str(exc))}", path) from None
     _require_columns(path, columns, [str(c).strip() for c in header])
     try:
         if as_text:
-            return pd.read_csv(_csv_source(path, limit), dtype=str, keep_default_na=False, engine="c").rename(columns=str.strip)[columns]
+            return pd.read_csv(block.pandas_source(), dtype=str, keep_default_na=False, engine="c").rename(columns=str.strip)[columns]
         # every column is parsed (not usecols) so a row with extra fields is an error, not a shift
-        frame = pd.read_csv(_csv_source(path, limit), dtype=np.float64, engine="c", float_precision="round_trip")  # as the fast path rounds
+        frame = pd.read_csv(block.pandas_source(), dtype=np.float64, engine="c", float_precision="round_trip")  # as the fast path rounds
         return frame.rename(columns=str.strip)[columns]
     except (OSError, UnicodeDecodeError, pd.errors.ParserError) as exc:
-        raise InputError(f"cannot read CSV: {' '.join(str(exc).split())}", path) from None
+        raise InputError(f"cannot read CSV: {block.file_line(' '.join(str(exc).split()))}", path) from None
     except ValueError:  # a cell that is not a float: re-read as text to name it
         if as_text:
             raise
-    return _read_csv(path, columns, as_text=True, limit=limit)
+    return _read_csv(path, block, columns, as_text=True)
 
 
-def _read_parquet_fast(path: Path, columns: list[str]) -> dict[str, np.ndarray] | None:
-    """The columns of a plain Parquet log as float64 straight from Arrow (no pandas frame).
+def _csv_values(path: Path, block: _CsvBlock, columns: list[str], header: list[str]) -> dict[str, np.ndarray]:
+    """The columns of one CSV block as float64, or an InputError naming the first bad line of the file."""
+    fast = _read_csv_fast(block, columns, header)
+    if fast is not None:
+        return fast
+    frame = _read_csv(path, block, columns)
+    if frame.dtypes.eq(np.float64).all() and not np.isfinite(frame.to_numpy()).all():
+        frame = _read_csv(path, block, columns, as_text=True)  # re-read to name the bad cell
+    return {name: _numeric(path, name, frame[name], block.rows) for name in columns}
 
-    None unless every column is present and integer or floating point, with
-    no nulls, only finite values and at least one row; the pandas path then
-    reads the file, or names the problem, exactly as without this shortcut.
-    Integers become float64 by numpy's cast, as in the pandas path.
-    """
-    try:
-        handle = pq.ParquetFile(path)  # not pq.read_table: its dataset layer imports pandas
-        schema = handle.schema_arrow
-        if not all(schema.names.count(name) == 1 and _plain_number(schema.field(name).type) for name in columns):
-            return None
-        table = handle.read(columns=columns)
-    except (pa.ArrowException, OSError):
-        return None
-    return _finite_values(table, columns)
+
+def _csv_blocks(path: Path, columns: list[str], header: list[str], limit: int | None) -> Iterator[LogBlock]:
+    """The blocks of a CSV log (its first ``limit`` bytes if given), lines and rows counted across blocks."""
+    with path.open("rb") as handle:
+        size = os.fstat(handle.fileno()).st_size if limit is None else limit
+        head, rows, lines = b"", 0, 0
+        for data in _line_chunks(handle, size):
+            head = head or data[: data.find(b"\n") + 1]
+            block = _CsvBlock(data, head, rows, lines)
+            values = _csv_values(path, block, columns, header)
+            yield LogBlock(rows, values)
+            rows += len(values[columns[0]])
+            lines += data.count(b"\n")
 
 
 def _plain_number(kind: pa.DataType) -> bool:
@@ -215,12 +302,38 @@ def _plain_number(kind: pa.DataType) -> bool:
     return pa.types.is_integer(kind) or pa.types.is_floating(kind)
 
 
-def _read_parquet(path: Path, columns: list[str]) -> pd.DataFrame:
-    """Read columns of a Parquet log into a pandas frame (any column types)."""
+def _parquet_schema(path: Path, columns: list[str]) -> pa.Schema:
+    """The Arrow schema of a Parquet log holding every wanted column once."""
     try:
         schema = pq.read_schema(path)
-        _require_columns(path, columns, schema.names)
-        return pq.read_table(path, columns=columns).to_pandas()
+    except (pa.ArrowException, OSError) as exc:
+        raise InputError(f"cannot read Parquet (corrupt or not Parquet): {exc}", path) from None
+    _require_columns(path, columns, schema.names)
+    return schema
+
+
+def _parquet_values(path: Path, batch: pa.RecordBatch, columns: list[str], start: int, plain: bool) -> dict[str, np.ndarray]:
+    """The columns of one Parquet batch as float64: straight from Arrow when plain, else through pandas (any type, naming a bad row)."""
+    fast = _finite_values(batch, columns) if plain else None
+    if fast is not None:
+        return fast
+    frame = batch.to_pandas()
+    return {name: _numeric(path, name, frame[name], start) for name in columns}
+
+
+def _parquet_blocks(path: Path, columns: list[str], schema: pa.Schema) -> Iterator[LogBlock]:
+    """The blocks of a Parquet log of this ``schema``, LOG_BLOCK_ROWS rows each, rows counted across blocks.
+
+    Integers become float64 by numpy's cast, on either path.
+    """
+    plain = all(_plain_number(schema.field(name).type) for name in columns)
+    start = 0
+    try:
+        batches = pq.ParquetFile(path).iter_batches(batch_size=LOG_BLOCK_ROWS, columns=columns)  # not pq.read_table: its dataset layer imports pandas
+        for batch in batches:
+            values = _parquet_values(path, batch, columns, start, plain)
+            yield LogBlock(start, values)
+            start += batch.num_rows
     except (pa.ArrowException, OSError) as exc:
         raise InputError(f"cannot read Parquet (corrupt or not Parquet): {exc}", path) from None
 
@@ -235,8 +348,8 @@ def _require_columns(path: Path, wanted: list[str], present: list[str]) -> None:
         raise InputError(f"the file has {present.count(twice[0])} columns of this name: which one is meant is ambiguous", path, twice[0])
 
 
-def _numeric(path: Path, name: str, values: pd.Series) -> np.ndarray:
-    """Convert one column to float64; name the first empty or non-numeric value."""
+def _numeric(path: Path, name: str, values: pd.Series, start: int = 0) -> np.ndarray:
+    """Convert one column (of a block whose first row is the log's row ``start``) to float64; name the first empty or non-numeric value."""
     import pandas as pd  # loaded already by the caller's frame
 
     if values.dtype == object:
@@ -246,7 +359,7 @@ def _numeric(path: Path, name: str, values: pd.Series) -> np.ndarray:
         if bad.size:
             shown = text.iloc[bad[0]]
             what = "missing value" if shown == "" else f"not a number: {shown!r}"
-            raise InputError(what, path, f"{_position(path, int(bad[0]))}, column {name}")
+            raise InputError(what, path, f"{_position(path, start + int(bad[0]))}, column {name}")
     else:
         try:
             number = values.to_numpy(dtype=float, na_value=np.nan)
@@ -254,12 +367,12 @@ def _numeric(path: Path, name: str, values: pd.Series) -> np.ndarray:
             raise InputError(f"column is not numeric ({values.dtype})", path, name) from None
     bad = np.flatnonzero(~np.isfinite(number))
     if bad.size:
-        raise InputError(f"value is not finite ({plain(number[bad[0]])})", path, f"{_position(path, int(bad[0]))}, column {name}")
+        raise InputError(f"value is not finite ({plain(number[bad[0]])})", path, f"{_position(path, start + int(bad[0]))}, column {name}")
     bad = np.flatnonzero(np.abs(number) > MAX_LOG_MAGNITUDE)
     if bad.size:
         raise InputError(
             f"value {plain(number[bad[0]])} is out of range (at most {MAX_LOG_MAGNITUDE:g} in magnitude)",
-            path, f"{_position(path, int(bad[0]))}, column {name}",
+            path, f"{_position(path, start + int(bad[0]))}, column {name}",
         )
     return number
 
@@ -277,12 +390,26 @@ def _complete_part(path: Path, warnings: list[str] | None) -> int | None:
     return partial.start
 
 
-def read_columns(path: str | Path, columns: list[str], warnings: list[str] | None = None) -> dict[str, np.ndarray]:
-    """Read the named numeric columns of a CSV or Parquet log.
+def _with_rows(path: Path, blocks: Iterator[LogBlock]) -> Iterator[LogBlock]:
+    """The blocks that hold rows; an InputError after the last if none did."""
+    rows = 0
+    for block in blocks:
+        if block.rows:
+            rows += block.rows
+            yield block
+    if rows == 0:
+        raise InputError("file has a header but no data rows", path)
 
-    A CSV whose last line was cut off (:func:`partial_last_line`) is read
-    without it, and a sentence naming the file and the line is appended to
-    ``warnings``; a malformed line anywhere else is an error.
+
+def open_log(path: str | Path, columns: list[str], warnings: list[str] | None = None) -> Iterator[LogBlock]:
+    """Read the named numeric columns of a CSV or Parquet log, a block at a time.
+
+    The file, its header and the columns are checked here, at once; every
+    value as its block is read (the first bad value is named by its line
+    or row in the whole file). A CSV whose last line was cut off
+    (:func:`partial_last_line`) is read without it, and a sentence naming
+    the file and the line is appended to ``warnings`` here; a malformed line
+    anywhere else is an error.
 
     Parameters
     ----------
@@ -295,9 +422,9 @@ def read_columns(path: str | Path, columns: list[str], warnings: list[str] | Non
 
     Returns
     -------
-    dict of str to ndarray, shape (n,)
-        Each column as float64 (read-only where it is a view of the
-        reader's buffers).
+    iterator of LogBlock
+        Consecutive blocks of at least one row, each column as float64
+        (read-only where it is a view of the reader's buffers).
 
     Raises
     ------
@@ -311,52 +438,65 @@ def read_columns(path: str | Path, columns: list[str], warnings: list[str] | Non
     if suffix in CSV_SUFFIXES:
         header = _csv_header(path)
         _require_columns(path, columns, header)
-        limit = _complete_part(path, warnings)
-        fast = _read_csv_fast(path, columns, header, limit)
-        if fast is not None:
-            return fast
-        frame = _read_csv(path, columns, limit=limit)
+        blocks = _csv_blocks(path, columns, header, _complete_part(path, warnings))
     elif suffix in PARQUET_SUFFIXES:
-        fast = _read_parquet_fast(path, columns)
-        if fast is not None:
-            return fast
-        frame = _read_parquet(path, columns)
+        blocks = _parquet_blocks(path, columns, _parquet_schema(path, columns))
     else:
         raise InputError(f"unknown log format {suffix!r} (use .csv or .parquet)", path)
-    if len(frame) == 0:
-        raise InputError("file has a header but no data rows", path)
-    if suffix in CSV_SUFFIXES and frame.dtypes.eq(np.float64).all() and not np.isfinite(frame.to_numpy()).all():
-        frame = _read_csv(path, columns, as_text=True, limit=limit)  # re-read to name the bad cell
-    return {name: _numeric(path, name, frame[name]) for name in columns}
+    return _with_rows(path, blocks)
 
 
-def check_increasing(path: str | Path, name: str, t: np.ndarray) -> None:
-    """Raise InputError at the first sample whose time does not increase strictly."""
+def read_columns(path: str | Path, columns: list[str], warnings: list[str] | None = None) -> dict[str, np.ndarray]:
+    """Read the named numeric columns of a CSV or Parquet log whole: :func:`open_log`'s blocks joined.
+
+    Returns
+    -------
+    dict of str to ndarray, shape (n,)
+        Each column as float64 (read-only where it is a view of the
+        reader's buffers).
+    """
+    blocks = [block.values for block in open_log(path, columns, warnings)]
+    if len(blocks) == 1:
+        return blocks[0]
+    return {name: np.concatenate([values[name] for values in blocks]) for name in columns}
+
+
+def check_increasing(path: str | Path, name: str, t: np.ndarray, start: int = 0, previous: float | None = None) -> None:
+    """Raise InputError at the first sample whose time does not increase strictly.
+
+    ``t`` is a block of the log from its row ``start``; ``previous`` is the
+    time just before the block (None for the first block).
+    """
     path = Path(path)
+    if previous is not None and t.size and not t[0] > previous:
+        _not_increasing(path, name, start, t[0], previous)
     bad = np.flatnonzero(np.diff(t) <= 0)
     if bad.size:
         i = int(bad[0]) + 1
-        raise InputError(
-            f"time is not strictly increasing ({plain(t[i])} after {plain(t[i - 1])})", path, f"{_position(path, i)}, column {name}"
-        )
+        _not_increasing(path, name, start + i, t[i], t[i - 1])
 
 
-def check_integral(path: str | Path, name: str, counts: np.ndarray) -> None:
+def _not_increasing(path: Path, name: str, row: int, value: float, before: float) -> None:
+    raise InputError(f"time is not strictly increasing ({plain(value)} after {plain(before)})", path, f"{_position(path, row)}, column {name}")
+
+
+def check_integral(path: str | Path, name: str, counts: np.ndarray, start: int = 0) -> None:
     """Raise InputError at the first encoder count that is not a whole number held exactly by float64.
 
-    A count beyond MAX_EXACT_COUNT (2^53 - 1) in magnitude may be another
-    integer rounded (a uint64 of 2^64 - 1, a logged 1e29): it is refused, not
-    processed as if it were real.
+    ``counts`` is a block of the log from its row ``start``. A count beyond
+    MAX_EXACT_COUNT (2^53 - 1) in magnitude may be another integer rounded
+    (a uint64 of 2^64 - 1, a logged 1e29): it is refused, not processed as
+    if it were real.
     """
     path = Path(path)
     bad = np.flatnonzero(counts != np.round(counts))
     if bad.size:
         i = int(bad[0])
-        raise InputError(f"encoder count is not an integer ({plain(counts[i])})", path, f"{_position(path, i)}, column {name}")
+        raise InputError(f"encoder count is not an integer ({plain(counts[i])})", path, f"{_position(path, start + i)}, column {name}")
     bad = np.flatnonzero(np.abs(counts) > MAX_EXACT_COUNT)
     if bad.size:
         i = int(bad[0])
         raise InputError(
             f"encoder count {plain(counts[i])} is outside the exact integer range of float64 (|count| <= 2^53 - 1)",
-            path, f"{_position(path, i)}, column {name}",
+            path, f"{_position(path, start + i)}, column {name}",
         )
