@@ -9,12 +9,13 @@ PERIOD_S = 0.01
 
 def test_gaps_are_steps_longer_than_a_few_median_periods():
     t = np.concatenate([np.arange(10) * PERIOD_S, 0.2 + np.arange(5) * PERIOD_S, 0.3 + np.arange(3) * PERIOD_S])
-    period, starts = find_gaps(t)
+    period, count, gaps = find_gaps(t)
     assert period == pytest.approx(PERIOD_S, rel=1e-12)
-    assert starts.tolist() == [9, 14]  # 0.09 -> 0.2 (11 periods) and 0.24 -> 0.3 (6 periods)
+    assert count == 2 and [gap.t_s for gap in gaps] == [t[9], t[14]]  # 0.09 -> 0.2 (11 periods) and 0.24 -> 0.3 (6 periods)
+    assert [gap.length_s for gap in gaps] == [t[10] - t[9], t[15] - t[14]]
     exactly = np.array([0.0, PERIOD_S, 2 * PERIOD_S, 2 * PERIOD_S + GAP_PERIODS * PERIOD_S])
-    assert find_gaps(exactly)[1].size == 0  # a step of exactly GAP_PERIODS periods is not a gap
-    assert find_gaps(np.array([1.0])) == (0.0, pytest.approx(np.zeros(0)))
+    assert find_gaps(exactly)[1] == 0  # a step of exactly GAP_PERIODS periods is not a gap
+    assert find_gaps(np.array([1.0])) == (0.0, 0, [])
 
 
 def test_log_coverage_exact_values():

@@ -7,10 +7,15 @@ without any error. Per log this module measures its span, the share of the
 reference log it covers, its samples outside the kept timeline (dropped)
 and its gaps: steps longer than GAP_PERIODS of its median sample period.
 ``share_used`` is the kept timeline's span over the longest log's span.
+
+A log's times may be given whole or as blocks read again for each pass
+(:data:`Blocks`): every number is then the same, the median exactly, in
+memory bounded by SELECT_BUFFER values however long the log.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -18,6 +23,9 @@ import numpy as np
 
 GAP_PERIODS = 5.0  # [1] a step between samples longer than this many median periods is a gap
 LISTED_GAPS = 5  # [1] longest gaps listed per log (all are counted)
+SELECT_BUFFER = 1 << 20  # [1] values a median is selected among at once (8 MB); a longer log takes a radix pass or two first
+RADIX_BITS = 16  # [bit] bits of the values' patterns told apart per radix pass
+KEY_BITS = 64  # [bit] a float64's pattern
 
 
 @dataclass(frozen=True)
@@ -72,38 +80,160 @@ class LogCoverage:
         return {**asdict(self), "span_s": self.span_s, "gaps": [asdict(gap) for gap in self.gaps]}
 
 
-def find_gaps(t: np.ndarray) -> tuple[float, np.ndarray]:
-    """Median sample period and the indices of the steps that are gaps.
+Blocks = Callable[[], Iterable[np.ndarray]]  # a column read again at each call, as consecutive blocks (a spilled log)
+
+
+def as_blocks(values: np.ndarray | Blocks) -> Blocks:
+    """A column as :data:`Blocks`: a whole array is its own single block."""
+    return (lambda: (values,)) if isinstance(values, np.ndarray) else values
+
+
+def steps(t: Blocks) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+    """The steps between consecutive samples of a column, a block at a time, across block boundaries.
+
+    Yields
+    ------
+    first : int
+        Index i of the block's first step ``t[i + 1] - t[i]``.
+    left : ndarray, shape (k,)
+        ``t[i]`` of each step [s].
+    step : ndarray, shape (k,)
+        ``t[i + 1] - t[i]`` [s].
+    """
+    before, seen = None, 0
+    for block in t():
+        if block.size == 0:
+            continue
+        left = block[:-1] if before is None else np.concatenate(([before], block[:-1]))
+        yield max(seen - 1, 0), left, np.diff(block) if before is None else np.diff(block, prepend=before)
+        before, seen = block[-1], seen + block.size
+
+
+def _step_blocks(t: Blocks) -> Blocks:
+    """Only the steps of :func:`steps`, as :data:`Blocks`."""
+    return lambda: (step for _, _, step in steps(t))
+
+
+def select(values: Blocks, ranks: list[int], n: int) -> dict[int, float]:
+    """The ``ranks``-th smallest (0-based) of n positive floats held in blocks, exactly, in bounded memory.
+
+    A radix selection on the bit patterns (which order positive floats as
+    their values): while more than SELECT_BUFFER values share the bits
+    found so far, one pass counts the next RADIX_BITS bits of those values
+    and keeps the bucket holding each rank; then one pass collects the
+    bucket and partitions it. A column of up to SELECT_BUFFER values is
+    thus one pass and one :func:`numpy.partition`.
 
     Parameters
     ----------
-    t : ndarray, shape (n,)
+    values : Blocks
+        The column, n positive finite values.
+    ranks : list of int
+        Ranks wanted, each in [0, n).
+    n : int
+        Values in the column [1].
+
+    Returns
+    -------
+    dict of int to float
+        Each rank's value.
+    """
+    return _select(values, ranks, _Bucket(prefix=0, shift=KEY_BITS, below=0, size=n))
+
+
+@dataclass(frozen=True)
+class _Bucket:
+    """The values whose bit patterns above bit ``shift`` are ``prefix``: ``size`` of them, ``below`` values smaller than all."""
+
+    prefix: int
+    shift: int
+    below: int
+    size: int
+
+    def keys(self, block: np.ndarray) -> np.ndarray:
+        """The bit patterns (uint64) of a block's values inside the bucket."""
+        keys = np.ascontiguousarray(block, dtype=np.float64).view(np.uint64)
+        return keys if self.shift >= KEY_BITS else keys[(keys >> np.uint64(self.shift)) == np.uint64(self.prefix)]
+
+
+def _select(values: Blocks, ranks: list[int], bucket: _Bucket) -> dict[int, float]:
+    """:func:`select` inside one bucket holding every rank."""
+    if bucket.shift == 0:  # every value of the bucket has this bit pattern
+        return dict.fromkeys(ranks, float(np.array([bucket.prefix], dtype=np.uint64).view(np.float64)[0]))
+    if bucket.size <= SELECT_BUFFER:
+        held = np.concatenate([bucket.keys(block) for block in values()]).view(np.float64)
+        parted = np.partition(held, sorted({rank - bucket.below for rank in ranks}))
+        return {rank: float(parted[rank - bucket.below]) for rank in ranks}
+    shift = bucket.shift - RADIX_BITS
+    digit_mask = np.uint64((1 << RADIX_BITS) - 1)
+    counts = np.zeros(1 << RADIX_BITS, dtype=np.int64)
+    for block in values():
+        digits = (bucket.keys(block) >> np.uint64(shift)) & digit_mask
+        counts += np.bincount(digits.astype(np.intp), minlength=1 << RADIX_BITS)
+    ends = bucket.below + np.cumsum(counts)
+    digit_of = {rank: int(np.searchsorted(ends, rank, side="right")) for rank in ranks}
+    found: dict[int, float] = {}
+    for digit in sorted(set(digit_of.values())):
+        inner = _Bucket((bucket.prefix << RADIX_BITS) | digit, shift, int(ends[digit] - counts[digit]), int(counts[digit]))
+        found.update(_select(values, [rank for rank in ranks if digit_of[rank] == digit], inner))
+    return found
+
+
+def median(values: Blocks, n: int) -> float:
+    """The median of n positive floats held in blocks, as :func:`numpy.median` of them all gives it (0 when n = 0)."""
+    if n == 0:
+        return 0.0
+    middle = select(values, sorted({(n - 1) // 2, n // 2}), n)
+    return float(np.median(np.array([middle[(n - 1) // 2], middle[n // 2]])))
+
+
+def find_gaps(t: np.ndarray | Blocks) -> tuple[float, int, list[Gap]]:
+    """Median sample period, number of gaps and the LISTED_GAPS longest gaps of a log.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,), or Blocks
         Strictly increasing times [s].
 
     Returns
     -------
     period : float
         Median of ``diff(t)`` (0 when n < 2) [s].
-    starts : ndarray of int, shape (g,)
-        Indices i with ``t[i + 1] - t[i] > GAP_PERIODS * period``.
+    count : int
+        Steps i with ``t[i + 1] - t[i] > GAP_PERIODS * period`` [1].
+    gaps : list of Gap
+        The LISTED_GAPS longest of them (the earliest first among equal
+        lengths), in time order.
     """
-    if t.size < 2:
-        return 0.0, np.zeros(0, dtype=int)
-    steps = np.diff(t)
-    period = float(np.median(steps))
-    return period, np.flatnonzero(steps > GAP_PERIODS * period)
+    t = as_blocks(t)
+    n = sum(step.size for step in _step_blocks(t)())
+    period = median(_step_blocks(t), n)
+    count, first, left, length = 0, np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0)
+    for start, lefts, step in steps(t) if n else ():
+        starts = np.flatnonzero(step > GAP_PERIODS * period)
+        count += starts.size
+        first, left, length = np.concatenate((first, start + starts)), np.concatenate((left, lefts[starts])), np.concatenate((length, step[starts]))
+        longest = np.lexsort((first, -length))[:LISTED_GAPS]  # longest first, the earliest first among equal lengths
+        first, left, length = first[longest], left[longest], length[longest]
+    order = np.argsort(first)
+    return period, count, [Gap(float(left[i]), float(length[i])) for i in order]
 
 
-def log_coverage(file: str, t: np.ndarray, reference_t: np.ndarray, kept_s: tuple[float, float]) -> LogCoverage:
-    """Coverage of one log.
+def _count_between(t: Blocks, low: float, high: float) -> int:
+    """Values of a column in [low, high]."""
+    return sum(int(np.count_nonzero((block >= low) & (block <= high))) for block in t())
+
+
+def log_coverage(file: str, t: np.ndarray | Blocks, reference_t: np.ndarray | Blocks, kept_s: tuple[float, float]) -> LogCoverage:
+    """Coverage of one log, from its times whole or in blocks (the same numbers either way).
 
     Parameters
     ----------
     file : str
         Name of the log (as the reports show it).
-    t : ndarray, shape (n,), n >= 1
+    t : ndarray, shape (n,), n >= 1, or Blocks
         The log's strictly increasing times [s].
-    reference_t : ndarray, shape (m,), m >= 1
+    reference_t : ndarray, shape (m,), m >= 1, or Blocks
         The reference log's times, before anything is dropped [s].
     kept_s : (float, float)
         First and last time of the kept timeline [s].
@@ -112,21 +242,21 @@ def log_coverage(file: str, t: np.ndarray, reference_t: np.ndarray, kept_s: tupl
     -------
     LogCoverage
     """
-    period, starts = find_gaps(t)
-    lengths = np.diff(t)[starts] if starts.size else np.zeros(0)
-    longest = np.sort(starts[np.argsort(-lengths, kind="stable")[:LISTED_GAPS]])
-    inside = np.count_nonzero((reference_t >= t[0]) & (reference_t <= t[-1]))
-    kept = np.count_nonzero((t >= kept_s[0]) & (t <= kept_s[1]))
+    t, reference_t = as_blocks(t), as_blocks(reference_t)
+    blocks = [(block.size, float(block[0]), float(block[-1])) for block in t() if block.size]
+    first, last = blocks[0][1], blocks[-1][2]
+    period, count, gaps = find_gaps(t)
+    samples = sum(size for size, _, _ in blocks)
     return LogCoverage(
         file=file,
-        samples=int(t.size),
-        t_first_s=float(t[0]),
-        t_last_s=float(t[-1]),
-        share_of_reference=inside / reference_t.size,
-        samples_dropped=int(t.size - kept),
+        samples=samples,
+        t_first_s=first,
+        t_last_s=last,
+        share_of_reference=_count_between(reference_t, first, last) / sum(block.size for block in reference_t()),
+        samples_dropped=samples - _count_between(t, *kept_s),
         median_period_s=period,
-        gap_count=int(starts.size),
-        gaps=tuple(Gap(float(t[i]), float(t[i + 1] - t[i])) for i in longest),
+        gap_count=count,
+        gaps=tuple(gaps),
     )
 
 

@@ -1,6 +1,6 @@
 """Signal conditioning of the raw logs: counter unwrapping, counts to angles, resampling.
 
-Pure numpy; the ingest stage applies these to whole columns.
+Pure numpy; the ingest stage applies these to a log a block at a time.
 """
 
 from __future__ import annotations
@@ -8,11 +8,14 @@ from __future__ import annotations
 import numpy as np
 
 
-def unwrap_counts(logged: np.ndarray, counter_bits: int) -> np.ndarray:
+def unwrap_counts(logged: np.ndarray, counter_bits: int, previous: tuple[float, int] | None = None) -> np.ndarray:
     """Undo the wrap-around of a B-bit hardware counter.
 
-    The first value is read as a B-bit two's-complement number; every step
-    between samples is taken modulo 2**B into [-2**(B-1), 2**(B-1)).
+    The first value of a log is read as a B-bit two's-complement number;
+    every step between samples is taken modulo 2**B into [-2**(B-1), 2**(B-1)).
+    A log taken in blocks gives the same counts as taken whole when each
+    block after the first is given the last logged value and absolute count
+    of the block before it.
 
     Parameters
     ----------
@@ -20,6 +23,9 @@ def unwrap_counts(logged: np.ndarray, counter_bits: int) -> np.ndarray:
         Logged counter values (whole numbers; only the low B bits matter) [count].
     counter_bits : int
         B; 0 means the counts are absolute and are returned unchanged.
+    previous : (float, int), optional
+        The logged value and the absolute count of the sample just before
+        ``logged[0]`` [count]; None at the start of the log.
 
     Returns
     -------
@@ -32,7 +38,11 @@ def unwrap_counts(logged: np.ndarray, counter_bits: int) -> np.ndarray:
     low_bits = np.int64((1 << counter_bits) - 1)  # x mod 2^B = x & (2^B - 1) in two's complement (Python ints: B = 63 fits)
     half = np.int64(1 << (counter_bits - 1))  # whole-array int64 sums wrap mod 2^64, which the mask then takes mod 2^B
     out = np.empty_like(counts)
-    out[:1] = ((counts[:1] + half) & low_bits) - half  # two's complement of the first value
+    if previous is None:
+        out[:1] = ((counts[:1] + half) & low_bits) - half  # two's complement of the first value
+    else:  # the absolute count before the block plus the step into it (int64 wraps as in the running sum)
+        logged_before, count_before = np.asarray([previous[0]]).astype(np.int64), np.asarray([previous[1]], dtype=np.int64)
+        out[:1] = (((counts[:1] - logged_before + half) & low_bits) - half) + count_before
     steps = np.subtract(counts[1:], counts[:-1], out=out[1:])  # steps between samples
     steps += half
     steps &= low_bits

@@ -8,26 +8,38 @@ Every log's time is put on the reference clock in seconds first
 cut-off last line) is stored as plain sentences under ``warnings`` in the
 file metadata. The file metadata also holds, under
 ``coverage``, how much of every log the timeline keeps (:mod:`plpipe.core.coverage`).
+
+The logs stream: the reference log's blocks are the timeline's blocks, and
+every other log (a PL log on its own clock, the laser log) is read forward
+in step (:class:`~plpipe.io.log_window.LogWindow`), holding only the samples
+that interpolate the current block. Counters are unwrapped and times checked
+across block boundaries, and each log's times go to a spill file for the
+coverage, so memory does not grow with the log. An input error found late
+(a bad value in a log's last block) leaves no ingest.parquet: the write is
+atomic, and an older one stays as it was.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterator
-from dataclasses import asdict, dataclass
+from contextlib import ExitStack, closing
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from plpipe.core.coverage import GAP_PERIODS, LISTED_GAPS, coverage_document, log_coverage
-from plpipe.core.signals import counts_to_angles, laser_interval, resample, span_of, to_seconds, unwrap_counts
-from plpipe.core.tiles import tiles
+from plpipe.core.coverage import GAP_PERIODS, LISTED_GAPS, Blocks, coverage_document, log_coverage
+from plpipe.core.signals import counts_to_angles, laser_interval, resample, to_seconds, unwrap_counts
 from plpipe.errors import InputError
 from plpipe.io.columns import CHUNK_ROWS
 from plpipe.io.config import LaserConfig, SystemConfig
 from plpipe.io.experiment import StageContext
-from plpipe.io.logs import check_increasing, check_integral, read_columns
+from plpipe.io.log_window import TIME, LogWindow
+from plpipe.io.logs import LogBlock, check_increasing, check_integral, open_log
+from plpipe.io.overlap import read_ahead
 from plpipe.io.parquet import write_chunks
 from plpipe.io.provenance import input_record, provenance
+from plpipe.io.spill import SpilledColumn
 
 NAME = "ingest"
 OUTPUT = "ingest.parquet"
@@ -54,33 +66,82 @@ def params(ctx: StageContext) -> dict[str, Any]:
     return {"systems": systems, "laser": asdict(ctx.config.laser), "coverage": {"gap_periods": GAP_PERIODS, "listed_gaps": LISTED_GAPS}}
 
 
-def _read_logs(systems: tuple[SystemConfig, ...], warnings: list[str]) -> dict[tuple[Path, str], dict[str, np.ndarray]]:
-    """Each log file read once, with every column its systems use, its time checked and put in seconds on the reference clock."""
-    wanted: dict[tuple[Path, str], list[str]] = {}
-    clocks: dict[tuple[Path, str], SystemConfig] = {}
+@dataclass(frozen=True)
+class _Log:
+    """One raw log as ingest reads it.
+
+    Attributes
+    ----------
+    file : Path
+        The log.
+    clock : SystemConfig or LaserConfig
+        Whose time settings apply (systems sharing a log share its clock).
+    systems : tuple of SystemConfig
+        The systems whose counts it holds (none for the laser log).
+    laser : LaserConfig or None
+        The laser, for the laser log.
+    """
+
+    file: Path
+    clock: SystemConfig | LaserConfig
+    systems: tuple[SystemConfig, ...] = ()
+    laser: LaserConfig | None = None
+
+    @property
+    def key(self) -> tuple[Path, str]:
+        """(file, time column): what identifies a chain log."""
+        return self.file, self.clock.time_column
+
+    @property
+    def columns(self) -> list[str]:
+        """The columns read: time first, then every system's counts (each once) or the laser readings."""
+        values = [c for s in self.systems for c in s.columns] if self.laser is None else [s.column for s in self.laser.sensors]
+        return [self.clock.time_column, *dict.fromkeys(values)]
+
+
+def _chain_logs(systems: tuple[SystemConfig, ...]) -> list[_Log]:
+    """Each chain log once, in config order, with the systems it holds."""
+    held: dict[tuple[Path, str], list[SystemConfig]] = {}
     for system in systems:
-        wanted.setdefault((system.file, system.time_column), []).extend(system.columns)
-        clocks.setdefault((system.file, system.time_column), system)  # systems sharing a log share its clock (config)
-    logs = {}
-    for (file, time_column), columns in wanted.items():
-        log = read_columns(file, [time_column, *dict.fromkeys(columns)], warnings)
-        log[time_column] = _on_reference_clock(clocks[file, time_column], file, log[time_column])
-        logs[file, time_column] = log
-    return logs
+        held.setdefault((system.file, system.time_column), []).append(system)
+    return [_Log(file, group[0], tuple(group)) for (file, _), group in held.items()]
 
 
-def _on_reference_clock(clock: SystemConfig | LaserConfig, file: Path, logged: np.ndarray) -> np.ndarray:
-    """A log's time column, checked to increase, in seconds with its offset added (``time_unit``, ``time_offset_s``)."""
-    check_increasing(file, clock.time_column, logged)
-    return to_seconds(logged, clock.time_unit.per_second, clock.time_offset_s)
+def _sensor_key(index: int) -> str:
+    """Key of laser sensor ``index``'s y in a converted block."""
+    return f"laser{index}"
 
 
-def _system_counts(system: SystemConfig, log: dict[str, np.ndarray]) -> list[np.ndarray]:
-    """Unwrapped counts of one system from its log, one array (n,) per joint."""
-    counts = []
-    for column in system.columns:
-        check_integral(system.file, column, log[column])
-        counts.append(unwrap_counts(log[column], system.counter_bits))
+def _converted(log: _Log, blocks: Iterator[LogBlock], spill: SpilledColumn) -> Iterator[dict[str, np.ndarray]]:
+    """A log's blocks checked and converted: time in seconds on the reference clock, absolute counts or laser y.
+
+    Time must increase and counts be whole across block boundaries; each
+    block's times are also appended to ``spill``.
+    """
+    before: float | None = None
+    carries: dict[str, tuple[float, int]] = {}
+    for block in blocks:
+        logged = block.values[log.clock.time_column]
+        check_increasing(log.file, log.clock.time_column, logged, block.start, before)
+        before = logged[-1]
+        converted = {TIME: to_seconds(logged, log.clock.time_unit.per_second, log.clock.time_offset_s)}
+        spill.append(converted[TIME])
+        for system in log.systems:
+            converted.update(_system_counts(system, block, carries))
+        if log.laser is not None:  # y = y_at_zero_m + sign * reading * metres_per_unit
+            for index, sensor in enumerate(log.laser.sensors):
+                converted[_sensor_key(index)] = sensor.y_at_zero_m + sensor.sign * block.values[sensor.column] * log.laser.metres_per_unit
+        yield converted
+
+
+def _system_counts(system: SystemConfig, block: LogBlock, carries: dict[str, tuple[float, int]]) -> dict[str, np.ndarray]:
+    """Unwrapped counts of one system in a block, keyed by its theta columns; ``carries`` holds each counter's last sample."""
+    counts = {}
+    for column, key in zip(system.columns, system.theta_columns()):
+        logged = block.values[column]
+        check_integral(system.file, column, logged, block.start)
+        counts[key] = unwrap_counts(logged, system.counter_bits, carries.get(key))
+        carries[key] = (logged[-1], int(counts[key][-1]))
     return counts
 
 
@@ -90,143 +151,189 @@ def _angles(system: SystemConfig, counts: list[np.ndarray]) -> list[np.ndarray]:
     return [counts_to_angles(c, home, direction, r) for c, home, direction, r in joints]
 
 
-@dataclass(frozen=True)
-class _Sources:
-    """Everything read and checked from the raw logs, before the first row is written.
+@dataclass
+class _Kept:
+    """What the stream has kept of the timeline so far (it grows as blocks pass).
 
     Attributes
     ----------
-    timeline : ndarray, shape (n,)
-        Reference times inside every other log's span [s].
-    counts : list of list of ndarray
-        Per system, per joint: unwrapped counts of the whole log [count].
-    clocks : list of ndarray or None
-        Per system: the times of its own log [s], or None on the reference log
-        (its counts are then cut to the timeline by ``span``).
-    span : slice
-        The timeline's samples in the reference log.
-    laser_t : ndarray, shape (m,)
-        Laser log times [s].
-    laser_y : list of ndarray, shape (m,)
-        y seen by each laser sensor [m].
-    warnings : list of str
-        What the log readers tolerated, one plain sentence each.
-    coverage : dict
-        What the timeline keeps of every log (:func:`plpipe.core.coverage.coverage_document`).
+    samples : int
+        Rows written [1].
+    first, last : float
+        First and last time written [s].
+    laser_seen : bool
+        Some row lies in the laser's span and the check window.
     """
 
-    timeline: np.ndarray
-    counts: list[list[np.ndarray]]
-    clocks: list[np.ndarray | None]
-    span: slice
-    laser_t: np.ndarray
-    laser_y: list[np.ndarray]
+    samples: int = 0
+    first: float = np.nan
+    last: float = np.nan
+    laser_seen: bool = False
+
+
+@dataclass
+class _Sources:
+    """The streams of every log, and what they leave for the metadata.
+
+    Attributes
+    ----------
+    reference : iterator of dict
+        The reference log's converted blocks.
+    windows : dict
+        Per other chain log (file, time column): its window.
+    laser : LogWindow
+        The laser log's window.
+    clocks : dict of Path to Blocks
+        Each log's spilled times (chain logs, then the laser), for the coverage.
+    reference_t : Blocks
+        The reference log's spilled times.
+    warnings : list of str
+        What the log readers tolerated, one plain sentence each.
+    kept : _Kept
+        Filled in as the timeline streams.
+    """
+
+    reference: Iterator[dict[str, np.ndarray]]
+    windows: dict[tuple[Path, str], LogWindow]
+    laser: LogWindow
+    clocks: dict[Path, Blocks]
+    reference_t: Blocks
     warnings: list[str]
-    coverage: dict[str, Any]
+    kept: _Kept = field(default_factory=_Kept)
 
 
-def _laser_readings(ctx: StageContext, warnings: list[str]) -> tuple[np.ndarray, list[np.ndarray]]:
-    """Laser times on the reference clock and every sensor's y (``y_at_zero + sign * reading * metres_per_unit``), checked."""
-    laser = ctx.config.laser
-    data = read_columns(laser.file, [laser.time_column, *[s.column for s in laser.sensors]], warnings)
-    t = _on_reference_clock(laser, laser.file, data[laser.time_column])
-    return t, [s.y_at_zero_m + s.sign * data[s.column] * laser.metres_per_unit for s in laser.sensors]
+def _open_sources(ctx: StageContext, stack: ExitStack) -> _Sources:
+    """Open every log (its file, header and columns checked now, its values as it streams), in config order."""
+    warnings: list[str] = []  # plain sentences, kept in the metadata for the later stages and the check
+    reference_key = (ctx.config.reference.file, ctx.config.reference.time_column)
+    streams, clocks = {}, {}
+    for log in [*_chain_logs(ctx.config.systems), _Log(ctx.config.laser.file, ctx.config.laser, laser=ctx.config.laser)]:
+        spill = stack.enter_context(SpilledColumn())
+        blocks = open_log(log.file, log.columns, warnings)
+        streams[log] = stack.enter_context(closing(read_ahead(_converted(log, blocks, spill))))  # read and converted in the background
+        clocks[log] = spill.blocks
+    chains = [log for log in streams if log.laser is None]
+    laser = next(log for log in streams if log.laser is not None)
+    log_clocks = {log.file: clocks[log] for log in chains}
+    log_clocks.setdefault(laser.file, clocks[laser])
+    reference = next(log for log in chains if log.key == reference_key)
+    windows = {log.key: LogWindow(streams[log]) for log in chains if log is not reference}
+    return _Sources(streams[reference], windows, LogWindow(streams[laser]), log_clocks, clocks[reference], warnings)
 
 
-def _common_span(ctx: StageContext, logs: dict[tuple[Path, str], dict[str, np.ndarray]], timeline: np.ndarray) -> slice:
-    """The reference samples inside the time span of every other log (a contiguous run of the timeline)."""
-    reference = ctx.config.reference
-    start, stop = 0, timeline.size
-    for system in ctx.config.systems:
-        if (system.file, system.time_column) != (reference.file, reference.time_column):
-            span = span_of(timeline, logs[system.file, system.time_column][system.time_column])
-            start, stop = max(start, span.start), min(stop, span.stop)
-    if start >= stop:
-        offender = next(s for s in ctx.config.systems[1:] if s.file != reference.file)
-        raise InputError(f"no overlap in time with the reference log {reference.file.name}", offender.file)
-    return slice(start, stop)
-
-
-def _coverage(ctx: StageContext, clocks: dict[Path, np.ndarray], reference_t: np.ndarray, timeline: np.ndarray) -> dict[str, Any]:
+def _coverage(ctx: StageContext, sources: _Sources) -> dict[str, Any]:
     """Span, share of the reference, dropped samples and gaps of every log (chain logs, then the laser)."""
-    kept = (float(timeline[0]), float(timeline[-1]))
+    kept = (sources.kept.first, sources.kept.last)
     folder = ctx.config.folder.resolve()
-    logs = [log_coverage(file.relative_to(folder).as_posix(), t, reference_t, kept) for file, t in clocks.items()]
+    logs = [log_coverage(file.relative_to(folder).as_posix(), t, sources.reference_t, kept) for file, t in sources.clocks.items()]
     return coverage_document(kept, logs)
 
 
-def _sources(ctx: StageContext) -> _Sources:
-    """Read and check every raw log (raising any input error before writing starts)."""
-    reference = ctx.config.reference
-    warnings: list[str] = []  # plain sentences, kept in the metadata for the later stages and the check
-    logs = _read_logs(ctx.config.systems, warnings)
-    reference_log = logs[reference.file, reference.time_column]
-    own_logs = [logs[system.file, system.time_column] for system in ctx.config.systems]
-    counts = [_system_counts(system, log) for system, log in zip(ctx.config.systems, own_logs)]
-    span = _common_span(ctx, logs, reference_log[reference.time_column])
-    clocks = [None if log is reference_log else log[system.time_column] for system, log in zip(ctx.config.systems, own_logs)]
-    timeline = reference_log[reference.time_column][span]
-    laser_t, laser_y = _laser_readings(ctx, warnings)
-    _check_laser_overlap(ctx, timeline, laser_t)
-    log_clocks = {file: log[time_column] for (file, time_column), log in logs.items()}
-    log_clocks.setdefault(ctx.config.laser.file, laser_t)
-    coverage = _coverage(ctx, log_clocks, reference_log[reference.time_column], timeline)
-    return _Sources(timeline, counts, clocks, span, laser_t, laser_y, warnings, coverage)
+def _rows(ctx: StageContext, sources: _Sources, block: dict[str, np.ndarray], part: slice) -> dict[str, np.ndarray]:
+    """Every column of ingest.parquet for the timeline rows ``part`` of a reference block."""
+    t = block[TIME][part]
+    columns = {"t": t}
+    for system in ctx.config.systems:
+        window = sources.windows.get((system.file, system.time_column))
+        if window is None:  # on the reference log
+            counts = [block[key][part] for key in system.theta_columns()]
+        else:  # onto the timeline, inside the log's span by construction
+            counts = [resample(t, window[TIME], window[key]) for key in system.theta_columns()]
+        columns.update(zip(system.theta_columns(), _angles(system, counts)))
+    # the laser interval, Eq. 31; NaN outside the laser's span
+    laser = sources.laser
+    y = [resample(t, laser[TIME], laser[_sensor_key(index)]) for index in range(len(ctx.config.laser.sensors))]
+    columns["yr_lo"], columns["yr_hi"] = laser_interval(np.stack(y))
+    return columns
 
 
-def _check_laser_overlap(ctx: StageContext, timeline: np.ndarray, laser_t: np.ndarray) -> None:
-    """Refuse a laser log with no time in common with the timeline inside the check window.
+def _check_window(ctx: StageContext) -> tuple[float, float]:
+    """The check window [t_start, t_end] (unbounded where not set) [s]."""
+    window = ctx.config.check
+    return (-np.inf if window.t_start is None else window.t_start), (np.inf if window.t_end is None else window.t_end)
+
+
+def _note_kept(ctx: StageContext, sources: _Sources, t: np.ndarray) -> None:
+    """Count rows written, and whether one lies in the laser's span inside the check window."""
+    kept, laser = sources.kept, sources.laser
+    kept.first = kept.first if kept.samples else float(t[0])
+    kept.last, kept.samples = float(t[-1]), kept.samples + t.size
+    start, stop = _check_window(ctx)
+    seen = (t >= laser.first) & (t <= laser.last) & (t >= start) & (t <= stop)
+    kept.laser_seen = kept.laser_seen or bool(seen.any())
+
+
+def _timeline(ctx: StageContext, sources: _Sources) -> Iterator[dict[str, np.ndarray]]:
+    """The rows of ingest.parquet, a reference block at a time: its samples inside the span of every other chain log."""
+    windows = [*sources.windows.values(), sources.laser]
+    for block in sources.reference:
+        t = block[TIME]
+        for window in windows:
+            window.reach(t[-1])
+        start = max((window.first for window in sources.windows.values()), default=-np.inf)
+        stop = min((window.last for window in sources.windows.values()), default=np.inf)
+        part = slice(int(np.searchsorted(t, start, side="left")), int(np.searchsorted(t, stop, side="right")))
+        if part.start < part.stop:
+            rows = _rows(ctx, sources, block, part)
+            _note_kept(ctx, sources, rows["t"])
+            yield rows
+        for window in windows:
+            window.forget_before(t[-1])
+    for window in windows:
+        window.drain()  # every value checked, every time spilled for the coverage
+    _check_overlaps(ctx, sources)
+
+
+def _check_overlaps(ctx: StageContext, sources: _Sources) -> None:
+    """Refuse a timeline that is empty, or that has no laser sample inside the check window.
 
     The check of Table III needs such samples; without them it would fail
     only after positions, fusion and bias removal had been computed. (Its
     readings and ``y_at_zero_m`` are finite and bounded by the reader and
     the config, so every such sample has a finite laser interval.)
     """
-    window = ctx.config.check
-    start = -np.inf if window.t_start is None else window.t_start
-    stop = np.inf if window.t_end is None else window.t_end
-    seen = timeline[span_of(timeline, laser_t)]
-    if not np.any((seen >= start) & (seen <= stop)):
-        laser = ctx.config.laser
+    reference = ctx.config.reference
+    if sources.kept.samples == 0:
+        offender = next(s for s in ctx.config.systems[1:] if s.file != reference.file)
+        raise InputError(f"no overlap in time with the reference log {reference.file.name}", offender.file)
+    if not sources.kept.laser_seen:
+        laser, (start, stop), kept = ctx.config.laser, _check_window(ctx), sources.kept
         raise InputError(
-            f"no time in common with the reference log {ctx.config.reference.file.name} inside the check window"
-            f" [{start:g}, {stop:g}] s (laser {laser_t[0]:g} to {laser_t[-1]:g} s, reference {timeline[0]:g} to {timeline[-1]:g} s)",
+            f"no time in common with the reference log {reference.file.name} inside the check window"
+            f" [{start:g}, {stop:g}] s (laser {sources.laser.first:g} to {sources.laser.last:g} s, reference {kept.first:g} to {kept.last:g} s)",
             laser.file,
             laser.time_column,
         )
 
 
-def _rows(ctx: StageContext, sources: _Sources, block: slice) -> dict[str, np.ndarray]:
-    """Every column of ingest.parquet for one block of the timeline."""
-    t = sources.timeline[block]
-    columns = {"t": t}
-    on_reference = range(sources.span.start, sources.span.stop)[block]  # the block's rows in the reference log
-    for system, counts, clock in zip(ctx.config.systems, sources.counts, sources.clocks):
-        if clock is None:
-            counts = [c[on_reference.start : on_reference.stop] for c in counts]
-        else:  # onto the timeline, inside the log's span by construction
-            counts = [resample(t, clock, c) for c in counts]
-        columns.update(zip(system.theta_columns(), _angles(system, counts)))
-    # the laser interval, Eq. 31; NaN outside the laser's span
-    columns["yr_lo"], columns["yr_hi"] = laser_interval(np.stack([resample(t, sources.laser_t, y) for y in sources.laser_y]))
-    return columns
-
-
-def _blocks(ctx: StageContext, sources: _Sources) -> Iterator[dict[str, np.ndarray]]:
-    """The rows of ingest.parquet, CHUNK_ROWS at a time, every column in order.
-
-    Resampling and conversion run block by block, so each block is computed
-    while the one before is being written.
-    """
-    for block in tiles(sources.timeline.size, CHUNK_ROWS):
-        yield _rows(ctx, sources, block)
+def _chunks(blocks: Iterator[dict[str, np.ndarray]], rows: int) -> Iterator[dict[str, np.ndarray]]:
+    """The same rows in chunks of exactly ``rows`` (the last one shorter): one row group each, whatever the log's blocks."""
+    held: list[dict[str, np.ndarray]] = []
+    count = 0
+    for block in blocks:
+        held.append(block)
+        count += len(block["t"])
+        if count < rows:
+            continue
+        joined = {key: np.concatenate([part[key] for part in held]) for key in block}
+        ends = range(rows, count + 1, rows)
+        for end in ends:
+            yield {key: values[end - rows : end] for key, values in joined.items()}
+        held, count = [{key: values[ends[-1] :] for key, values in joined.items()}], count - ends[-1]
+    if count:
+        yield {key: np.concatenate([part[key] for part in held]) for key in held[0]}
 
 
 def run(ctx: StageContext) -> Path:
     """Ingest the raw logs and write ingest.parquet; return its path."""
-    sources = _sources(ctx)
-    records = [ctx.config.input_record(), *(input_record(f, ctx.config.folder) for f in inputs(ctx))]  # the config as parsed
-    meta = {"provenance": provenance(ctx.config.config_hash, records), "samples": int(sources.timeline.size), WARNINGS_KEY: sources.warnings, "coverage": sources.coverage}
     target = ctx.processed / OUTPUT
-    write_chunks(target, _blocks(ctx, sources), NAME, meta)
+    with ExitStack() as stack:
+        sources = _open_sources(ctx, stack)
+        records = [ctx.config.input_record(), *(input_record(f, ctx.config.folder) for f in inputs(ctx))]  # the config as parsed
+
+        def meta() -> dict[str, Any]:  # once every log has streamed past
+            document = {"provenance": provenance(ctx.config.config_hash, records), "samples": sources.kept.samples}
+            return {**document, WARNINGS_KEY: sources.warnings, "coverage": _coverage(ctx, sources)}
+
+        write_chunks(target, _chunks(_timeline(ctx, sources), CHUNK_ROWS), NAME, meta)
     return target
