@@ -44,7 +44,7 @@ MAX_EXACT_COUNT = 2**53 - 1  # [count] float64 holds every integer up to this ex
 TAIL_BLOCK_BYTES = 65_536  # [byte] read backwards this much at a time to find the start of a CSV's last line
 COUNT_BLOCK_BYTES = 1 << 20  # [byte] read this much at a time to count the lines before it
 LOG_BLOCK_ROWS = 131_072  # [row] rows of a Parquet log per block (a row group may hold many blocks)
-CSV_BLOCK_BYTES = 16 << 20  # [byte] bytes of a CSV log per block, extended to the end of a line
+CSV_BLOCK_BYTES = 1 << 20  # [byte] bytes of a CSV log per block, extended to the end of a line (some 20 000 to 40 000 rows)
 
 
 @dataclass(frozen=True)
@@ -231,7 +231,7 @@ def _read_csv_fast(block: _CsvBlock, columns: list[str], header: list[str]) -> d
     pandas path then reads the block, or names the problem, exactly as
     without this shortcut.
     """
-    read = pa_csv.ReadOptions(column_names=header, skip_rows=1 if block.first else 0)  # the stripped names
+    read = pa_csv.ReadOptions(column_names=header, skip_rows=1 if block.first else 0, use_threads=False)  # the stripped names
     convert = pa_csv.ConvertOptions(include_columns=columns, column_types={name: pa.float64() for name in columns})
     try:
         table = pa_csv.read_csv(pa.BufferReader(block.data), read_options=read, convert_options=convert)
