@@ -191,6 +191,8 @@ class _Sources:
         What the log readers tolerated, one plain sentence each.
     kept : _Kept
         Filled in as the timeline streams.
+    stack : ExitStack
+        Closes the readers and spill files: use the sources as a context manager.
     """
 
     reference: Iterator[dict[str, np.ndarray]]
@@ -199,26 +201,32 @@ class _Sources:
     clocks: dict[Path, Blocks]
     reference_t: Blocks
     warnings: list[str]
+    stack: ExitStack
     kept: _Kept = field(default_factory=_Kept)
 
+    def __enter__(self) -> _Sources:
+        return self
 
-def _open_sources(ctx: StageContext, stack: ExitStack) -> _Sources:
-    """Open every log (its file, header and columns checked now, its values as it streams), in config order."""
-    warnings: list[str] = []  # plain sentences, kept in the metadata for the later stages and the check
-    reference_key = (ctx.config.reference.file, ctx.config.reference.time_column)
-    streams, clocks = {}, {}
-    for log in [*_chain_logs(ctx.config.systems), _Log(ctx.config.laser.file, ctx.config.laser, laser=ctx.config.laser)]:
-        spill = stack.enter_context(SpilledColumn())
-        blocks = open_log(log.file, log.columns, warnings)
-        streams[log] = stack.enter_context(closing(read_ahead(_converted(log, blocks, spill))))  # read and converted in the background
-        clocks[log] = spill.blocks
-    chains = [log for log in streams if log.laser is None]
-    laser = next(log for log in streams if log.laser is not None)
-    log_clocks = {log.file: clocks[log] for log in chains}
-    log_clocks.setdefault(laser.file, clocks[laser])
-    reference = next(log for log in chains if log.key == reference_key)
-    windows = {log.key: LogWindow(streams[log]) for log in chains if log is not reference}
-    return _Sources(streams[reference], windows, LogWindow(streams[laser]), log_clocks, clocks[reference], warnings)
+    def __exit__(self, *exc: object) -> None:
+        self.stack.close()
+
+
+def _sources(ctx: StageContext) -> _Sources:
+    """Open every log in config order: its file, header and columns are checked now, its values as it streams."""
+    with ExitStack() as stack:
+        warnings: list[str] = []  # plain sentences, kept in the metadata for the later stages and the check
+        streams, clocks = {}, {}
+        for log in [*_chain_logs(ctx.config.systems), _Log(ctx.config.laser.file, ctx.config.laser, laser=ctx.config.laser)]:
+            spill = stack.enter_context(SpilledColumn())
+            blocks = open_log(log.file, log.columns, warnings)
+            streams[log] = stack.enter_context(closing(read_ahead(_converted(log, blocks, spill))))  # read and converted in the background
+            clocks[log] = spill.blocks
+        chains, laser = list(streams)[:-1], list(streams)[-1]
+        log_clocks = {log.file: clocks[log] for log in chains}
+        log_clocks.setdefault(laser.file, clocks[laser])
+        reference = next(log for log in chains if log.key == (ctx.config.reference.file, ctx.config.reference.time_column))
+        windows = {log.key: LogWindow(streams[log]) for log in chains if log is not reference}
+        return _Sources(streams[reference], windows, LogWindow(streams[laser]), log_clocks, clocks[reference], warnings, stack.pop_all())
 
 
 def _coverage(ctx: StageContext, sources: _Sources) -> dict[str, Any]:
@@ -327,8 +335,7 @@ def _chunks(blocks: Iterator[dict[str, np.ndarray]], rows: int) -> Iterator[dict
 def run(ctx: StageContext) -> Path:
     """Ingest the raw logs and write ingest.parquet; return its path."""
     target = ctx.processed / OUTPUT
-    with ExitStack() as stack:
-        sources = _open_sources(ctx, stack)
+    with _sources(ctx) as sources:
         records = [ctx.config.input_record(), *(input_record(f, ctx.config.folder) for f in inputs(ctx))]  # the config as parsed
 
         def meta() -> dict[str, Any]:  # once every log has streamed past
