@@ -179,6 +179,11 @@ class _CsvBlock:
         The lines; the first block starts with the header line.
     head : bytes
         The file's header line (with its newline), put before a later block for pandas.
+    context : bytes
+        The last data line before the block (with a newline), or nothing.
+        pandas reads it between the header and the block, so that a line of
+        the block is judged as in the whole file (a first data row with one
+        field too many would make pandas take the first column for an index).
     rows : int
         Data rows of the file before the block [1].
     lines : int
@@ -187,6 +192,7 @@ class _CsvBlock:
 
     data: bytes
     head: bytes
+    context: bytes
     rows: int
     lines: int
 
@@ -196,13 +202,24 @@ class _CsvBlock:
         return self.lines == 0
 
     def pandas_source(self) -> io.BytesIO:
-        """The block as pandas reads it: always under the header line."""
-        return io.BytesIO(self.data if self.first else self.head + self.data)
+        """The block as pandas reads it: always under the header line (and the context line, whose row is dropped)."""
+        return io.BytesIO(self.data if self.first else self.head + self.context + self.data)
+
+    def pandas_rows(self, frame: pd.DataFrame) -> pd.DataFrame:
+        """The block's own rows of what pandas read from :meth:`pandas_source`."""
+        return frame.iloc[1:] if self.context else frame
 
     def file_line(self, message: str) -> str:
         """A pandas message with its line numbers (counted in :meth:`pandas_source`) made the file's."""
-        shift = 0 if self.first else self.lines - 1  # pandas' line 1 is the header put in front
+        shift = 0 if self.first else self.lines - 1 - (1 if self.context else 0)  # pandas' line 1 is the header put in front
         return re.sub(r"\bline (\d+)", lambda match: f"line {int(match.group(1)) + shift}", message)
+
+
+def _last_data_line(data: bytes, first: bool) -> bytes:
+    """The last non-blank line of a block, with a newline (nothing if it is the header or there is none)."""
+    end = len(data.rstrip(b"\r\n"))
+    start = data.rfind(b"\n", 0, end) + 1
+    return b"" if end == 0 or (first and start == 0) else data[start:end] + b"\n"
 
 
 def _line_chunks(handle: BinaryIO, size: int) -> Iterator[bytes]:
@@ -260,10 +277,11 @@ def _read_csv(path: Path, block: _CsvBlock, columns: list[str], as_text: bool = 
     _require_columns(path, columns, [str(c).strip() for c in header])
     try:
         if as_text:
-            return pd.read_csv(block.pandas_source(), dtype=str, keep_default_na=False, engine="c").rename(columns=str.strip)[columns]
+            frame = pd.read_csv(block.pandas_source(), dtype=str, keep_default_na=False, engine="c")
+            return block.pandas_rows(frame.rename(columns=str.strip)[columns])
         # every column is parsed (not usecols) so a row with extra fields is an error, not a shift
         frame = pd.read_csv(block.pandas_source(), dtype=np.float64, engine="c", float_precision="round_trip")  # as the fast path rounds
-        return frame.rename(columns=str.strip)[columns]
+        return block.pandas_rows(frame.rename(columns=str.strip)[columns])
     except (OSError, UnicodeDecodeError, pd.errors.ParserError) as exc:
         raise InputError(f"cannot read CSV: {block.file_line(' '.join(str(exc).split()))}", path) from None
     except ValueError:  # a cell that is not a float: re-read as text to name it
@@ -287,14 +305,15 @@ def _csv_blocks(path: Path, columns: list[str], header: list[str], limit: int | 
     """The blocks of a CSV log (its first ``limit`` bytes if given), lines and rows counted across blocks."""
     with path.open("rb") as handle:
         size = os.fstat(handle.fileno()).st_size if limit is None else limit
-        head, rows, lines = b"", 0, 0
+        head, context, rows, lines = b"", b"", 0, 0
         for data in _line_chunks(handle, size):
             head = head or data[: data.find(b"\n") + 1]
-            block = _CsvBlock(data, head, rows, lines)
+            block = _CsvBlock(data, head, context, rows, lines)
             values = _csv_values(path, block, columns, header)
             yield LogBlock(rows, values)
             rows += len(values[columns[0]])
             lines += data.count(b"\n")
+            context = _last_data_line(data, block.first) or context
 
 
 def _plain_number(kind: pa.DataType) -> bool:
