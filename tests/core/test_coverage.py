@@ -2,7 +2,9 @@
 
 import numpy as np
 import pytest
-from plpipe.core.coverage import GAP_PERIODS, LISTED_GAPS, coverage_document, find_gaps, log_coverage, share_used
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from plpipe.core.coverage import GAP_PERIODS, LISTED_GAPS, coverage_document, find_gaps, log_coverage, median, select, share_used
 
 PERIOD_S = 0.01
 
@@ -52,3 +54,45 @@ def test_share_used_is_the_kept_span_over_the_longest_span():
     assert document["timeline_s"] == [0.0, 0.25] and [log["file"] for log in document["logs"]] == ["encoders.csv", "laser.csv"]
     single = log_coverage("one.csv", np.array([3.0]), np.array([3.0]), (3.0, 3.0))
     assert share_used((3.0, 3.0), [single]) == 1.0
+
+
+def in_blocks(values: np.ndarray, size: int):
+    """A column as coverage Blocks of ``size`` values (the last shorter)."""
+    return lambda: (values[start : start + size] for start in range(0, values.size, size))
+
+
+@settings(max_examples=40, deadline=None)
+@given(samples=st.integers(1, 400), block=st.integers(1, 60), buffer=st.sampled_from([1, 3, 64, 1 << 20]), kind=st.sampled_from(["jitter", "few steps", "regular"]), seed=st.integers(0, 2**31))
+def test_coverage_in_blocks_is_the_whole_log_coverage(samples, block, buffer, kind, seed):
+    # every number the same, the median exactly, whatever the blocks and however few values the selection holds at once
+    rng = np.random.default_rng(seed)
+    steps = {
+        "jitter": PERIOD_S * (1 + 1e-3 * rng.standard_normal(samples)),
+        "few steps": rng.choice([PERIOD_S, PERIOD_S + 1e-9, 7 * PERIOD_S, 30 * PERIOD_S], samples),  # ties and gaps
+        "regular": np.full(samples, PERIOD_S),
+    }[kind]
+    t = 1e3 + np.cumsum(steps)
+    reference = 1e3 + PERIOD_S * np.arange(2 * samples) / 2
+    kept = (float(t[samples // 4]), float(t[-1 - samples // 4]))
+    whole = log_coverage("pl.csv", t, reference, kept)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr("plpipe.core.coverage.SELECT_BUFFER", buffer)
+        blocked = log_coverage("pl.csv", in_blocks(t, block), in_blocks(reference, block + 3), kept)
+    assert blocked == whole
+    assert whole.median_period_s == (float(np.median(np.diff(t))) if samples > 1 else 0.0)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 10, 11])
+@pytest.mark.parametrize("buffer", [1, 2, 1 << 20])
+def test_median_and_selection_are_exact(monkeypatch, n, buffer):
+    monkeypatch.setattr("plpipe.core.coverage.SELECT_BUFFER", buffer)
+    values = np.random.default_rng(n).uniform(1e-6, 1.0, n)
+    assert median(in_blocks(values, 3), n) == float(np.median(values))
+    assert select(in_blocks(values, 4), list(range(n)), n) == dict(enumerate(np.sort(values).tolist()))
+    assert median(in_blocks(np.zeros(0), 3), 0) == 0.0
+
+
+def test_gaps_across_block_boundaries_are_found_once(monkeypatch):
+    t = np.concatenate([np.arange(10) * PERIOD_S, 0.2 + np.arange(5) * PERIOD_S, 0.3 + np.arange(3) * PERIOD_S])
+    for size in (1, 9, 10, 11):  # the 0.09 -> 0.2 gap straddles a boundary for some of them
+        assert find_gaps(in_blocks(t, size)) == find_gaps(t)

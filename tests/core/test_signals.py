@@ -83,3 +83,25 @@ def test_resample_of_any_window_equals_interp_over_the_whole_log(start, length, 
     timeline = np.sort(start + length * rng.uniform(size=points))  # any block: inside, across an end, outside
     expected = np.interp(timeline, t, values.astype(float), left=np.nan, right=np.nan)
     np.testing.assert_array_equal(resample(timeline, t, values), expected)  # the same bracketing pairs: identical
+
+
+@settings(max_examples=40, deadline=None)
+@given(bits=st.sampled_from([0, 1, 8, 16, 40, 63]), samples=st.integers(1, 120), block=st.integers(1, 50), seed=st.integers(0, 2**31))
+def test_unwrap_in_blocks_with_the_carry_equals_the_whole_log(bits, samples, block, seed):
+    # each block after the first gets the last logged value and absolute count before it
+    rng = np.random.default_rng(seed)
+    top = 2 ** min(bits, 52) if bits else 2**40
+    logged = rng.integers(0, top, size=samples).astype(float)
+    whole = unwrap_counts(logged, bits)
+    parts, previous = [], None
+    for start in range(0, samples, block):
+        part = unwrap_counts(logged[start : start + block], bits, previous)
+        parts.append(part)
+        previous = (logged[start : start + block][-1], int(part[-1]))
+    np.testing.assert_array_equal(np.concatenate(parts), whole)
+
+
+def test_unwrap_carry_crosses_a_wrap_at_the_block_boundary():
+    # 8 bits: 250 -> 3 is a step of +9 whether or not a block boundary falls between them
+    assert unwrap_counts(np.array([3.0, 10.0]), 8, (250.0, -6)).tolist() == [3, 10]
+    assert unwrap_counts(np.array([250.0]), 8, (3.0, 3)).tolist() == [-6]

@@ -74,6 +74,9 @@ class LogWindow:
 
     def drain(self) -> None:
         """Read the rest of the log, holding only its last sample."""
-        while not self.done:
+        while True:
+            if self._held:
+                self.forget_before(np.inf)
+            if self.done:
+                return
             self._pull()
-            self.forget_before(np.inf)

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 from plpipe.core.coverage import GAP_PERIODS, LISTED_GAPS, Blocks, coverage_document, log_coverage
-from plpipe.core.signals import counts_to_angles, laser_interval, resample, to_seconds, unwrap_counts
+from plpipe.core.signals import counts_to_angles, laser_interval, resample, span_of, to_seconds, unwrap_counts
 from plpipe.errors import InputError
 from plpipe.io.columns import CHUNK_ROWS
 from plpipe.io.config import LaserConfig, SystemConfig
@@ -280,7 +280,7 @@ def _timeline(ctx: StageContext, sources: _Sources) -> Iterator[dict[str, np.nda
             window.reach(t[-1])
         start = max((window.first for window in sources.windows.values()), default=-np.inf)
         stop = min((window.last for window in sources.windows.values()), default=np.inf)
-        part = slice(int(np.searchsorted(t, start, side="left")), int(np.searchsorted(t, stop, side="right")))
+        part = span_of(t, np.array([start, stop]))
         if part.start < part.stop:
             rows = _rows(ctx, sources, block, part)
             _note_kept(ctx, sources, rows["t"])
