@@ -187,13 +187,15 @@ def median(values: Blocks, n: int) -> float:
     return float(np.median(np.array([middle[(n - 1) // 2], middle[n // 2]])))
 
 
-def find_gaps(t: np.ndarray | Blocks) -> tuple[float, int, list[Gap]]:
+def find_gaps(t: np.ndarray | Blocks, samples: int | None = None) -> tuple[float, int, list[Gap]]:
     """Median sample period, number of gaps and the LISTED_GAPS longest gaps of a log.
 
     Parameters
     ----------
     t : ndarray, shape (n,), or Blocks
         Strictly increasing times [s].
+    samples : int, optional
+        n, when known (else counted in a pass over ``t``) [1].
 
     Returns
     -------
@@ -206,7 +208,7 @@ def find_gaps(t: np.ndarray | Blocks) -> tuple[float, int, list[Gap]]:
         lengths), in time order.
     """
     t = as_blocks(t)
-    n = sum(step.size for step in _step_blocks(t)())
+    n = max((sum(block.size for block in t()) if samples is None else samples) - 1, 0)  # steps
     period = median(_step_blocks(t), n)
     count, first, left, length = 0, np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0)
     for start, lefts, step in steps(t) if n else ():
@@ -219,9 +221,26 @@ def find_gaps(t: np.ndarray | Blocks) -> tuple[float, int, list[Gap]]:
     return period, count, [Gap(float(left[i]), float(length[i])) for i in order]
 
 
-def _count_between(t: Blocks, low: float, high: float) -> int:
-    """Values of a column in [low, high]."""
-    return sum(int(np.count_nonzero((block >= low) & (block <= high))) for block in t())
+@dataclass(frozen=True)
+class _Pass:
+    """One pass over a column: its first and last value, its size and how many values lie in a range."""
+
+    first: float
+    last: float
+    total: int
+    inside: int
+
+
+def _count_between(t: Blocks, low: float, high: float) -> _Pass:
+    """The column's ends and size, and its values in [low, high], in one pass."""
+    ends: list[float] = []
+    inside = total = 0
+    for block in t():
+        if block.size:
+            ends = [ends[0] if ends else float(block[0]), float(block[-1])]
+            inside += int(np.count_nonzero((block >= low) & (block <= high)))
+            total += block.size
+    return _Pass(ends[0], ends[1], total, inside)
 
 
 def log_coverage(file: str, t: np.ndarray | Blocks, reference_t: np.ndarray | Blocks, kept_s: tuple[float, float]) -> LogCoverage:
@@ -243,17 +262,16 @@ def log_coverage(file: str, t: np.ndarray | Blocks, reference_t: np.ndarray | Bl
     LogCoverage
     """
     t, reference_t = as_blocks(t), as_blocks(reference_t)
-    blocks = [(block.size, float(block[0]), float(block[-1])) for block in t() if block.size]
-    first, last = blocks[0][1], blocks[-1][2]
-    period, count, gaps = find_gaps(t)
-    samples = sum(size for size, _, _ in blocks)
+    log = _count_between(t, *kept_s)
+    period, count, gaps = find_gaps(t, log.total)
+    reference = _count_between(reference_t, log.first, log.last)
     return LogCoverage(
         file=file,
-        samples=samples,
-        t_first_s=first,
-        t_last_s=last,
-        share_of_reference=_count_between(reference_t, first, last) / sum(block.size for block in reference_t()),
-        samples_dropped=samples - _count_between(t, *kept_s),
+        samples=log.total,
+        t_first_s=log.first,
+        t_last_s=log.last,
+        share_of_reference=reference.inside / reference.total,
+        samples_dropped=log.total - log.inside,
         median_period_s=period,
         gap_count=count,
         gaps=tuple(gaps),
