@@ -12,7 +12,7 @@ from setuptools import Extension, setup
 RLS_KERNEL = Extension(
     "plpipe.core._rls_kernel",
     sources=["pipeline/plpipe/core/_rls_kernel.c"],
-    extra_compile_args=["-O3", "-funroll-loops"],
+    extra_compile_args=["-O3", "-funroll-loops", "-fno-math-errno", "-ffp-contract=off"],
     optional=True,
 )
 

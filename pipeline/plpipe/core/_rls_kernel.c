@@ -20,6 +20,7 @@
 #include <stdlib.h>
 
 #define BLOCK_SAMPLES 1024 /* samples per block: the (p (p + 1) / 2, BLOCK_SAMPLES) work array stays in cache */
+#define PITCH (BLOCK_SAMPLES + 8) /* doubles between rows of a work array: rows a power of two apart would share cache sets */
 #define NO_FAILURE (-1)
 
 /* Position of entry (i, j), j <= i, in the packed lower triangle (row-major). */
@@ -88,35 +89,45 @@ static void store_carry(const Recursion *r, double *S, double *b) {
  * digits more there). */
 static inline void block_sums(Recursion *r, double forgetting_factor, Py_ssize_t start, Py_ssize_t count) {
     const Py_ssize_t q = r->q, p = r->p, m = r->m, packed = p * (p + 1) / 2;
-    double *restrict A = r->A, *restrict rhs = r->rhs, *restrict power = r->power, *restrict inverse_power = r->inverse_power;
+    double *restrict A = r->A, *restrict power = r->power, *restrict inverse_power = r->inverse_power;
     for (Py_ssize_t n = 0; n < count; n++) {
         const Py_ssize_t s = (start + n) % r->stretch;
         power[n] = forgetting_factor == 1.0 ? 1.0 : pow(forgetting_factor, (double)s); /* lambda^s */
         inverse_power[n] = 1.0 / power[n];
     }
     for (Py_ssize_t c = 0; c < packed + p; c++) {
-        double *restrict x = c < packed ? A + c * BLOCK_SAMPLES : rhs + (c - packed) * BLOCK_SAMPLES;
-        for (Py_ssize_t n = 0; n < count; n++) x[n] = 0.0;
+        double *restrict x = A + c * PITCH; /* the packed S entries, then b (rhs follows A) */
+        int first = 1;
         for (Py_ssize_t k = 0; k < q; k++) {
             if (!r->used[c * q + k]) continue;
             const double *restrict left = r->H + (k * p + r->left[c]) * m + start; /* H_ki, samples contiguous */
             const double *restrict right = c < packed ? r->H + (k * p + r->right[c]) * m + start : r->z + k * m + start;
-            for (Py_ssize_t n = 0; n < count; n++) x[n] += left[n] * right[n]; /* (H^T H)_ij or (H^T z)_i */
+            if (first)
+                for (Py_ssize_t n = 0; n < count; n++) x[n] = 0.0 + left[n] * right[n]; /* (H^T H)_ij or (H^T z)_i */
+            else
+                for (Py_ssize_t n = 0; n < count; n++) x[n] += left[n] * right[n];
+            first = 0;
         }
-        double previous = r->carry[c], base = r->base[c], running = r->running[c];
-        Py_ssize_t restart = (r->stretch - start % r->stretch) % r->stretch; /* first n with (start + n) % stretch == 0 */
-        for (Py_ssize_t n = 0; n < count; n++) {
-            if (n == restart) { /* a new stretch from y_prev, the sum after the previous sample */
-                base = forgetting_factor * previous;
-                running = 0.0;
-                restart += r->stretch;
+        if (first)
+            for (Py_ssize_t n = 0; n < count; n++) x[n] = 0.0;
+    }
+    /* The scaled sums, sample by sample with every entry inside: the entries' recursions are independent, so
+     * they overlap in the CPU instead of each waiting on its own previous sample. */
+    double *restrict carry = r->carry, *restrict base = r->base, *restrict running = r->running;
+    Py_ssize_t restart = (r->stretch - start % r->stretch) % r->stretch; /* first n with (start + n) % stretch == 0 */
+    for (Py_ssize_t n = 0; n < count; n++) {
+        if (n == restart) { /* a new stretch from y_prev, the sum after the previous sample */
+            for (Py_ssize_t c = 0; c < packed + p; c++) {
+                base[c] = forgetting_factor * carry[c];
+                running[c] = 0.0;
             }
-            running += x[n] * inverse_power[n];
-            previous = x[n] = power[n] * (base + running); /* S_n or b_n */
+            restart += r->stretch;
         }
-        r->carry[c] = previous;
-        r->base[c] = base;
-        r->running[c] = running;
+        for (Py_ssize_t c = 0; c < packed + p; c++) {
+            double *restrict x = A + c * PITCH + n;
+            running[c] += *x * inverse_power[n];
+            carry[c] = *x = power[n] * (base[c] + running[c]); /* S_n or b_n */
+        }
     }
 }
 
@@ -125,13 +136,13 @@ static inline Py_ssize_t block_cholesky(Recursion *r, Py_ssize_t count) {
     const Py_ssize_t p = r->p;
     for (Py_ssize_t i = 0; i < p; i++) {
         for (Py_ssize_t j = 0; j <= i; j++) {
-            double *restrict a = r->A + packed_index(i, j) * BLOCK_SAMPLES;
+            double *restrict a = r->A + packed_index(i, j) * PITCH;
             for (Py_ssize_t k = 0; k < j; k++) {
-                const double *restrict left = r->A + packed_index(i, k) * BLOCK_SAMPLES;
-                const double *restrict right = r->A + packed_index(j, k) * BLOCK_SAMPLES;
+                const double *restrict left = r->A + packed_index(i, k) * PITCH;
+                const double *restrict right = r->A + packed_index(j, k) * PITCH;
                 for (Py_ssize_t n = 0; n < count; n++) a[n] -= left[n] * right[n]; /* A_ij - sum_k L_ik L_jk */
             }
-            double *restrict pivot = r->inverse_pivot + j * BLOCK_SAMPLES;
+            double *restrict pivot = r->inverse_pivot + j * PITCH;
             if (i == j) {
                 for (Py_ssize_t n = 0; n < count; n++)
                     if (!(a[n] > 0.0)) return n; /* not positive definite, or NaN */
@@ -151,21 +162,21 @@ static inline Py_ssize_t block_cholesky(Recursion *r, Py_ssize_t count) {
 static inline void block_solve(Recursion *r, Py_ssize_t count) {
     const Py_ssize_t p = r->p;
     for (Py_ssize_t i = 0; i < p; i++) {
-        double *restrict x = r->rhs + i * BLOCK_SAMPLES;
+        double *restrict x = r->rhs + i * PITCH;
         for (Py_ssize_t k = 0; k < i; k++) {
-            const double *restrict l = r->A + packed_index(i, k) * BLOCK_SAMPLES, *restrict y = r->rhs + k * BLOCK_SAMPLES;
+            const double *restrict l = r->A + packed_index(i, k) * PITCH, *restrict y = r->rhs + k * PITCH;
             for (Py_ssize_t n = 0; n < count; n++) x[n] -= l[n] * y[n];
         }
-        const double *pivot = r->inverse_pivot + i * BLOCK_SAMPLES;
+        const double *pivot = r->inverse_pivot + i * PITCH;
         for (Py_ssize_t n = 0; n < count; n++) x[n] *= pivot[n];
     }
     for (Py_ssize_t i = p - 1; i >= 0; i--) {
-        double *restrict x = r->rhs + i * BLOCK_SAMPLES;
+        double *restrict x = r->rhs + i * PITCH;
         for (Py_ssize_t k = i + 1; k < p; k++) {
-            const double *restrict l = r->A + packed_index(k, i) * BLOCK_SAMPLES, *restrict y = r->rhs + k * BLOCK_SAMPLES;
+            const double *restrict l = r->A + packed_index(k, i) * PITCH, *restrict y = r->rhs + k * PITCH;
             for (Py_ssize_t n = 0; n < count; n++) x[n] -= l[n] * y[n];
         }
-        const double *pivot = r->inverse_pivot + i * BLOCK_SAMPLES;
+        const double *pivot = r->inverse_pivot + i * PITCH;
         for (Py_ssize_t n = 0; n < count; n++) x[n] *= pivot[n];
     }
 }
@@ -175,11 +186,11 @@ static void inverse_diagonal(Recursion *r, Py_ssize_t n, double *out) {
     const Py_ssize_t p = r->p;
     double *V = r->V;
     for (Py_ssize_t j = 0; j < p; j++) {
-        V[j * p + j] = r->inverse_pivot[j * BLOCK_SAMPLES + n];
+        V[j * p + j] = r->inverse_pivot[j * PITCH + n];
         for (Py_ssize_t i = j + 1; i < p; i++) {
             double s = 0.0;
-            for (Py_ssize_t k = j; k < i; k++) s -= r->A[packed_index(i, k) * BLOCK_SAMPLES + n] * V[k * p + j]; /* (L V)_ij = 0 */
-            V[i * p + j] = s * r->inverse_pivot[i * BLOCK_SAMPLES + n];
+            for (Py_ssize_t k = j; k < i; k++) s -= r->A[packed_index(i, k) * PITCH + n] * V[k * p + j]; /* (L V)_ij = 0 */
+            V[i * p + j] = s * r->inverse_pivot[i * PITCH + n];
         }
     }
     for (Py_ssize_t j = 0; j < p; j++) {
@@ -191,7 +202,7 @@ static void inverse_diagonal(Recursion *r, Py_ssize_t n, double *out) {
 
 /* The whole recursion; returns the first sample without a positive definite A_n, or NO_FAILURE.
  * Compiled twice (AVX2 + FMA and baseline x86-64), chosen at load time by the CPU. */
-__attribute__((target_clones("arch=haswell", "default")))
+__attribute__((target_clones("arch=x86-64-v3", "default")))
 static Py_ssize_t run(Recursion *r, double forgetting_factor, const int64_t *probes, Py_ssize_t probe_count, double *theta, double *variance) {
     const Py_ssize_t p = r->p;
     Py_ssize_t probe = 0;
@@ -199,14 +210,14 @@ static Py_ssize_t run(Recursion *r, double forgetting_factor, const int64_t *pro
         const Py_ssize_t count = r->m - start < BLOCK_SAMPLES ? r->m - start : BLOCK_SAMPLES;
         block_sums(r, forgetting_factor, start, count);
         for (Py_ssize_t i = 0; i < p; i++) {
-            double *a = r->A + packed_index(i, i) * BLOCK_SAMPLES;
+            double *a = r->A + packed_index(i, i) * PITCH;
             for (Py_ssize_t n = 0; n < count; n++) a[n] += r->weights[start + n] * r->prior_information[i]; /* + w_n P_0^-1 */
         }
         const Py_ssize_t failed = block_cholesky(r, count);
         if (failed != NO_FAILURE) return start + failed;
         block_solve(r, count);
         for (Py_ssize_t i = 0; i < p; i++)
-            for (Py_ssize_t n = 0; n < count; n++) theta[i * r->m + start + n] = r->rhs[i * BLOCK_SAMPLES + n]; /* samples last */
+            for (Py_ssize_t n = 0; n < count; n++) theta[i * r->m + start + n] = r->rhs[i * PITCH + n]; /* samples last */
         for (; probe < probe_count && probes[probe] < start + count; probe++)  /* ascending, from rls.py */
             inverse_diagonal(r, probes[probe] - start, variance + probe * p);
     }
@@ -230,7 +241,7 @@ PyDoc_STRVAR(information_recursion_doc,
 
 /* Work arrays of one call (see Recursion), in two allocations. */
 static int allocate(Recursion *r) {
-    const Py_ssize_t q = r->q, p = r->p, entries = p * (p + 1) / 2 + p, B = BLOCK_SAMPLES;
+    const Py_ssize_t q = r->q, p = r->p, entries = p * (p + 1) / 2 + p, B = PITCH;
     double *work = malloc(sizeof(double) * ((entries + p) * B + p * p + 2 * B + 3 * entries));
     Py_ssize_t *index = malloc(sizeof(Py_ssize_t) * 2 * entries + (size_t)(entries * q));
     if (work == NULL || index == NULL) {
