@@ -26,8 +26,9 @@ if TYPE_CHECKING:
     import pandas as pd
 
 METADATA_KEY = b"plpipe"
-# floats: byte-stream split then light zstd writes twice as fast as default zstd, and smaller
-WRITE_OPTIONS = {"compression": "zstd", "compression_level": 1, "use_dictionary": False, "use_byte_stream_split": True}
+# floats: byte-stream split, then LZ4 (raw): files 5 % larger than with zstd level 1, written 1.3x and decoded
+# 4x as fast (every stage reads the one before; measured at 1M rows, docs/performance.md)
+WRITE_OPTIONS = {"compression": "lz4", "use_dictionary": False, "use_byte_stream_split": True}
 
 
 def _schema(names: list[str], units: Mapping[str, str]) -> pa.Schema:
