@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from plpipe.core.tiles import tiles
 
 
 def time_window(t: np.ndarray, t_start: float | None = None, t_end: float | None = None) -> np.ndarray:
@@ -100,8 +101,18 @@ class IntervalSums:
     sum_squared_distance: float = 0.0
 
     def add(self, y: np.ndarray, yr_lo: np.ndarray, yr_hi: np.ndarray) -> IntervalSums:
-        """The sums with the samples ``y`` (and their intervals) added."""
-        distance = np.maximum(yr_lo - y, 0.0) + np.maximum(y - yr_hi, 0.0)  # below + above the interval
+        """The sums with the samples ``y`` (and their intervals) added.
+
+        The distances are computed a cache-sized tile at a time into one
+        array, so the sums are those of the whole block.
+        """
+        distance = np.empty(np.shape(y))
+        for tile in tiles(distance.size):
+            below = yr_lo[tile] - y[tile]
+            np.maximum(below, 0.0, out=below)
+            above = y[tile] - yr_hi[tile]
+            np.maximum(above, 0.0, out=above)
+            np.add(below, above, out=distance[tile])  # below + above the interval
         return IntervalSums(
             self.samples + int(y.size),
             self.sum_y + float(np.sum(y)),

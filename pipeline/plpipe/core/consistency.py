@@ -31,8 +31,11 @@ from dataclasses import dataclass
 from itertools import combinations
 
 import numpy as np
+from plpipe.core.tiles import tiles
 
 DEGREES_OF_FREEDOM = 2  # [1] a planar position difference
+XY = tuple[np.ndarray, np.ndarray]  # x and y of a chain, shape (m,) each [m]
+Covariance = tuple[np.ndarray, np.ndarray, np.ndarray]  # sxx, sxy, syy of a chain's Sigma_i, shape (m,) each [m^2]
 
 
 def chain_pairs(names: Sequence[str]) -> list[tuple[str, str]]:
@@ -103,13 +106,29 @@ class PairSums:
         sxx, sxy, syy : ndarray, shape (m,)
             Entries of ``Sigma_a + Sigma_b`` [m^2], positive definite.
         """
-        dx2, dy2 = dx * dx, dy * dy
-        nis = syy * dx2  # d^T S^-1 d = (syy dx^2 - 2 sxy dx dy + sxx dy^2) / det S
-        nis -= 2.0 * sxy * dx * dy
-        nis += sxx * dy2
-        nis /= sxx * syy - sxy * sxy
+        zero = np.zeros_like(dx)
+        return self.add_chains((dx, dy), (zero, zero), (sxx, sxy, syy), (zero, zero, zero))
+
+    def add_chains(self, a: XY, b: XY, sigma_a: Covariance, sigma_b: Covariance) -> PairSums:
+        """The sums with more samples of chains a and b added: their positions [m] and Sigma_a, Sigma_b [m^2], shape (m,) each.
+
+        Worked through in cache-sized tiles (the terms of a tile stay in
+        cache); only the three summed terms are whole-block arrays, so the
+        sums are those of the whole block.
+        """
+        dx2, dy2, nis = (np.empty(np.shape(a[0])) for _ in range(3))
+        for tile in tiles(dx2.size):
+            dx, dy = a[0][tile] - b[0][tile], a[1][tile] - b[1][tile]
+            sxx, sxy, syy = (sa[tile] + sb[tile] for sa, sb in zip(sigma_a, sigma_b))  # Sigma_a + Sigma_b
+            np.multiply(dx, dx, out=dx2[tile])
+            np.multiply(dy, dy, out=dy2[tile])
+            term = nis[tile]
+            np.multiply(syy, dx2[tile], out=term)  # d^T S^-1 d = (syy dx^2 - 2 sxy dx dy + sxx dy^2) / det S
+            term -= 2.0 * sxy * dx * dy
+            term += sxx * dy2[tile]
+            term /= sxx * syy - sxy * sxy
         return PairSums(
-            self.samples + int(dx.size),
+            self.samples + int(dx2.size),
             self.sum_dx2 + float(dx2.sum()),
             self.sum_dy2 + float(dy2.sum()),
             self.sum_nis + float(nis.sum()),
@@ -149,12 +168,7 @@ def add_pairs(
     -------
     dict (a, b) -> PairSums
     """
-    added = {}
-    for (a, b), pair in sums.items():
-        (xa, ya), (xb, yb) = positions[a], positions[b]
-        total = [ca + cb for ca, cb in zip(covariances[a], covariances[b])]
-        added[a, b] = pair.add(xa - xb, ya - yb, *total)
-    return added
+    return {(a, b): pair.add_chains(positions[a], positions[b], covariances[a], covariances[b]) for (a, b), pair in sums.items()}
 
 
 def disagreements(sums: Mapping[tuple[str, str], PairSums], tolerance_m: float) -> list[PairDisagreement]:
