@@ -152,9 +152,20 @@ def test_each_file_is_hashed_once_per_version(experiment, tmp_path, monkeypatch)
     monkeypatch.setattr(provenance, "_HASHED", {})  # a fresh process
     monkeypatch.setattr(provenance, "open", lambda path, mode: hashed.append(str(path)) or open(path, mode), raising=False)
     ran(experiment, tmp_path, until=None)
-    assert len(hashed) == len(set(hashed)), "ingest.parquet is read by four stages, a raw log by the cache and the provenance"
-    assert any(h.endswith("ingest.parquet") for h in hashed)
+    assert len(hashed) == len(set(hashed)), "a raw log is read by the cache and the provenance"
+    assert any(h.endswith(".csv") for h in hashed)
+    assert not any("/processed/" in h and h.endswith(".parquet") for h in hashed), "processed tables are hashed as they are written, never read back"
     assert not any(h.endswith("experiment.toml") for h in hashed), "the config is hashed from the bytes parsed, never re-read"
+
+
+def test_tables_hashed_on_write_match_their_bytes(experiment, tmp_path):
+    from plpipe.io.provenance import file_sha256
+
+    ran(experiment, tmp_path, until=None)
+    folder = tmp_path / "processed" / "exp"
+    for stage in ("ingest", "positions", "fuse", "bias"):
+        for entry in json.loads((folder / ".stages" / f"{stage}.json").read_text())["outputs"]:
+            assert entry["sha256"] == file_sha256(entry["path"], fresh=True)
 
 
 def test_records_are_json_with_hashes(experiment, tmp_path):

@@ -7,6 +7,7 @@ stage diagnostics).
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from collections.abc import Callable, Collection, Iterable, Iterator, Mapping
@@ -21,6 +22,7 @@ from plpipe.io.arrow_numpy import column_values, float_array
 from plpipe.io.atomic import atomic_path
 from plpipe.io.contract import table_units
 from plpipe.io.overlap import WriteBehind
+from plpipe.io.provenance import remember_sha256
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -70,7 +72,8 @@ def write_chunks(
     one write in flight; a failed write is raised here, and a failing
     producer leaves no file behind.
     """
-    with atomic_path(path) as tmp:
+    with atomic_path(path) as tmp, open(tmp, "wb", buffering=0) as sink:
+        hashing = _HashingSink(sink)
         flush = os.open(tmp, os.O_RDONLY)  # any descriptor of the file: fdatasync on it flushes the file's pages
         writer = None
         try:
@@ -78,7 +81,7 @@ def write_chunks(
                 for chunk in chunks:
                     if writer is None:
                         schema = _schema(list(chunk), table_units(table, chunk))
-                        writer = pq.ParquetWriter(tmp, schema, **WRITE_OPTIONS)
+                        writer = pq.ParquetWriter(hashing, schema, **WRITE_OPTIONS)
                     behind.submit(_write_and_flush, writer, _batch(schema, chunk), flush)
                 if writer is None:
                     raise ValueError("write_chunks needs at least one chunk")
@@ -88,6 +91,28 @@ def write_chunks(
             if writer is not None:
                 writer.close()
             os.close(flush)
+    remember_sha256(path, hashing.digest.hexdigest())  # the stage record stamps it without reading it back
+
+
+class _HashingSink:
+    """A binary file that hashes (SHA-256) every byte written through it; Parquet writes its files front to back."""
+
+    def __init__(self, file: Any) -> None:
+        self.file, self.digest, self.position, self.closed = file, hashlib.sha256(), 0, False
+
+    def write(self, data: bytes) -> int:
+        self.digest.update(data)
+        self.position += len(data)
+        return self.file.write(data)
+
+    def tell(self) -> int:
+        return self.position
+
+    def flush(self) -> None:
+        self.file.flush()
+
+    def close(self) -> None:
+        self.closed = True
 
 
 def _write_and_flush(writer: pq.ParquetWriter, batch: pa.RecordBatch, flush: int) -> None:

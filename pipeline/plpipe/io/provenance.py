@@ -35,6 +35,12 @@ def file_sha256(path: str | Path, fresh: bool = False) -> str:
 _HASHED: dict[tuple[str, int, int], str] = {}  # (resolved path, size, mtime_ns) -> SHA-256, for this process
 
 
+def remember_sha256(path: str | Path, sha256: str) -> None:
+    """Record the SHA-256 of a file this process has just written (hashed as its bytes went out)."""
+    stat = os.stat(path)
+    _HASHED[str(Path(path).resolve()), stat.st_size, stat.st_mtime_ns] = sha256
+
+
 def input_record(path: Path, root: Path) -> dict[str, Any]:
     """Path (relative to the experiment folder), hash and size of one input file."""
     return {"path": path.relative_to(root).as_posix(), "sha256": file_sha256(path), "bytes": path.stat().st_size}
