@@ -171,7 +171,7 @@ class _Kept:
     laser_seen: bool = False
 
 
-@dataclass
+@dataclass(frozen=True)
 class _Sources:
     """The streams of every log, and what they leave for the metadata.
 
