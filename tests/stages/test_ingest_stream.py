@@ -148,7 +148,11 @@ def test_error_in_the_last_block_leaves_the_old_output(tmp_path, monkeypatch, ed
     folder, processed, before = good_then_bad(tmp_path, edit)
     whole = CliRunner().invoke(main, ["ingest", str(folder), "--processed", str(tmp_path / "whole"), "--force"])
     small_blocks(monkeypatch, 7, 97)
+    handed = []  # row groups given to the writer before the error
+    chunks = ingest._chunks
+    monkeypatch.setattr(ingest, "_chunks", lambda blocks, rows: (handed.append(len(chunk["t"])) or chunk for chunk in chunks(blocks, rows)))
     streamed = CliRunner().invoke(main, ["ingest", str(folder), "--processed", str(processed), "--force"])
+    assert len(handed) > 1  # the error came after writing had started
     assert (streamed.exit_code, whole.exit_code) == (2, 2)
     assert streamed.stderr == whole.stderr and len(streamed.stderr.splitlines()) == 1
     assert streamed.stderr.startswith("error: ") and expected in streamed.stderr
