@@ -212,3 +212,25 @@ def column_units(path: str | Path) -> dict[str, str]:
     """The unit of every column of a processed table."""
     schema = pq.read_schema(path)
     return {f.name: (f.metadata or {}).get(b"unit", b"").decode() for f in schema}
+
+
+def read_rows(path: str | Path, columns: list[str], start: int, stop: int) -> dict[str, np.ndarray]:
+    """Rows ``start`` to ``stop - 1`` of the named columns, reading only the row groups that hold them.
+
+    Raises
+    ------
+    InputError
+        A column is missing, the file is unreadable or the rows are not all in it.
+    """
+    try:
+        handle = pq.ParquetFile(path)
+        _check_columns(path, handle.schema_arrow.names, columns)
+        ends = np.cumsum([handle.metadata.row_group(g).num_rows for g in range(handle.num_row_groups)])
+        if not 0 <= start < stop <= (int(ends[-1]) if ends.size else 0):
+            raise InputError(f"rows {start} to {stop} are not all in the table (run the earlier stages again)", path)
+        first, last = (int(np.searchsorted(ends, row, side="right")) for row in (start, stop - 1))  # row groups
+        offset = int(ends[first - 1]) if first else 0
+        table = handle.read_row_groups(range(first, last + 1), columns=columns).slice(start - offset, stop - start)
+        return {name: column_values(table.column(name)) for name in columns}
+    except (pa.ArrowException, OSError) as exc:
+        raise InputError(f"cannot read processed table (run the earlier stage again): {exc}", path) from None

@@ -1,7 +1,8 @@
 """Report figures as matplotlib Figures (Agg canvas, no pyplot state).
 
-Every long series goes through the min/max envelope first, so a figure costs
-about the same for a 10-second and for a 10-hour log. Positions are plotted
+Every long series arrives as its min/max envelope (:mod:`plpipe.report.digest`
+builds them block by block), so a figure costs the same for a 10-second and
+for a 10-hour log. Positions are plotted
 in [mm] (errors in [um]), joint-angle biases in [mrad].
 
 One function per figure; each takes a :class:`FigureStyle` (the report's by
@@ -20,25 +21,22 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from plpipe.report.decimate import band_envelope, envelope_indices, minmax_envelope, time_buckets
+from plpipe.report.decimate import DISPLAY_BUCKETS, Band, Envelope, minmax_envelope, time_buckets
 from plpipe.report.ellipses import display_scale, ellipse_outline, largest_semi_axis
 from plpipe.report.numbers import MM_PER_M
 from plpipe.report.figure_style import REPORT_STYLE, FigureStyle, LegendPlace
-from plpipe.report.path_view import cycle_span, spread_poses
+from plpipe.report.path_view import PathView
 from plpipe.report.style import LASER_COLOUR, display_name, series_colours
 from plpipe.report.ticks import plain_log_labels
 from plpipe.report.truth import UM_PER_M
 
-DISPLAY_BUCKETS = 1000  # time buckets per plotted series (about the plot width in pixels)
 MRAD_PER_RAD = 1e3  # [mrad/rad]
-ELLIPSES_PER_PATH = 5  # resolution ellipses drawn along each path
 ELLIPSE_SHARE = 0.1  # magnified semi-axis as a share of the tighter path span [1]
 LASER_LABEL = "laser range Yr"
 # Panel heights as shares of the style's full panel height [1]
 Y_PANEL, STACKED_PANEL, PATH_PANEL, TRUTH_PANEL = 1.0, 0.4, 1.12, 0.6
 
 XY = tuple[np.ndarray, np.ndarray]
-Covariance = tuple[np.ndarray, np.ndarray, np.ndarray]  # sxx, sxy, syy [m^2]
 Labels = Mapping[str, str]  # display label of a series name (see style.display_name)
 
 
@@ -93,19 +91,19 @@ def _legend(ax: Axes, style: FigureStyle, first: bool = True) -> None:
                          handlelength=1.6)
 
 
-def _shade_outside_window(ax: Axes, t: np.ndarray, window: tuple[float, float]) -> None:
-    """Grey the parts of the time axis the check window leaves out."""
-    t0, t1 = window
-    if t.size and t[0] < t0:
-        ax.axvspan(t[0], t0, color="0.85", linewidth=0, zorder=0)
-    if t.size and t[-1] > t1:
-        ax.axvspan(t1, t[-1], color="0.85", linewidth=0, zorder=0)
+def _shade_outside_window(ax: Axes, span: tuple[float, float], window: tuple[float, float]) -> None:
+    """Grey the parts of the time axis (from ``span[0]`` to ``span[1]``) the check window leaves out."""
+    (first, last), (t0, t1) = span, window
+    if first < t0:
+        ax.axvspan(first, t0, color="0.85", linewidth=0, zorder=0)
+    if last > t1:
+        ax.axvspan(t1, last, color="0.85", linewidth=0, zorder=0)
 
 
 def y_over_time(
-    t: np.ndarray,
-    y: Mapping[str, np.ndarray],
-    laser: tuple[np.ndarray, np.ndarray, np.ndarray],
+    span: tuple[float, float],
+    y: Mapping[str, Envelope],
+    laser: Band,
     means: Mapping[str, float],
     true_range: tuple[float, float],
     window: tuple[float, float],
@@ -117,12 +115,12 @@ def y_over_time(
 
     Parameters
     ----------
-    t : ndarray, shape (n,)
-        Sample times [s].
-    y : mapping of str to ndarray, shape (n,)
-        y of every system and the MLE, in plotting order [m].
-    laser : (t, yr_lo, yr_hi), ndarrays of shape (n_laser,)
-        Laser range of existence of the true y (Eq. 31) [s, m, m]; NaN where absent.
+    span : (float, float)
+        Times of the first and the last sample [s].
+    y : mapping of str to Envelope
+        Envelope of y of every system and the MLE, in plotting order [m].
+    laser : Band
+        Outline of the laser range of existence of the true y (Eq. 31) [m]; NaN where absent.
     means : mapping of str to float
         Mean y of every estimate over the check window [m].
     true_range : (float, float)
@@ -140,18 +138,14 @@ def y_over_time(
     figure, axes = new_figure(style, Y_PANEL, legend=[LASER_LABEL, *names.values()])
     ax = axes[0, 0]
     colours = series_colours(list(y))
-    axis = time_buckets(t, DISPLAY_BUCKETS)
-    laser_t, laser_lo, laser_hi = laser
-    t_band, lower, upper = band_envelope(time_buckets(laser_t, DISPLAY_BUCKETS), laser_lo, laser_hi)
-    ax.fill_between(t_band, lower * MM_PER_M, upper * MM_PER_M, color=LASER_COLOUR, alpha=0.3, linewidth=0,
-                    label=LASER_LABEL)
+    ax.fill_between(laser.t, laser.lower * MM_PER_M, laser.upper * MM_PER_M, color=LASER_COLOUR, alpha=0.3,
+                    linewidth=0, label=LASER_LABEL)
     for bound in true_range:
         ax.axhline(bound * MM_PER_M, color=LASER_COLOUR, linestyle="--", linewidth=style.mean_line_width_pt)
-    for name, values in y.items():
-        t_shown, y_shown = minmax_envelope(axis, values)
-        ax.plot(t_shown, y_shown * MM_PER_M, color=colours[name], linewidth=style.line_width_pt, label=names[name])
+    for name, shown in y.items():
+        ax.plot(shown.t, shown.values * MM_PER_M, color=colours[name], linewidth=style.line_width_pt, label=names[name])
         ax.axhline(means[name] * MM_PER_M, color=colours[name], linestyle="--", linewidth=style.mean_line_width_pt)
-    _shade_outside_window(ax, t, window)
+    _shade_outside_window(ax, span, window)
     ax.set(xlabel="t [s]", ylabel="y [mm]", title=title)
     ax.margins(x=0)
     _legend(ax, style)
@@ -159,39 +153,35 @@ def y_over_time(
 
 
 def bias_convergence(
-    t: np.ndarray,
-    biases: Mapping[str, Mapping[str, np.ndarray]],
+    biases: Mapping[str, Mapping[str, Envelope]],
     style: FigureStyle = REPORT_STYLE,
     labels: Labels | None = None,
-    settled: Mapping[str, Mapping[str, int]] | None = None,
+    settled: Mapping[str, Mapping[str, tuple[float, float]]] | None = None,
 ) -> Figure:
     """Joint-angle bias estimates over time (RLS, Eq. 34-35), one panel per system.
 
     Parameters
     ----------
-    t : ndarray, shape (n,)
-        Sample times [s].
-    biases : mapping of system to mapping of joint label to ndarray, shape (n,)
-        Bias estimate of every joint [rad].
+    biases : mapping of system to mapping of joint label to Envelope
+        Envelope of the bias estimate of every joint [rad].
     style : FigureStyle
         Size, type and legend placement.
     labels : mapping of str to str, optional
         Display label of each system (the panel titles).
-    settled : mapping of system to mapping of joint label to int, optional
-        Sample after which each estimate stays in its tolerance band (the
-        RLS diagnostics' ``settled_after``), marked with a dot on its curve.
+    settled : mapping of system to mapping of joint label to (float, float), optional
+        Time [s] and value [rad] of the sample after which each estimate stays
+        in its tolerance band (the RLS diagnostics' ``settled_after``), marked
+        with a dot on its curve.
     """
     joints = max((list(j) for j in biases.values()), key=len, default=[])
     figure, axes = new_figure(style, STACKED_PANEL, legend=joints, rows=len(biases), sharex=True)
-    axis = time_buckets(t, DISPLAY_BUCKETS)
     for row, (ax, (system, estimates)) in enumerate(zip(axes[:, 0], biases.items())):
         marks = (settled or {}).get(system, {})
-        for label, values in estimates.items():
-            t_shown, b_shown = minmax_envelope(axis, values)
-            (line,) = ax.plot(t_shown, b_shown * MRAD_PER_RAD, linewidth=style.line_width_pt, label=label)
+        for label, shown in estimates.items():
+            (line,) = ax.plot(shown.t, shown.values * MRAD_PER_RAD, linewidth=style.line_width_pt, label=label)
             if label in marks:
-                sample = marks[label]
-                ax.plot([t[sample]], [values[sample] * MRAD_PER_RAD], marker="o", linestyle="none",
+                t_mark, value = marks[label]
+                ax.plot([t_mark], [value * MRAD_PER_RAD], marker="o", linestyle="none",
                         markersize=2 * style.line_width_pt + 2.5, color=line.get_color())
         ax.set(ylabel="bias [mrad]", title=display_name(system, labels))
         ax.margins(x=0)
@@ -247,35 +237,24 @@ def _plot_span(paths: Mapping[str, XY]) -> float:
     return min(positive) if positive else 0.0
 
 
-def path_span(t: np.ndarray, paths: Mapping[str, XY]) -> slice:
-    """Samples the path figure draws: PATH_CYCLES periods of the reference's x (see path_view)."""
-    reference_x = next(iter(paths.values()))[0]
-    return cycle_span(reference_x) if t.size else slice(0, 0)
-
-
 def path_with_ellipses(
-    t: np.ndarray,
-    paths: Mapping[str, XY],
-    covariances: Mapping[str, Covariance],
+    view: PathView,
     mean_pose_sigma: Mapping[str, np.ndarray],
     style: FigureStyle = REPORT_STYLE,
     labels: Labels | None = None,
 ) -> tuple[Figure, float]:
     """x-y path of every estimate with magnified resolution ellipses, and the ellipses at the mean pose.
 
-    The path is drawn over :func:`path_span` (a few periods of a repeated
-    motion, the whole log otherwise), min/max-decimated, with ELLIPSES_PER_PATH
-    ellipses at poses spread over its x extent (:func:`path_view.spread_poses`
-    on the reference path; the same samples for every estimate).
+    The path is drawn over the view's span (a few periods of a repeated
+    motion, the whole log otherwise, see :mod:`plpipe.report.path_view`),
+    min/max-decimated, with the ellipses at the view's poses, spread over the
+    reference's x extent (the same samples for every estimate).
 
     Parameters
     ----------
-    t : ndarray, shape (n,)
-        Sample times [s].
-    paths : mapping of str to (x, y), ndarrays of shape (n,)
-        Path of every system and the MLE, the reference first [m].
-    covariances : mapping of str to (sxx, sxy, syy), ndarrays of shape (n,)
-        Resolution covariance along each path (Eq. 5, 12) [m^2].
+    view : PathView
+        Decimated path of every system and the MLE (the reference first), and
+        their positions and resolution covariances (Eq. 5, 12) at the poses [m, m^2].
     mean_pose_sigma : mapping of str to ndarray, shape (2, 2)
         Sigma of every estimate at the mean pose [m^2], drawn true size in
         [um]; may be empty (no analysis at the mean pose).
@@ -292,24 +271,20 @@ def path_with_ellipses(
         ten, the largest that keeps the biggest semi-axis within 10 % of the
         tighter plot extent, at least 1.
     """
-    names = {name: display_name(name, labels) for name in paths}
+    names = {name: display_name(name, labels) for name in view.paths}
     figure, axes = new_figure(style, PATH_PANEL, legend=list(names.values()), columns=2, width_ratios=(2.2, 1.0))
     ax_path, ax_mean = axes[0]
-    colours = series_colours(list(paths))
-    span = path_span(t, paths)
-    shown_paths = {name: (x[span], y[span]) for name, (x, y) in paths.items()}
-    samples = spread_poses(next(iter(shown_paths.values()))[0], ELLIPSES_PER_PATH)
-    spans = {name: tuple(c[span][samples] for c in covariances[name]) for name in paths}
-    semi_axis = max(largest_semi_axis(*spans[name]) for name in paths) if samples.size else 0.0
-    extent = _plot_span(shown_paths)
+    colours = series_colours(list(view.paths))
+    posed = any(x.size for x, _ in view.poses.values())
+    semi_axis = max(largest_semi_axis(*view.covariances[name]) for name in view.paths) if posed else 0.0
+    extent = _plot_span(view.paths)
     scale = max(display_scale(semi_axis, extent, ELLIPSE_SHARE), 1.0) if extent > 0 and semi_axis > 0 else 1.0
-    axis = time_buckets(t[span], DISPLAY_BUCKETS)
-    for name, (x, y) in shown_paths.items():
-        kept = np.union1d(envelope_indices(axis, x), envelope_indices(axis, y))
-        ax_path.plot(x[kept] * MM_PER_M, y[kept] * MM_PER_M, color=colours[name], linewidth=style.line_width_pt,
+    for name, (x, y) in view.paths.items():
+        ax_path.plot(x * MM_PER_M, y * MM_PER_M, color=colours[name], linewidth=style.line_width_pt,
                      label=names[name])
-        dx, dy = ellipse_outline(*spans[name], scale=scale)
-        ax_path.plot(((x[samples, None] + dx) * MM_PER_M).T, ((y[samples, None] + dy) * MM_PER_M).T,
+        dx, dy = ellipse_outline(*view.covariances[name], scale=scale)
+        x_pose, y_pose = view.poses[name]
+        ax_path.plot(((x_pose[:, None] + dx) * MM_PER_M).T, ((y_pose[:, None] + dy) * MM_PER_M).T,
                      color=colours[name], linewidth=style.line_width_pt)
     ax_path.set(xlabel="x [mm]", ylabel="y [mm]", title=f"path, ellipses magnified x{scale:g}")
     for name, sigma in mean_pose_sigma.items():
@@ -328,10 +303,8 @@ def path_with_ellipses(
 
 
 def truth_errors(
-    t: np.ndarray,
-    before: Mapping[str, np.ndarray],
-    after: Mapping[str, np.ndarray],
-    true_y: np.ndarray,
+    before: Mapping[str, Envelope],
+    after: Mapping[str, Envelope],
     style: FigureStyle = REPORT_STYLE,
     labels: Labels | None = None,
 ) -> Figure:
@@ -339,12 +312,9 @@ def truth_errors(
 
     Parameters
     ----------
-    t : ndarray, shape (n,)
-        Sample times [s].
-    before, after : mapping of str to ndarray, shape (n,)
-        y of every system and the MLE before and after bias removal [m].
-    true_y : ndarray, shape (n,)
-        True y at the same samples [m].
+    before, after : mapping of str to Envelope
+        Envelope of the y error (estimate minus truth) of every system and
+        the MLE before and after bias removal [m].
     style : FigureStyle
         Size, type and legend placement.
     labels : mapping of str to str, optional
@@ -353,12 +323,10 @@ def truth_errors(
     names = {name: display_name(name, labels) for name in before}
     figure, axes = new_figure(style, TRUTH_PANEL, legend=list(names.values()), rows=2, sharex=True)
     colours = series_colours(list(before))
-    axis = time_buckets(t, DISPLAY_BUCKETS)
     panels = zip(axes[:, 0], (before, after), ("before bias removal", "after bias removal"))
     for row, (ax, estimates, title) in enumerate(panels):
-        for name, values in estimates.items():
-            t_shown, e_shown = minmax_envelope(axis, values - true_y)  # one error series in memory at a time
-            ax.plot(t_shown, e_shown * UM_PER_M, color=colours[name], linewidth=style.line_width_pt,
+        for name, shown in estimates.items():
+            ax.plot(shown.t, shown.values * UM_PER_M, color=colours[name], linewidth=style.line_width_pt,
                     label=names[name])
         ax.axhline(0.0, color="0.4", linewidth=0.6)
         ax.set(ylabel="y − y_true [µm]", title=title)

@@ -25,7 +25,8 @@ import plpipe
 from markupsafe import Markup
 from plpipe.io.atomic import atomic_write_text
 from plpipe.report import views, worker
-from plpipe.report.assemble import FigureBuilder, TableSpec, figure_builders, report_tables, truth_positions
+from plpipe.report.assemble import FigureBuilder, TableSpec, figure_builders, report_tables
+from plpipe.report.digest import ReportDigest, as_digest
 from plpipe.report.figure_files import save_figure
 from plpipe.report.formatting import TableFormat, format_table
 from plpipe.report.inputs import ReportInputs
@@ -132,19 +133,20 @@ def page_template() -> jinja2.Template:
     return environment().get_template(TEMPLATE)
 
 
-def page_html(inputs: ReportInputs, figures: Sequence[Mapping[str, Any]], truth: Table | None) -> str:
+def page_html(report: ReportDigest | ReportInputs, figures: Sequence[Mapping[str, Any]], truth: Table | None) -> str:
     """The report page as text.
 
     Parameters
     ----------
-    inputs : ReportInputs
-        The experiment's data and documents.
+    report : ReportDigest or ReportInputs
+        The experiment's digest and documents (whole columns are digested first).
     figures : sequence of dict
         ``{"id", "title", "caption", "svg"}`` of every figure in page order
         (``svg`` a Markup ``<svg>`` element).
     truth : Table or None
         The truth-error table (:func:`plpipe.report.truth.truth_error_table`).
     """
+    inputs = as_digest(report)
     labels = inputs.labels
     return page_template().render(
         experiment=views.metadata_view(inputs.metadata, inputs.experiment),
@@ -156,20 +158,21 @@ def page_html(inputs: ReportInputs, figures: Sequence[Mapping[str, Any]], truth:
         resolution=views.resolution_rows(inputs.check, labels),
         pose=views.resolution_note(inputs.check),
         figures=figures,
-        rls=rls_view(inputs.rls_diagnostics, inputs.t, inputs.final_biases(), labels),
+        rls=rls_view(inputs.rls_diagnostics, inputs.timeline, inputs.final_biases, labels),
         truth=None if truth is None else _truth_rows(truth, labels),
         provenance=views.provenance_view(inputs.provenance),
         version=plpipe.__version__,
     )
 
 
-def render_report(inputs: ReportInputs, out_dir: Path, parallel: bool = True) -> Path:
+def render_report(report: ReportDigest | ReportInputs, out_dir: Path, parallel: bool = True) -> Path:
     """Write the report of one experiment and return the path of report.html.
 
     Parameters
     ----------
-    inputs : ReportInputs
-        Data, check results, diagnostics, provenance and metadata of the experiment.
+    report : ReportDigest or ReportInputs
+        Digest (or whole columns, digested first), check results, diagnostics,
+        provenance and metadata of the experiment.
     out_dir : Path
         ``reports/<experiment>``; created if missing.
     parallel : bool
@@ -183,15 +186,15 @@ def render_report(inputs: ReportInputs, out_dir: Path, parallel: bool = True) ->
         ``out_dir/report.html``.
     """
     out_dir = Path(out_dir)
-    truth_xy = truth_positions(inputs)
-    builders = figure_builders(inputs, truth_xy)
+    inputs = as_digest(report)
+    builders = figure_builders(inputs)
     half = len(builders) // 2  # the later figures cost about as much as the earlier ones plus the tables
     later = functools.partial(draw_figures, builders[half:], out_dir / FIGURES_DIR)
     child = worker.start(later) if parallel else None
     started = time.monotonic()
     try:
         shown = draw_figures(builders[:half], out_dir / FIGURES_DIR)
-        tables = report_tables(inputs, truth_xy)
+        tables = report_tables(inputs)
         write_tables(tables, out_dir / TABLES_DIR)
         page_template()  # compiled while the worker draws
     except BaseException:

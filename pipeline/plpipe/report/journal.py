@@ -15,7 +15,8 @@ from pathlib import Path
 import matplotlib
 from plpipe.errors import InputError
 from plpipe.io.atomic import atomic_path
-from plpipe.report.assemble import figure_builders, truth_positions
+from plpipe.report.assemble import figure_builders
+from plpipe.report.digest import ReportDigest, as_digest
 from plpipe.report.figure_style import DOUBLE_COLUMN_IN, SINGLE_COLUMN_IN, FigureStyle, journal_style
 from plpipe.report.inputs import ReportInputs
 
@@ -57,13 +58,14 @@ def parse_width(text: str) -> FigureStyle:
         raise InputError(f"expected single, double or a width in inches: {error}", where="--width") from None
 
 
-def export_figures(inputs: ReportInputs, out_dir: Path, style: FigureStyle, fmt: FigureFormat) -> list[Path]:
+def export_figures(report: ReportDigest | ReportInputs, out_dir: Path, style: FigureStyle, fmt: FigureFormat) -> list[Path]:
     """Draw and write every figure of one experiment's report in ``style``.
 
     Parameters
     ----------
-    inputs : ReportInputs
-        The experiment's data (see :func:`plpipe.report.load.inputs_from_processed`).
+    report : ReportDigest or ReportInputs
+        The experiment's digest (see :func:`plpipe.report.load.digest_from_processed`;
+        whole columns are digested first).
     out_dir : Path
         Folder of this experiment's figures; created if missing.
     style : FigureStyle
@@ -78,7 +80,7 @@ def export_figures(inputs: ReportInputs, out_dir: Path, style: FigureStyle, fmt:
     """
     written = []
     with matplotlib.rc_context({**style.rc(), **SAVE_RC[fmt]}):  # type sizes are read while drawing and saving
-        for build in figure_builders(inputs, truth_positions(inputs), style):
+        for build in figure_builders(as_digest(report), style):
             spec = build()
             if spec is None:
                 continue

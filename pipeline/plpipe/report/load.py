@@ -1,7 +1,9 @@
-"""Reading one experiment's processed folder into :class:`ReportInputs`.
+"""Reading one experiment's processed folder into the report's :class:`~plpipe.report.digest.ReportDigest`.
 
-The report stage reads it with the experiment's config at hand
-(:mod:`plpipe.stages.report`); ``plpipe export --figures`` reads it from the
+The tables are read block by block (:class:`TableSource`: the tables of an
+experiment line up row for row, so their blocks are zipped), never whole.
+The report stage reads them with the experiment's config at hand
+(:mod:`plpipe.stages.report`); ``plpipe export --figures`` reads them from the
 processed folder alone (:func:`inputs_from_processed`): the systems come
 from check.json, the bias columns from bias.parquet's schema and the RLS
 settings from its metadata. A processed folder holds no truth, metadata nor
@@ -11,19 +13,23 @@ display labels, so those figures are left out or names shown as written.
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pyarrow.parquet as pq
 from plpipe.errors import InputError
-from plpipe.io.parquet import read_metadata, read_table_columns
+from plpipe.io.columns import CHUNK_ROWS
+from plpipe.io.parquet import iter_chunks, read_metadata, read_rows, read_table_columns
+from plpipe.report.digest import TRUE_X, TRUE_Y, ReportDigest, build_digest
 from plpipe.report.export import read_check
-from plpipe.report.inputs import COVARIANCE, Columns, ReportInputs
+from plpipe.report.inputs import COVARIANCE, ReportDocuments
 from plpipe.report.style import MLE
+from plpipe.report.truth import truth_on_samples
 
-FULL_PRECISION_SAMPLES = 2_000_000  # above this, the report reads single precision (plenty to draw: 3e-8 relative)
+TRUE_T = "true_t"  # the truth's own time column, compared with the samples' block by block
 
 
 @dataclass(frozen=True)
@@ -37,28 +43,125 @@ class ProcessedFiles:
     check: Path
 
 
-def read_frames(
-    files: ProcessedFiles, systems: Sequence[str], bias_columns: Sequence[str], samples: int
-) -> dict[str, Columns]:
-    """Only the columns the report draws; on long logs everything but time in single precision.
+def column_files(files: ProcessedFiles, systems: Sequence[str], bias_columns: Sequence[str]) -> dict[str, tuple[Path, str]]:
+    """Where every column the report reads lives: ``name -> (file, column in it)``."""
+    located = {"t": (files.positions, "t"), "yr_lo": (files.ingest, "yr_lo"), "yr_hi": (files.ingest, "yr_hi")}
+    for name in (*systems, MLE):
+        table = files.fused if name == MLE else files.positions
+        located.update({f"{name}_{q}": (table, f"{name}_{q}") for q in ("x", "y", *COVARIANCE)})
+        located.update({f"{name}_{q}_corr": (files.bias, f"{name}_{q}_corr") for q in ("x", "y")})
+    located.update({c: (files.bias, c) for c in bias_columns})
+    return located
 
-    Returns
-    -------
-    dict
-        ``ingest``, ``positions``, ``fused`` and ``bias`` column mappings
-        (see :class:`ReportInputs`), each ``samples`` rows long.
+
+@dataclass
+class TruthFile:
+    """``truth.parquet`` of a simulated experiment, as the true position at the sample times.
+
+    Where it holds a row per sample on the sample times it is read block by
+    block with the tables; otherwise (other times or another length) it is
+    read whole once and interpolated (:func:`plpipe.report.truth.truth_on_samples`).
     """
-    wanted = {  # the report's time axis comes from positions: the other tables' rows line up with it
-        "ingest": (files.ingest, ["yr_lo", "yr_hi"]),
-        "positions": (files.positions, ["t"] + [f"{n}_{q}" for n in systems for q in ("x", "y", *COVARIANCE)]),
-        "fused": (files.fused, [f"{MLE}_{q}" for q in ("x", "y", *COVARIANCE)]),
-        "bias": (files.bias, [*bias_columns] + [f"{n}_{q}_corr" for n in [*systems, MLE] for q in ("x", "y")]),
-    }
-    frames = {}
-    for key, (path, columns) in wanted.items():
-        single = [c for c in columns if c != "t"] if samples > FULL_PRECISION_SAMPLES else []
-        frames[key] = read_table_columns(path, columns, samples, single)
-    return frames
+
+    path: Path
+    aligned: bool
+    _whole: tuple[np.ndarray, np.ndarray, np.ndarray] | None = field(default=None, repr=False)
+
+    def whole(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``t, x, y`` of the whole truth [s, m, m] (read on first use)."""
+        if self._whole is None:
+            columns = read_table_columns(self.path, ["t", "x", "y"])
+            self._whole = (columns["t"], columns["x"], columns["y"])
+        return self._whole
+
+    def on_samples(self, t: np.ndarray, block: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """True x, y at the block's sample times [m] (``block`` holds the truth's own rows when aligned)."""
+        if self.aligned and np.array_equal(block[TRUE_T], t):
+            return block[TRUE_X], block[TRUE_Y]
+        return truth_on_samples(t, *self.whole())
+
+
+@dataclass(frozen=True)
+class TableSource:
+    """The processed tables as a :class:`~plpipe.report.path_view.Source`: zipped blocks, or a slice of rows.
+
+    Attributes
+    ----------
+    located : mapping of str to (Path, str)
+        File and column of every column name (:func:`column_files`).
+    samples : int
+        Rows of every table.
+    truth : TruthFile or None
+        Gives the columns ``true_x``, ``true_y`` when present.
+    block_rows : int
+        Rows per block.
+    """
+
+    located: Mapping[str, tuple[Path, str]]
+    samples: int
+    truth: TruthFile | None = None
+    block_rows: int = CHUNK_ROWS
+
+    def _by_file(self, columns: Sequence[str]) -> dict[Path, list[tuple[str, str]]]:
+        located = dict(self.located)
+        if self.truth is not None and self.truth.aligned:
+            located.update({TRUE_T: (self.truth.path, "t"), TRUE_X: (self.truth.path, "x"), TRUE_Y: (self.truth.path, "y")})
+        wanted = [c for c in columns if c not in (TRUE_X, TRUE_Y)]
+        if len(wanted) < len(columns):  # the truth at the sample times: from its own rows when aligned
+            wanted += ["t", *([TRUE_T, TRUE_X, TRUE_Y] if TRUE_X in located else [])]
+        grouped: dict[Path, list[tuple[str, str]]] = {}
+        for name in dict.fromkeys(wanted):
+            path, column = located[name]
+            grouped.setdefault(path, []).append((name, column))
+        return grouped
+
+    def _named(self, parts: Sequence[Mapping[str, np.ndarray]], grouped: dict[Path, list[tuple[str, str]]],
+               columns: Sequence[str]) -> dict[str, np.ndarray]:
+        block = {name: part[column] for part, pairs in zip(parts, grouped.values()) for name, column in pairs}
+        if TRUE_X in columns and self.truth is not None:
+            block[TRUE_X], block[TRUE_Y] = self.truth.on_samples(block["t"], block)
+        return block
+
+    def blocks(self, columns: Sequence[str]) -> Iterator[dict[str, np.ndarray]]:
+        """Consecutive blocks of the columns, the tables zipped row for row."""
+        grouped = self._by_file(columns)
+        streams = [iter_chunks(path, [c for _, c in pairs], self.block_rows) for path, pairs in grouped.items()]
+        try:
+            for parts in zip(*streams, strict=True):
+                yield self._named(parts, grouped, columns)
+        except ValueError:  # zip: one table ended before the others
+            raise InputError("the processed tables differ in length (run the earlier stages again)",
+                             next(iter(grouped))) from None
+
+    def rows(self, columns: Sequence[str], start: int, stop: int) -> dict[str, np.ndarray]:
+        """Rows ``start`` to ``stop - 1`` of the columns, from the row groups that hold them."""
+        grouped = self._by_file(columns)
+        parts = [read_rows(path, [c for _, c in pairs], start, stop) for path, pairs in grouped.items()]
+        return self._named(parts, grouped, columns)
+
+
+def truth_file(path: Path, samples: int) -> TruthFile | None:
+    """The truth of a simulated experiment at ``path`` if there is one (aligned when it has a row per sample)."""
+    if not path.is_file():
+        return None
+    try:
+        rows = pq.read_metadata(path).num_rows
+    except (OSError, ValueError) as error:
+        raise InputError(f"cannot read the truth: {error}", path) from None
+    return TruthFile(path, rows == samples)
+
+
+def read_digest(files: ProcessedFiles, documents: ReportDocuments, bias_columns: Sequence[str],
+                truth: TruthFile | None = None) -> ReportDigest:
+    """The report's digest of one processed folder, read block by block.
+
+    Raises
+    ------
+    InputError
+        A file is missing or unreadable, or the tables do not line up.
+    """
+    source = TableSource(column_files(files, documents.systems, bias_columns), logged_samples(files), truth)
+    return build_digest(source, documents, bias_columns, truth is not None)
 
 
 def logged_samples(files: ProcessedFiles) -> int:
@@ -80,8 +183,8 @@ def _bias_columns_in_schema(path: Path, systems: Sequence[str]) -> list[str]:
     return found
 
 
-def inputs_from_processed(files: ProcessedFiles) -> ReportInputs:
-    """Everything the report's figures need, from one processed folder alone.
+def inputs_from_processed(files: ProcessedFiles) -> ReportDigest:
+    """The digest the report's figures are drawn from, from one processed folder alone.
 
     Raises
     ------
@@ -96,9 +199,5 @@ def inputs_from_processed(files: ProcessedFiles) -> ReportInputs:
     bias_meta = read_metadata(files.bias)
     rls: Mapping[str, Any] = bias_meta.get("rls") or {}
     provenance = {**bias_meta.get("provenance", {}), **{k: rls[k] for k in ("lambda", "mode", "engine") if k in rls}}
-    return ReportInputs(
-        check=check,
-        provenance=provenance,
-        rls_diagnostics=bias_meta.get("diagnostics", {}),
-        **read_frames(files, systems, _bias_columns_in_schema(files.bias, systems), logged_samples(files)),
-    )
+    documents = ReportDocuments(check=check, provenance=provenance, rls_diagnostics=bias_meta.get("diagnostics", {}))
+    return read_digest(files, documents, _bias_columns_in_schema(files.bias, systems))

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 from plpipe.report.numbers import MISSING, format_fixed
 from plpipe.report.style import display_name
+from plpipe.report.timeline import Timeline, clipped_index
 
 MRAD_PER_RAD = 1e3  # [mrad/rad]
 BIAS_DECIMALS = 4  # [mrad]: 0.1 urad, below a PL's encoder resolution of 5 urad
@@ -108,28 +109,43 @@ def settled_samples(diagnostics: Mapping[str, Any], samples: int) -> dict[str, i
     return {name: int(s) for name, s in zip(names, settled) if s is not None and 0 <= s < samples}
 
 
-def _time_text(sample: float, t: np.ndarray) -> str:
+def named_samples(diagnostics: Mapping[str, Any], samples: int) -> set[int]:
+    """Indices of every sample whose time the view or the figures ask a :class:`Timeline` for (clipped to the log).
+
+    Settling samples, the sample of the peak variance growth and the traced
+    samples (``trace_samples``, when it is a list of numbers).
+    """
+    if samples == 0:
+        return set()
+    wanted = [*_numbers(diagnostics, "settled_after", len(_labels(diagnostics)))]
+    wanted.append(diagnostics.get("peak_variance_growth_sample"))
+    traced = diagnostics.get("trace_samples")
+    if isinstance(traced, (list, tuple)):
+        wanted += list(traced)
+    return {clipped_index(float(s), samples) for s in wanted if _is_number(s)}
+
+
+def _time_text(sample: float, timeline: Timeline) -> str:
     """Time of a sample from the start of the log [s] (the index clipped to the log)."""
-    if t.size == 0:
+    if timeline.samples == 0:
         return MISSING
-    index = int(min(max(sample, 0), t.size - 1))
-    return format_fixed(float(t[index] - t[0]), SECONDS_DECIMALS)
+    return format_fixed(timeline.at(sample) - timeline.first, SECONDS_DECIMALS)
 
 
-def _settled_text(sample: float | None, t: np.ndarray, samples: int) -> str:
+def _settled_text(sample: float | None, timeline: Timeline, samples: int) -> str:
     """Time after which an unknown stayed in its band [s], or ``not settled`` by the end of the log."""
     if sample is None:
         return MISSING
-    return "not settled" if sample >= samples else _time_text(sample, t)
+    return "not settled" if sample >= samples else _time_text(sample, timeline)
 
 
 def _unknown_rows(
-    diagnostics: Mapping[str, Any], t: np.ndarray, final_bias: Mapping[str, float], labels: Mapping[str, str]
+    diagnostics: Mapping[str, Any], timeline: Timeline, final_bias: Mapping[str, float], labels: Mapping[str, str]
 ) -> tuple[UnknownRow, ...]:
     names = _labels(diagnostics)
     count = len(names)
     samples = diagnostics.get("samples")
-    samples = int(samples) if _is_number(samples) else t.size
+    samples = int(samples) if _is_number(samples) else timeline.samples
     prior = _numbers(diagnostics, "prior_variance", count)
     final = _numbers(diagnostics, "final_variance", count)
     settled = _numbers(diagnostics, "settled_after", count)
@@ -139,7 +155,7 @@ def _unknown_rows(
         rows.append(UnknownRow(
             unknown=unknown_name(name, labels),
             final_bias_mrad=MISSING if bias is None else format_fixed(bias * MRAD_PER_RAD, BIAS_DECIMALS),
-            settled_after_s=_settled_text(settled[j], t, samples),
+            settled_after_s=_settled_text(settled[j], timeline, samples),
             prior_variance=_variance_text(prior[j]),
             final_variance=_variance_text(final[j]),
         ))
@@ -170,7 +186,7 @@ def _weak_direction_sentence(index: int, direction: Mapping[str, Any], names: Se
             f"information, mostly {combination.replace('+ -', '- ')}.{held}")
 
 
-def _facts(diagnostics: Mapping[str, Any], t: np.ndarray, labels: Mapping[str, str]) -> list[str]:
+def _facts(diagnostics: Mapping[str, Any], timeline: Timeline, labels: Mapping[str, str]) -> list[str]:
     facts = []
     lam, engine, samples = (diagnostics.get(k) for k in ("forgetting_factor", "engine", "samples"))
     if _is_number(lam):
@@ -186,7 +202,7 @@ def _facts(diagnostics: Mapping[str, Any], t: np.ndarray, labels: Mapping[str, s
                              ("peak_variance_growth", "peak_variance_growth_label", "peak_variance_growth_sample"))
     if _is_number(growth):
         who = unknown_name(label, labels) if isinstance(label, str) else ""
-        when = f"at t = {_time_text(sample, t)} s" if _is_number(sample) else ""
+        when = f"at t = {_time_text(sample, timeline)} s" if _is_number(sample) else ""
         detail = ", ".join(part for part in (who, when) if part)
         windup = diagnostics.get("windup") is True
         facts.append(("Covariance wind-up" if windup else "No covariance wind-up")
@@ -209,7 +225,7 @@ def _warnings(diagnostics: Mapping[str, Any]) -> tuple[str, ...]:
 
 def rls_view(
     diagnostics: Mapping[str, Any],
-    t: np.ndarray,
+    timeline: Timeline,
     final_bias: Mapping[str, float],
     labels: Mapping[str, str] | None = None,
 ) -> RlsView:
@@ -219,18 +235,18 @@ def rls_view(
     ----------
     diagnostics : mapping
         What the bias stage stored (any JSON; malformed entries show as ``n/a``).
-    t : ndarray, shape (n,)
-        Sample times [s] (settling times are counted from ``t[0]``).
+    timeline : Timeline
+        The log's sample times (settling times are counted from its first),
+        holding every sample of :func:`named_samples`.
     final_bias : mapping of str to float
         Bias estimate of each unknown after the last sample, by label [rad].
     labels : mapping of str to str, optional
         Display label of each system.
     """
     labels = labels or {}
-    t = np.asarray(t, dtype=float)
     return RlsView(
-        unknowns=_unknown_rows(diagnostics, t, final_bias, labels),
-        facts=tuple(_facts(diagnostics, t, labels)),
+        unknowns=_unknown_rows(diagnostics, timeline, final_bias, labels),
+        facts=tuple(_facts(diagnostics, timeline, labels)),
         warnings=_warnings(diagnostics),
         windup=diagnostics.get("windup") is True,
     )

@@ -7,6 +7,7 @@ judged directly instead of through the laser interval (Eq. 31).
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import dataclass
 
 import numpy as np
 from plpipe.errors import InputError
@@ -54,42 +55,58 @@ def truth_on_samples(t: np.ndarray, truth_t: np.ndarray, truth_x: np.ndarray, tr
     return x, y
 
 
-def error_statistics(ex: np.ndarray, ey: np.ndarray) -> tuple[float, float, float]:
-    """Mean error vector and RMS distance over the samples where both are finite.
+@dataclass(frozen=True)
+class ErrorSums:
+    """Running sums of an estimate's error against the truth, so a log can be read in blocks.
 
-    Parameters
+    Attributes
     ----------
-    ex, ey : ndarray, shape (n,)
-        Estimate minus truth in x and y [m].
-
-    Returns
-    -------
-    mean_ex, mean_ey, rms : float
-        ``mean(ex)``, ``mean(ey)`` and ``sqrt(mean(ex^2 + ey^2))`` [m]; NaN if no sample is finite.
+    samples : int
+        Samples where both error components are finite.
+    sum_ex, sum_ey : float
+        Sums of the x and y errors [m].
+    sum_squared : float
+        Sum of ``ex^2 + ey^2`` [m^2].
     """
-    finite = np.isfinite(ex) & np.isfinite(ey)
-    if not np.any(finite):
-        return np.nan, np.nan, np.nan
-    if not np.all(finite):  # copy out the finite samples only when some are not
-        ex, ey = ex[finite], ey[finite]
-    # rms = sqrt(sum(ex^2 + ey^2) / n), the sums of squares as dot products (no temporary arrays)
-    return float(np.mean(ex)), float(np.mean(ey)), float(np.sqrt((np.dot(ex, ex) + np.dot(ey, ey)) / ex.size))
+
+    samples: int = 0
+    sum_ex: float = 0.0
+    sum_ey: float = 0.0
+    sum_squared: float = 0.0
+
+    def add(self, ex: np.ndarray, ey: np.ndarray) -> ErrorSums:
+        """The sums with the samples of one block added (those with a non-finite component left out).
+
+        Parameters
+        ----------
+        ex, ey : ndarray, shape (m,)
+            Estimate minus truth in x and y [m].
+        """
+        finite = np.isfinite(ex) & np.isfinite(ey)
+        if not np.all(finite):  # copy out the finite samples only when some are not
+            ex, ey = ex[finite], ey[finite]
+        return ErrorSums(  # the sums of squares as dot products: no temporary arrays
+            self.samples + int(ex.size), self.sum_ex + float(np.sum(ex)), self.sum_ey + float(np.sum(ey)),
+            self.sum_squared + float(np.dot(ex, ex) + np.dot(ey, ey)),
+        )
+
+    def statistics(self) -> tuple[float, float, float]:
+        """``mean(ex)``, ``mean(ey)`` and ``sqrt(mean(ex^2 + ey^2))`` [m]; NaN if no sample was finite."""
+        if not self.samples:
+            return np.nan, np.nan, np.nan
+        return self.sum_ex / self.samples, self.sum_ey / self.samples, float(np.sqrt(self.sum_squared / self.samples))
 
 
-def truth_error_table(
-    experiment: str, before: Mapping[str, XY], after: Mapping[str, XY], truth_xy: XY
-) -> Table:
+def truth_error_table(experiment: str, sums: Mapping[str, tuple[ErrorSums, ErrorSums]]) -> Table:
     """Errors against the truth before and after bias removal, one row per estimate.
 
     Parameters
     ----------
     experiment : str
         Experiment name of every row.
-    before, after : mapping of str to (x, y)
-        Every system's and the MLE's position before and after bias removal
-        (Eq. 35), ndarrays of shape (n,) [m], same keys in both.
-    truth_xy : (x, y)
-        True position at the same samples [m] (see :func:`truth_on_samples`).
+    sums : mapping of str to (ErrorSums, ErrorSums)
+        Every system's and the MLE's error sums before and after bias removal
+        (Eq. 35), in row order.
 
     Returns
     -------
@@ -97,11 +114,8 @@ def truth_error_table(
         Columns ``experiment, system, mean_ex_before_um, mean_ey_before_um,
         rms_before_um, mean_ex_after_um, mean_ey_after_um, rms_after_um`` [um].
     """
-    true_x, true_y = truth_xy
     rows = []
-    for name in before:
-        stats_before = error_statistics(before[name][0] - true_x, before[name][1] - true_y)
-        stats_after = error_statistics(after[name][0] - true_x, after[name][1] - true_y)
-        values = [v * UM_PER_M for v in stats_before + stats_after]
+    for name, (before, after) in sums.items():
+        values = [v * UM_PER_M for v in before.statistics() + after.statistics()]
         rows.append((experiment, name, *values))
     return Table(TRUTH_COLUMNS, tuple(rows))

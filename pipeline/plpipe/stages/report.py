@@ -14,14 +14,14 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-import pyarrow.parquet as pq
 from plpipe.io.columns import bias_columns
 from plpipe.io.experiment import StageContext
 from plpipe.io.overlap import Background
-from plpipe.io.parquet import read_metadata, read_table_columns
-from plpipe.report.inputs import Columns, ReportInputs
+from plpipe.io.parquet import read_metadata
+from plpipe.report.digest import ReportDigest
+from plpipe.report.inputs import ReportDocuments
 from plpipe.report.layout import written_files
-from plpipe.report.load import ProcessedFiles, logged_samples, read_frames
+from plpipe.report.load import ProcessedFiles, logged_samples, read_digest, truth_file as truth_on_disk
 from plpipe.stages import bias, check, fuse, ingest, positions
 
 NAME = "report"
@@ -69,34 +69,24 @@ def processed_files(folder: Path) -> ProcessedFiles:
     return ProcessedFiles(*(folder / stage.OUTPUT for stage in (ingest, positions, fuse, bias, check)))
 
 
-def _truth(ctx: StageContext) -> Columns | None:
-    path = truth_file(ctx)
-    if not path.is_file():
-        return None
-    handle = pq.ParquetFile(path)
-    wanted = [c for c in ("t", "x", "y") if c in handle.schema_arrow.names]
-    return read_table_columns(path, wanted, handle.metadata.num_rows)
-
-
 def _import_drawing() -> ModuleType:
     """Import the modules that draw the report (matplotlib, only when a report is drawn); return the page module."""
     return [importlib.import_module(name) for name in DRAWING_MODULES][0]
 
 
-def _inputs(ctx: StageContext) -> ReportInputs:
-    """Read everything the report shows."""
+def _digest(ctx: StageContext) -> ReportDigest:
+    """Read everything the report shows, block by block."""
     files = processed_files(ctx.processed)
     bias_meta = read_metadata(ctx.processed / bias.OUTPUT)
-    provenance = {**bias_meta.get("provenance", {}), **bias.recorded_rls(ctx)}
-    return ReportInputs(
+    documents = ReportDocuments(
         check=check.load(ctx),
-        provenance=provenance,
+        provenance={**bias_meta.get("provenance", {}), **bias.recorded_rls(ctx)},
         rls_diagnostics=bias_meta.get("diagnostics", {}),
         metadata=ctx.config.metadata,
-        truth=_truth(ctx),
         labels={s.name: s.label for s in ctx.config.systems if s.label},
-        **read_frames(files, [s.name for s in ctx.config.systems], bias_columns(ctx.config), logged_samples(files)),
     )
+    truth = truth_on_disk(truth_file(ctx), logged_samples(files))
+    return read_digest(files, documents, bias_columns(ctx.config), truth)
 
 
 def run(ctx: StageContext) -> Path:
@@ -104,6 +94,6 @@ def run(ctx: StageContext) -> Path:
     # Importing holds the interpreter, reading Parquet mostly does not: a thread imports while this one reads.
     # It is joined before drawing starts (the drawing forks a worker process, see plpipe.report.worker).
     drawing = Background(_import_drawing)
-    report_inputs = _inputs(ctx)
+    digest = _digest(ctx)
     page = drawing.result()  # an import error is raised here
-    return page.render_report(report_inputs, ctx.reports, parallel=ctx.options.report_worker)
+    return page.render_report(digest, ctx.reports, parallel=ctx.options.report_worker)
