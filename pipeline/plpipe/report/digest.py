@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from plpipe.errors import InputError
 from plpipe.io.columns import CHUNK_ROWS
+from plpipe.io.overlap import read_ahead
 from plpipe.report.decimate import DISPLAY_BUCKETS, Band, BandBuilder, BlockCursor, BucketGrid, Envelope, EnvelopeBuilder
 from plpipe.report.inputs import ReportDocuments, ReportInputs, bias_columns_by_system
 from plpipe.report.path_view import POSES_PER_PATH, PathView, ReferenceX, Source, streamed_path_view
@@ -204,7 +205,7 @@ def build_digest(source: Source, documents: ReportDocuments, bias_columns: Seque
     grid = _grid(source, buckets)
     named = named_samples(documents.rls_diagnostics, grid.samples)
     scan = _Pass(grid, documents.estimates, bias_columns, sorted(named), truth)
-    for block in source.blocks(scan.columns()):
+    for block in read_ahead(source.blocks(scan.columns())):  # the next block is decoded meanwhile (Arrow frees the GIL)
         scan.add(block)
     scan.cursor.close()
     grouped = bias_columns_by_system(documents.systems, bias_columns)

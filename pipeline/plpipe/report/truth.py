@@ -85,9 +85,9 @@ class ErrorSums:
         finite = np.isfinite(ex) & np.isfinite(ey)
         if not np.all(finite):  # copy out the finite samples only when some are not
             ex, ey = ex[finite], ey[finite]
-        return ErrorSums(  # the sums of squares as dot products: no temporary arrays
+        return ErrorSums(  # sums of squares by einsum: no temporary arrays, no BLAS threads (np.dot's)
             self.samples + int(ex.size), self.sum_ex + float(np.sum(ex)), self.sum_ey + float(np.sum(ey)),
-            self.sum_squared + float(np.dot(ex, ex) + np.dot(ey, ey)),
+            self.sum_squared + float(np.einsum("i,i->", ex, ex) + np.einsum("i,i->", ey, ey)),
         )
 
     def statistics(self) -> tuple[float, float, float]:
