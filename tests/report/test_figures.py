@@ -8,9 +8,39 @@ from matplotlib.collections import PolyCollection
 from matplotlib.colors import to_rgba
 from matplotlib.lines import Line2D
 from plpipe.report import figures
+from plpipe.report.decimate import DISPLAY_BUCKETS, BandBuilder, BlockCursor, BucketGrid, EnvelopeBuilder
+from plpipe.report.digest import ArraySource
 from plpipe.report.figure_files import inline_svg, save_figure
+from plpipe.report.path_view import POSES_PER_PATH, ReferenceX, streamed_path_view
 
 MM_TOL = 1e-9  # [mm]
+
+
+def envelope(t, y):
+    """The display envelope of a whole series."""
+    grid = BucketGrid(t[0], t[-1], t.size, DISPLAY_BUCKETS)
+    builder = EnvelopeBuilder(grid)
+    builder.add(BlockCursor(grid).block(t), y)
+    return builder.result()
+
+
+def band(t, lower, upper):
+    grid = BucketGrid(t[0], t[-1], t.size, DISPLAY_BUCKETS)
+    builder = BandBuilder(grid)
+    builder.add(BlockCursor(grid).block(t), lower, upper)
+    return builder.result()
+
+
+def path_view(t, paths, covariances):
+    """The path figure's view of whole columns, the first path the reference."""
+    columns = {"t": t}
+    for name, (x, y) in paths.items():
+        columns.update({f"{name}_x": x, f"{name}_y": y})
+        columns.update(dict(zip((f"{name}_sxx", f"{name}_sxy", f"{name}_syy"), covariances[name])))
+    x = next(iter(paths.values()))[0]
+    reference = ReferenceX(float(np.mean(x)), float(np.min(x)), float(np.max(x)))
+    grid = BucketGrid(t[0], t[-1], t.size, DISPLAY_BUCKETS)
+    return streamed_path_view(ArraySource(columns, t.size), list(paths), reference, grid, POSES_PER_PATH)
 
 
 def data_lines(ax) -> list[Line2D]:
@@ -27,12 +57,12 @@ def weaving():
     y["pl1"][54_321] = 0.047  # a spike the envelope must keep
     lo, hi = np.full(t.size, 0.04835), np.full(t.size, 0.04895)
     means = {name: float(np.mean(values)) for name, values in y.items()}
-    return t, y, (t, lo, hi), means
+    return (t[0], t[-1]), {name: envelope(t, v) for name, v in y.items()}, band(t, lo, hi), means
 
 
 def test_y_over_time_uses_paper_colours_envelopes_and_dashed_means(weaving):
-    t, y, laser, means = weaving
-    figure = figures.y_over_time(t, y, laser, means, (0.04835, 0.04895), (1.0, 9.0), "before")
+    span, y, laser, means = weaving
+    figure = figures.y_over_time(span, y, laser, means, (0.04835, 0.04895), (1.0, 9.0), "before")
     ax = figure.axes[0]
     lines = {line.get_label(): line for line in data_lines(ax)}
     assert list(lines) == ["manipulator", "pl1", "pl2", "MLE"]  # names as written, no capitalisation
@@ -50,8 +80,9 @@ def test_y_over_time_uses_paper_colours_envelopes_and_dashed_means(weaving):
 
 def test_bias_convergence_has_one_panel_per_system_in_mrad():
     t = np.linspace(0.0, 1.0, 50)
-    biases = {"manipulator": {"Δθ1": 1e-3 * t, "Δθ2": -2e-3 * t}, "pl1": {"Δθ1": 5e-4 * t}}
-    figure = figures.bias_convergence(t, biases, labels={"pl1": "PL 1 (left)"})
+    biases = {"manipulator": {"Δθ1": envelope(t, 1e-3 * t), "Δθ2": envelope(t, -2e-3 * t)},
+              "pl1": {"Δθ1": envelope(t, 5e-4 * t)}}
+    figure = figures.bias_convergence(biases, labels={"pl1": "PL 1 (left)"})
     assert [ax.get_title() for ax in figure.axes] == ["manipulator", "PL 1 (left)"]
     np.testing.assert_allclose(figure.axes[0].get_lines()[1].get_ydata(), -2.0 * t, atol=1e-12)
 
@@ -63,11 +94,11 @@ def test_path_ellipses_are_magnified_by_the_reported_scale():
     sxx, syy = (6e-6) ** 2, (1e-5) ** 2  # largest semi-axis 10 um
     cov = {name: (np.full(t.size, sxx), np.zeros(t.size), np.full(t.size, syy)) for name in paths}
     sigma = {name: np.array([[sxx, 0.0], [0.0, syy]]) for name in paths}
-    figure, scale = figures.path_with_ellipses(t, paths, cov, sigma)
+    figure, scale = figures.path_with_ellipses(path_view(t, paths, cov), sigma)
     assert scale == 20.0  # 0.1 * 2 mm / 10 um = 20, a nice value
     ax_path, ax_mean = figure.axes[:2]
     outlines = [line for line in ax_path.get_lines() if len(line.get_xdata()) == 73]
-    assert len(outlines) == 2 * figures.ELLIPSES_PER_PATH
+    assert len(outlines) == 2 * POSES_PER_PATH
     first = outlines[0]
     centre_x = 0.5 * (np.max(first.get_xdata()) + np.min(first.get_xdata()))
     assert np.max(first.get_ydata()) - 50.0 == pytest.approx(scale * 1e-2, rel=2e-3)  # 20 x 10 um in mm
@@ -83,11 +114,11 @@ def test_a_long_weave_is_drawn_over_two_periods_with_ellipses_spread_along_x():
     y = 0.050 + 0.002 * np.sin(2 * np.pi * 0.35 * t)
     paths = {"manipulator": (x, y), "mle": (x, y - 1e-3)}
     cov = {name: (np.full(t.size, 4e-11), np.zeros(t.size), np.full(t.size, 1e-10)) for name in paths}
-    figure, _ = figures.path_with_ellipses(t, paths, cov, {})
+    figure, _ = figures.path_with_ellipses(path_view(t, paths, cov), {})
     ax_path = figure.axes[0]
     path_line = next(line for line in ax_path.get_lines() if line.get_label() == "manipulator")
     assert len(path_line.get_xdata()) == pytest.approx(2 * rate, abs=2)  # two periods of 1 s
-    outlines = [line for line in ax_path.get_lines() if len(line.get_xdata()) == 73][: figures.ELLIPSES_PER_PATH]
+    outlines = [line for line in ax_path.get_lines() if len(line.get_xdata()) == 73][:POSES_PER_PATH]
     centres = sorted(0.5 * (np.max(o.get_xdata()) + np.min(o.get_xdata())) for o in outlines)
     np.testing.assert_allclose(centres, np.linspace(428.0, 460.0, 5), atol=0.2)  # [mm] inset 10 % of 40 mm
 
@@ -95,9 +126,9 @@ def test_a_long_weave_is_drawn_over_two_periods_with_ellipses_spread_along_x():
 def test_truth_errors_figure_has_before_and_after_panels():
     t = np.linspace(0.0, 1.0, 20)
     true_y = 0.048 + 1e-3 * np.sin(t)
-    before = {"manipulator": true_y + 1.3e-3, "mle": true_y + 3e-4}
-    after = {"manipulator": true_y + 1e-6, "mle": true_y.copy()}
-    figure = figures.truth_errors(t, before, after, true_y)
+    before = {"manipulator": envelope(t, np.full(t.size, 1.3e-3)), "mle": envelope(t, np.full(t.size, 3e-4))}
+    after = {"manipulator": envelope(t, np.full(t.size, 1e-6)), "mle": envelope(t, np.zeros(t.size))}
+    figure = figures.truth_errors(before, after)
     top, bottom = figure.axes[:2]
     assert (top.get_title(), bottom.get_title()) == ("before bias removal", "after bias removal")
     np.testing.assert_allclose(data_lines(top)[0].get_ydata(), 1300.0, atol=1e-9)  # [um]
@@ -105,9 +136,9 @@ def test_truth_errors_figure_has_before_and_after_panels():
 
 
 def test_saved_figures_are_deterministic_svg_and_pdf(tmp_path, weaving):
-    t, y, laser, means = weaving
+    span, y, laser, means = weaving
     saved = [
-        save_figure(figures.y_over_time(t, y, laser, means, (0.0483, 0.0490), (0.0, 10.0), "x"), "fig", tmp_path / d)
+        save_figure(figures.y_over_time(span, y, laser, means, (0.0483, 0.0490), (0.0, 10.0), "x"), "fig", tmp_path / d)
         for d in ("a", "b")
     ]
     assert saved[0].svg_path.read_bytes() == saved[1].svg_path.read_bytes()
@@ -128,8 +159,9 @@ def test_inline_svg_drops_the_prolog_and_metadata_and_prefixes_ids():
 
 def test_bias_convergence_marks_where_each_estimate_settled():
     t = np.linspace(0.0, 2.0, 201)
-    biases = {"pl1": {"Δθ1": 1e-3 * (1 - np.exp(-5 * t)), "Δθ2": np.full(t.size, -2e-4)}}
-    figure = figures.bias_convergence(t, biases, settled={"pl1": {"Δθ1": 120}})
+    settling = 1e-3 * (1 - np.exp(-5 * t))
+    biases = {"pl1": {"Δθ1": envelope(t, settling), "Δθ2": envelope(t, np.full(t.size, -2e-4))}}
+    figure = figures.bias_convergence(biases, settled={"pl1": {"Δθ1": (t[120], settling[120])}})
     dots = [line for line in figure.axes[0].get_lines() if line.get_marker() == "o"]
     assert len(dots) == 1  # Δθ2 has no settling sample: no dot
     assert dots[0].get_xdata()[0] == t[120]

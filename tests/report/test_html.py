@@ -168,7 +168,7 @@ def test_rls_diagnostics_are_a_table_per_unknown_with_warnings_as_sentences(rend
     rows = tree.by_id("rls-unknowns").rows()
     assert rows[0] == ["Unknown", "Final bias [mrad]", "Settled after [s]", "Prior variance [rad 2 ]",
                        "Final variance [rad 2 ]"]
-    seconds = format(inputs.t[400] - inputs.t[0], ".2f")
+    seconds = format(inputs.positions["t"][400] - inputs.positions["t"][0], ".2f")
     final = format(inputs.bias["manipulator_bias1"][-1] * 1e3, ".4f")  # [mrad]: 1e-4 rad settling to 99.3 %
     assert final == "0.0993" and rows[1] == ["manipulator Δθ1", final, seconds, "0.15", "n/a"]  # no final variance
     assert rows[9] == ["pl2 Δθ3", "0.0000", "0.00", "1e-10", "n/a"]

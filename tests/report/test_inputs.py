@@ -75,14 +75,14 @@ def test_series_come_in_config_order_with_the_mle_last(make_inputs):
     inputs = make_inputs(samples=40)
     assert inputs.systems == ("manipulator", "pl1", "pl2")
     assert inputs.estimates == ("manipulator", "pl1", "pl2", "mle")
-    before, after = inputs.xy_before(), inputs.xy_after()
-    np.testing.assert_array_equal(before["mle"][1], inputs.fused["mle_y"])
-    np.testing.assert_array_equal(after["pl1"][0], inputs.bias["pl1_x_corr"])
-    assert inputs.covariances()["pl2"][2][0] == inputs.positions["pl2_syy"][0]
+    columns = inputs.columns()
+    np.testing.assert_array_equal(columns["mle_y"], inputs.fused["mle_y"])
+    np.testing.assert_array_equal(columns["pl1_x_corr"], inputs.bias["pl1_x_corr"])
+    assert columns["t"] is inputs.positions["t"] and columns["yr_lo"] is inputs.ingest["yr_lo"]
 
 
 def test_bias_columns_are_found_by_joint_number(make_inputs):
     inputs = make_inputs(samples=40)
     shuffled = {c: inputs.bias[c] for c in ["t", "pl1_bias3", "pl1_bias1", "pl1_bias2", *[c for c in inputs.bias if "corr" in c]]}
     columns = dataclasses.replace(inputs, bias={**shuffled, "pl10_bias1": np.zeros(40)}).bias_columns()
-    assert columns == {"pl1": ["pl1_bias1", "pl1_bias2", "pl1_bias3"]}
+    assert columns == ["pl1_bias1", "pl1_bias2", "pl1_bias3"]

@@ -65,8 +65,9 @@ def test_the_report_style_would_leave_type3_fonts(inputs, tmp_path):
     """The check above can fail: matplotlib's default PDF fonts are Type 3."""
     required_tool("pdffonts", "apt-get install -y poppler-utils")
     from plpipe.report.assemble import figure_builders
+    from plpipe.report.digest import digest_of_inputs
 
-    spec = figure_builders(inputs, None)[0]()
+    spec = figure_builders(digest_of_inputs(inputs))[0]()
     path = tmp_path / "report-style.pdf"
     spec.figure.savefig(path, format="pdf")
     assert any(row[1:3] == ["Type", "3"] for row in pdffonts(path))
@@ -110,10 +111,11 @@ def test_journal_figures_set_every_text_in_8_pt(inputs):
     import matplotlib
     from matplotlib.text import Text
     from plpipe.report.assemble import figure_builders
+    from plpipe.report.digest import digest_of_inputs
 
     style = parse_width("single")
     with matplotlib.rc_context(style.rc()):
-        for build in figure_builders(inputs, None, style):
+        for build in figure_builders(digest_of_inputs(inputs), style):
             figure = build().figure
             figure.canvas.draw()
             sizes = {t.get_fontsize() for t in figure.findobj(Text) if t.get_text() and t.get_visible()}

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from plpipe.report.rls_view import UnknownRow, rls_view, unknown_name
+from plpipe.report.rls_view import UnknownRow, named_samples, rls_view, unknown_name
+from plpipe.report.timeline import Timeline
 
-T = np.arange(1000) / 250.0  # [s] 4 s at 250 Hz
+TIMES = np.arange(1000) / 250.0  # [s] 4 s at 250 Hz
+T = Timeline(TIMES.size, TIMES[0], TIMES[-1], {i: float(TIMES[i]) for i in range(TIMES.size)})
 DIAGNOSTICS = {
     "forgetting_factor": 0.999999,
     "engine": "fast",
@@ -90,3 +92,16 @@ def test_settled_samples_leave_out_unsettled_and_malformed_entries():
 
     assert settled_samples(DIAGNOSTICS, 1000) == {"pl1_bias1": 500, "pl2_bias1": 0}  # 1000 = not settled
     assert settled_samples({"labels": ["a"], "settled_after": ["x"]}, 10) == {}
+
+
+def test_named_samples_are_the_settling_peak_and_traced_samples_clipped_to_the_log():
+    diagnostics = {**DIAGNOSTICS, "trace_samples": [0, 250, 5000, "x"]}
+    assert named_samples(diagnostics, 1000) == {500, 999, 0, 250}  # settled 1000 and traced 5000 clip to 999
+    assert named_samples(diagnostics, 0) == set()
+    assert named_samples({}, 1000) == set()
+
+
+def test_times_come_from_the_named_samples_only():
+    named = named_samples(DIAGNOSTICS, TIMES.size)
+    timeline = Timeline(TIMES.size, TIMES[0], TIMES[-1], {i: float(TIMES[i]) for i in named})
+    assert rls_view(DIAGNOSTICS, timeline, FINAL_BIAS) == rls_view(DIAGNOSTICS, T, FINAL_BIAS)

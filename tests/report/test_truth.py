@@ -6,9 +6,21 @@ import numpy as np
 import pandas as pd
 import pytest
 from plpipe.errors import InputError
-from plpipe.report.truth import TRUTH_COLUMNS, error_statistics, truth_error_table, truth_on_samples
+from plpipe.report.truth import TRUTH_COLUMNS, ErrorSums, truth_error_table, truth_on_samples
 
 UM_TOL = 1e-9  # [um]
+BLOCK_ORDER_REL = 1e-12  # sums block by block against sums of the whole columns (another summation order) [1]
+
+
+def error_statistics(ex: np.ndarray, ey: np.ndarray) -> tuple[float, float, float]:
+    return ErrorSums().add(ex, ey).statistics()
+
+
+def in_blocks(ex: np.ndarray, ey: np.ndarray, rows: int) -> ErrorSums:
+    sums = ErrorSums()
+    for start in range(0, ex.size, rows):
+        sums = sums.add(ex[start:start + rows], ey[start:start + rows])
+    return sums
 
 
 def test_truth_is_interpolated_linearly_and_nan_outside():
@@ -63,9 +75,11 @@ def test_table_rows_in_micrometres():
     rng = np.random.default_rng(0)
     true_x, true_y = rng.normal(0.4, 0.01, 50), rng.normal(0.05, 0.001, 50)
     offset = {"manipulator": (0.0, 1.3e-3), "mle": (2e-6, -1e-6)}
-    before = {n: (true_x + dx, true_y + dy) for n, (dx, dy) in offset.items()}
-    after = {n: (true_x, true_y + 1e-6) for n in offset}
-    errors = truth_error_table("e1", before, after, (true_x, true_y))
+
+    def sums(dx: float, dy: float) -> ErrorSums:
+        return ErrorSums().add((true_x + dx) - true_x, (true_y + dy) - true_y)
+
+    errors = truth_error_table("e1", {n: (sums(dx, dy), sums(0.0, 1e-6)) for n, (dx, dy) in offset.items()})
     assert errors.columns == TRUTH_COLUMNS
     table = pd.DataFrame(list(errors.rows), columns=list(errors.columns)).set_index("system")
     assert table.loc["manipulator", "mean_ey_before_um"] == pytest.approx(1300.0, abs=UM_TOL)
@@ -74,3 +88,23 @@ def test_table_rows_in_micrometres():
     assert table.loc["mle", "mean_ex_after_um"] == pytest.approx(0.0, abs=UM_TOL)
     assert table.loc["mle", "rms_after_um"] == pytest.approx(1.0, abs=UM_TOL)
     assert list(table["experiment"]) == ["e1", "e1"]
+
+
+@pytest.mark.parametrize("rows", [1_000, 4_097, 131_072, 500_000])
+def test_sums_block_by_block_equal_the_whole_columns_to_the_stated_tolerance(rows):
+    rng = np.random.default_rng(1)
+    n = 300_001
+    ex, ey = rng.normal(3.5e-4, 2e-5, n), rng.normal(-1e-6, 8e-6, n)  # a biased x error, a nearly unbiased y error
+    ex[::997] = np.nan
+    finite = np.isfinite(ex)
+    expected = (np.mean(ex[finite]), np.mean(ey[finite]), np.sqrt(np.mean(ex[finite] ** 2 + ey[finite] ** 2)))
+    streamed = in_blocks(ex, ey, rows)
+    assert streamed.samples == int(finite.sum())
+    for value, reference in zip(streamed.statistics(), expected):
+        assert value == pytest.approx(reference, rel=BLOCK_ORDER_REL, abs=0.0)
+
+
+def test_sums_of_a_block_with_no_finite_sample_add_nothing():
+    sums = ErrorSums().add(np.array([1.0, 2.0]), np.array([0.0, 0.0]))
+    assert sums.add(np.array([np.nan]), np.array([1.0])) == sums
+    assert sums.add(np.zeros(0), np.zeros(0)) == sums
