@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Mapping
+
 import numpy as np
+import pytest
 from plpipe.report.inputs import ReportInputs
+from plpipe.report.truth import ErrorSums
 
 SYSTEMS = ("manipulator", "pl1", "pl2")
 ESTIMATES = (*SYSTEMS, "mle")
@@ -17,6 +22,7 @@ RESOLUTION_M = {"manipulator": (6.01e-6, 9.83e-6), "pl1": (4.10e-6, 7.20e-6), "p
                 "mle": (3.43e-6, 5.66e-6)}
 CORRELATION = 0.4  # of x and y in every resolution covariance [1]
 UNTRUSTED = "<script>alert(1)</script>"
+SUMS_REL = 1e-12  # error sums block by block against other blocks (another summation order) [1]
 FINAL_BIAS_RAD = {"manipulator": (1e-4, -2e-4, 5e-5), "pl1": (3e-5, 0.0, -4e-5), "pl2": (-2e-5, 1e-5, 0.0)}
 
 
@@ -161,3 +167,26 @@ def build_inputs(samples: int = 600, truth: bool = True, passed: bool = True, me
         if metadata is None else metadata,
         truth=data["truth"] if truth else None,
     )
+
+
+def assert_same(a, b, where: str = "digest") -> None:
+    """Two report digests (or parts of them) equal: arrays exactly (NaN where NaN), error sums to SUMS_REL."""
+    if isinstance(a, ErrorSums):
+        assert a.samples == b.samples, where
+        for name in ("sum_ex", "sum_ey", "sum_squared"):
+            assert getattr(a, name) == pytest.approx(getattr(b, name), rel=SUMS_REL, abs=0.0), f"{where}.{name}"
+    elif dataclasses.is_dataclass(a):
+        for f in dataclasses.fields(a):
+            assert_same(getattr(a, f.name), getattr(b, f.name), f"{where}.{f.name}")
+    elif isinstance(a, Mapping):
+        assert list(a) == list(b), where
+        for key in a:
+            assert_same(a[key], b[key], f"{where}[{key!r}]")
+    elif isinstance(a, (tuple, list)):
+        assert len(a) == len(b), where
+        for k, (x, y) in enumerate(zip(a, b)):
+            assert_same(x, y, f"{where}[{k}]")
+    elif isinstance(a, np.ndarray):
+        np.testing.assert_array_equal(a, b, err_msg=where)
+    else:
+        assert a == b or (a != a and b != b), where

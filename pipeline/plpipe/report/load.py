@@ -118,6 +118,8 @@ class TableSource:
     def _named(self, parts: Sequence[Mapping[str, np.ndarray]], grouped: dict[Path, list[tuple[str, str]]],
                columns: Sequence[str]) -> dict[str, np.ndarray]:
         block = {name: part[column] for part, pairs in zip(parts, grouped.values()) for name, column in pairs}
+        if len({values.size for values in block.values()}) > 1:
+            raise InputError("the processed tables differ in length (run the earlier stages again)", next(iter(grouped)))
         if TRUE_X in columns and self.truth is not None:
             block[TRUE_X], block[TRUE_Y] = self.truth.on_samples(block["t"], block)
         return block
@@ -128,8 +130,8 @@ class TableSource:
         streams = [iter_chunks(path, [c for _, c in pairs], self.block_rows) for path, pairs in grouped.items()]
         try:
             for parts in zip(*streams, strict=True):
-                yield self._named(parts, grouped, columns)
-        except ValueError:  # zip: one table ended before the others
+                yield self._named(parts, grouped, columns)  # blocks of one length, or an InputError
+        except ValueError:  # zip: one table ended blocks before the others
             raise InputError("the processed tables differ in length (run the earlier stages again)",
                              next(iter(grouped))) from None
 

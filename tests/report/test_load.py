@@ -1,0 +1,99 @@
+"""Reading a processed folder block by block: the digest of the files is that of their whole columns."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+from plpipe.errors import InputError
+from plpipe.io.parquet import read_table_columns, write_chunks
+from plpipe.report.digest import TRUE_X, TRUE_Y, build_digest, digest_of_inputs
+from plpipe.report.inputs import ReportInputs
+from plpipe.report.load import (
+    TableSource,
+    TruthFile,
+    column_files,
+    inputs_from_processed,
+    logged_samples,
+    truth_file,
+)
+from plpipe.stages.report import processed_files
+
+from tests.helpers.report_fixtures import assert_same
+
+DEMO_TRUTH = Path(__file__).resolve().parents[2] / "raw" / "demo-weaving" / "truth.parquet"
+
+
+def whole_columns(folder: Path) -> ReportInputs:
+    """The processed folder as whole columns in memory, with the documents the export reads."""
+    files = processed_files(folder)
+    digest = inputs_from_processed(files)
+    tables = {}
+    for key in ("ingest", "positions", "fused", "bias"):
+        path = getattr(files, key)
+        tables[key] = read_table_columns(path, pq.read_schema(path).names)
+    truth = read_table_columns(DEMO_TRUTH, ["t", "x", "y"])
+    return ReportInputs(**digest.documents(), **tables, truth=truth)
+
+
+def test_the_digest_of_the_files_is_that_of_their_whole_columns(demo_processed):
+    files = processed_files(demo_processed)
+    inputs = whole_columns(demo_processed)
+    samples = logged_samples(files)
+    source = TableSource(column_files(files, inputs.systems, inputs.bias_columns()), samples,
+                         truth_file(DEMO_TRUTH, samples), block_rows=777)
+    assert source.truth.aligned
+    streamed = build_digest(source, inputs, inputs.bias_columns(), truth=True)
+    assert_same(streamed, digest_of_inputs(inputs, block_rows=samples))
+
+
+def test_truth_on_other_times_is_interpolated(demo_processed, tmp_path):
+    files = processed_files(demo_processed)
+    inputs = whole_columns(demo_processed)
+    t = inputs.positions["t"]
+    coarse = {"t": t[::3] + 1e-4, "x": inputs.truth["x"][::3], "y": inputs.truth["y"][::3]}
+    path = tmp_path / "truth.parquet"
+    pq.write_table(pa.table(coarse), path)
+    located = column_files(files, inputs.systems, ())
+    for truth in (truth_file(path, t.size), TruthFile(path, aligned=True)):  # another length; one of the same length
+        source = TableSource(located, t.size, truth, block_rows=1000)
+        block = next(source.blocks(["t", TRUE_X, TRUE_Y]))
+        x, y = (np.interp(t[:1000], coarse["t"], coarse[q], left=np.nan, right=np.nan) for q in "xy")
+        np.testing.assert_array_equal(block[TRUE_X], x)
+        np.testing.assert_array_equal(block[TRUE_Y], y)
+    assert not truth_file(path, t.size).aligned and truth_file(tmp_path / "none.parquet", t.size) is None
+
+
+def test_rows_across_row_groups_and_blocks_of_another_size(tmp_path):
+    columns = {"t": np.arange(10.0), "yr_lo": np.arange(10.0) * 2, "yr_hi": np.arange(10.0) * 3}
+    path = tmp_path / "ingest.parquet"
+    write_chunks(path, [{k: v[a:a + 4] for k, v in columns.items()} for a in (0, 4, 8)], "ingest", {})  # groups 4, 4, 2
+    source = TableSource({name: (path, name) for name in columns}, 10, block_rows=3)
+    for start, stop in [(0, 1), (3, 5), (2, 10), (9, 10), (4, 8)]:
+        np.testing.assert_array_equal(source.rows(["yr_hi"], start, stop)["yr_hi"], columns["yr_hi"][start:stop])
+    np.testing.assert_array_equal(np.concatenate([b["yr_lo"] for b in source.blocks(["yr_lo"])]), columns["yr_lo"])
+    assert [b["t"].size for b in source.blocks(["t"])] == [3, 3, 3, 1]
+    for start, stop in [(5, 11), (-1, 2), (3, 3)]:
+        with pytest.raises(InputError, match="not all in the table"):
+            source.rows(["t"], start, stop)
+
+
+def test_tables_of_different_length_are_refused(tmp_path):
+    short, long = tmp_path / "short.parquet", tmp_path / "long.parquet"
+    write_chunks(short, [{"t": np.arange(5.0)}], "ingest", {})
+    write_chunks(long, [{"yr_lo": np.arange(6.0)}], "ingest", {})
+    source = TableSource({"t": (short, "t"), "yr_lo": (long, "yr_lo")}, 6, block_rows=4)
+    with pytest.raises(InputError, match="differ in length"):
+        list(source.blocks(["t", "yr_lo"]))
+
+
+def test_the_export_reads_the_folder_without_config(demo_processed):
+    digest = inputs_from_processed(processed_files(demo_processed))
+    assert digest.truth is None and digest.labels == {} and digest.systems == ("manipulator", "pl1", "pl2")
+    assert {system: list(columns) for system, columns in digest.biases.items()} == {
+        system: [f"{system}_bias{j}" for j in (1, 2, 3)] for system in ("manipulator", "pl1", "pl2")}
+    assert digest.timeline.samples == 5000
+    assert not digest.path.whole and digest.path.span_s == (9.002, 11.002)  # two periods of the 1 Hz weave
