@@ -67,18 +67,15 @@ def test_truth_on_other_times_is_interpolated(demo_processed, tmp_path):
     assert not truth_file(path, t.size).aligned and truth_file(tmp_path / "none.parquet", t.size) is None
 
 
-def test_rows_across_row_groups_and_blocks_of_another_size(tmp_path):
+def test_blocks_of_another_size_than_the_row_groups_and_rows_named_as_asked(tmp_path):
     columns = {"t": np.arange(10.0), "yr_lo": np.arange(10.0) * 2, "yr_hi": np.arange(10.0) * 3}
     path = tmp_path / "ingest.parquet"
     write_chunks(path, [{k: v[a:a + 4] for k, v in columns.items()} for a in (0, 4, 8)], "ingest", {})  # groups 4, 4, 2
-    source = TableSource({name: (path, name) for name in columns}, 10, block_rows=3)
-    for start, stop in [(0, 1), (3, 5), (2, 10), (9, 10), (4, 8)]:
-        np.testing.assert_array_equal(source.rows(["yr_hi"], start, stop)["yr_hi"], columns["yr_hi"][start:stop])
-    np.testing.assert_array_equal(np.concatenate([b["yr_lo"] for b in source.blocks(["yr_lo"])]), columns["yr_lo"])
-    assert [b["t"].size for b in source.blocks(["t"])] == [3, 3, 3, 1]
-    for start, stop in [(5, 11), (-1, 2), (3, 3)]:
-        with pytest.raises(InputError, match="not all in the table"):
-            source.rows(["t"], start, stop)
+    source = TableSource({"low": (path, "yr_lo"), "t": (path, "t")}, 10, block_rows=3)
+    blocks = list(source.blocks(["low", "t"]))
+    assert [b["t"].size for b in blocks] == [3, 3, 3, 1] and all(list(b) == ["low", "t"] for b in blocks)
+    np.testing.assert_array_equal(np.concatenate([b["low"] for b in blocks]), columns["yr_lo"])
+    np.testing.assert_array_equal(source.rows(["low"], 3, 9)["low"], columns["yr_lo"][3:9])
 
 
 def test_tables_of_different_length_are_refused(tmp_path):

@@ -81,19 +81,22 @@ def paths(draw):
     x += np.random.default_rng(draw(st.integers(0, 9))).normal(0, draw(st.sampled_from([0.0, 1e-3])), n)
     gaps = draw(st.lists(st.integers(0, n - 1), max_size=5))
     x[gaps] = np.nan
-    return x, 0.05 + 0.002 * np.cos(2 * np.pi * 0.35 * phase * 10), draw(st.integers(1, 2000)), draw(st.integers(2, 60))
+    y = 0.05 + 0.002 * np.cos(2 * np.pi * 0.35 * phase * 10)
+    return x, y, draw(st.integers(1, 2000)), draw(st.integers(2, 60)), draw(st.sampled_from([3, 97, 100_000]))
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=80, deadline=None)
 @given(paths())
 def test_the_streamed_view_equals_the_whole_column_one(data):
-    """Block sizes that do not divide the log, periodic or not, buckets that decimate or keep all."""
-    x, y, rows, buckets = data
+    """Block sizes that do not divide the log, periodic or not, buckets that decimate or keep all,
+    spans read in one slice or (longer than ``slice_rows``) in blocks."""
+    x, y, rows, buckets, slice_rows = data
     columns = log_columns(x, y)
     t = columns["t"]
     span, expected = whole_column_view(t, columns, ["ref", "mle"], buckets)
     grid = BucketGrid(t[0], t[-1], t.size, buckets)
-    view = streamed_path_view(ArraySource(columns, t.size, rows), ["ref", "mle"], reference_of(x), grid, POSES_PER_PATH)
+    view = streamed_path_view(ArraySource(columns, t.size, rows), ["ref", "mle"], reference_of(x), grid, POSES_PER_PATH,
+                              slice_rows=slice_rows)
     assert view.whole == (span == slice(0, t.size))
     assert view.span_s == (t[span][0], t[span][-1])
     for name, (x_path, y_path, x_pose, y_pose, sxx_pose) in expected.items():

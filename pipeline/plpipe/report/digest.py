@@ -5,8 +5,8 @@ log: min/max envelopes per display bucket (:mod:`plpipe.report.decimate`),
 sums for the truth errors, the last row's biases, the times of a few named
 samples and the path figure's span (:mod:`plpipe.report.path_view`). One pass
 over consecutive blocks of the columns builds all of it, then the path
-figure reads its span again (two periods of the motion, or the whole log in
-blocks when it does not repeat). Nothing of the log's length stays in
+figure reads its span again (two periods of the motion in one slice; the
+whole log, or a span too long for one slice, in blocks). Nothing of the log's length stays in
 memory, so a forked drawing worker (:mod:`plpipe.report.worker`) gets the
 digest at the cost of a few hundred kilobytes.
 """
@@ -20,7 +20,16 @@ import numpy as np
 from plpipe.errors import InputError
 from plpipe.io.columns import CHUNK_ROWS
 from plpipe.io.overlap import read_ahead
-from plpipe.report.decimate import DISPLAY_BUCKETS, Band, BandBuilder, BlockCursor, BucketGrid, Envelope, EnvelopeBuilder
+from plpipe.report.decimate import (
+    DISPLAY_BUCKETS,
+    Band,
+    BandBuilder,
+    BlockBuckets,
+    BlockCursor,
+    BucketGrid,
+    Envelope,
+    EnvelopeBuilder,
+)
 from plpipe.report.inputs import ReportDocuments, ReportInputs, bias_columns_by_system
 from plpipe.report.path_view import POSES_PER_PATH, PathView, ReferenceX, Source, streamed_path_view
 from plpipe.report.rls_view import named_samples
@@ -104,7 +113,7 @@ class ArraySource:
 class _Pass:
     """The single pass over the log: envelopes, band, sums, named samples, the reference's x, the last row."""
 
-    def __init__(self, grid: BucketGrid, estimates: Sequence[str], bias_columns: Sequence[str], named: Sequence[int],
+    def __init__(self, grid: BucketGrid, estimates: Sequence[str], bias_columns: Sequence[str], named: set[int],
                  truth: bool) -> None:
         self.cursor = BlockCursor(grid)
         self.estimates, self.bias_columns, self.truth = tuple(estimates), tuple(bias_columns), truth
@@ -156,7 +165,7 @@ class _Pass:
             self.sum_x += float(np.sum(finite))
             self.low, self.high = min(self.low, float(finite.min())), max(self.high, float(finite.max()))
 
-    def _truth(self, buckets, block: Mapping[str, np.ndarray]) -> None:
+    def _truth(self, buckets: BlockBuckets, block: Mapping[str, np.ndarray]) -> None:
         for when, suffix in WHEN:
             for name in self.estimates:
                 ex = block[f"{name}_x{suffix}"] - block[TRUE_X]
@@ -204,7 +213,7 @@ def build_digest(source: Source, documents: ReportDocuments, bias_columns: Seque
     """
     grid = _grid(source, buckets)
     named = named_samples(documents.rls_diagnostics, grid.samples)
-    scan = _Pass(grid, documents.estimates, bias_columns, sorted(named), truth)
+    scan = _Pass(grid, documents.estimates, bias_columns, named, truth)
     for block in read_ahead(source.blocks(scan.columns())):  # the next block is decoded meanwhile (Arrow frees the GIL)
         scan.add(block)
     scan.cursor.close()

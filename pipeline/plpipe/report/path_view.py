@@ -19,6 +19,7 @@ from plpipe.report.decimate import BlockCursor, BucketGrid, EnvelopeBuilder, env
 
 PATH_CYCLES = 2  # periods of the motion drawn
 POSES_PER_PATH = 5  # resolution ellipses drawn along each path
+SLICE_ROWS = 262_144  # longest span read in one piece (about 45 MB of path columns for four estimates)
 POSE_INSET = 0.1  # share of the x extent left free at either end when placing ellipses [1]
 
 
@@ -218,9 +219,41 @@ class _Nearest:
                 self.distance[k], self.index[k] = distance[j], offset + j
 
 
-def _whole_log_view(source: Source, estimates: Sequence[str], reference: ReferenceX | None, count: int,
-                    grid: BucketGrid) -> PathView:
-    """The path view of the whole log, read block by block: envelopes of x and y, poses by nearest x."""
+@dataclass(frozen=True)
+class _Rows:
+    """Rows ``start`` to ``stop - 1`` of a source as a source of their own, read in slices of ``block_rows``."""
+
+    source: Source
+    start: int
+    stop: int
+    block_rows: int
+
+    @property
+    def samples(self) -> int:
+        return self.stop - self.start
+
+    def blocks(self, columns: Sequence[str]) -> Iterator[dict[str, np.ndarray]]:
+        for first in range(self.start, self.stop, self.block_rows):
+            yield self.source.rows(columns, first, min(first + self.block_rows, self.stop))
+
+    def rows(self, columns: Sequence[str], start: int, stop: int) -> dict[str, np.ndarray]:
+        return self.source.rows(columns, self.start + start, self.start + stop)
+
+
+def _reference_of(source: Source, column: str) -> ReferenceX | None:
+    """Mean and extremes of the finite values of a column, in one pass (None if it has none)."""
+    count, total, low, high = 0, 0.0, np.inf, -np.inf
+    for block in source.blocks([column]):
+        finite = block[column][np.isfinite(block[column])]
+        if finite.size:
+            count, total = count + finite.size, total + float(np.sum(finite))
+            low, high = min(low, float(finite.min())), max(high, float(finite.max()))
+    return ReferenceX(total / count, low, high) if count else None
+
+
+def _streamed_view(source: Source, estimates: Sequence[str], reference: ReferenceX | None, count: int,
+                   grid: BucketGrid, whole: bool) -> PathView:
+    """The path view of every row of ``source``, read block by block: envelopes of x and y, poses by nearest x."""
     envelopes = {name: (EnvelopeBuilder(grid, ["other"]), EnvelopeBuilder(grid, ["other"])) for name in estimates}
     nearest = _Nearest(_pose_targets(reference, count) if reference is not None and count >= 1 else np.zeros(0))
     cursor = BlockCursor(grid)
@@ -242,12 +275,12 @@ def _whole_log_view(source: Source, estimates: Sequence[str], reference: Referen
                        np.concatenate([of_x.extra["other"], of_y.values])[first])
         poses[name] = tuple(np.array([row[f"{name}_{q}"][0] for row in rows], dtype=float) for q in "xy")
         covariances[name] = tuple(np.array([row[f"{name}_{q}"][0] for row in rows], dtype=float) for q in COVARIANCE)
-    return PathView(True, (grid.t_first, grid.t_last), paths, poses, covariances)
+    return PathView(whole, (grid.t_first, grid.t_last), paths, poses, covariances)
 
 
 def streamed_path_view(source: Source, estimates: Sequence[str], reference: ReferenceX | None, grid: BucketGrid,
-                       count: int, cycles: int = PATH_CYCLES) -> PathView:
-    """The path figure's view of a log read block by block, in memory bounded by the span and the buckets.
+                       count: int, cycles: int = PATH_CYCLES, slice_rows: int = SLICE_ROWS) -> PathView:
+    """The path figure's view of a log read block by block, in memory bounded by ``slice_rows`` and the buckets.
 
     Parameters
     ----------
@@ -256,13 +289,16 @@ def streamed_path_view(source: Source, estimates: Sequence[str], reference: Refe
     estimates : sequence of str
         Every system and the MLE, the reference first (its x chooses the span and the poses).
     reference : ReferenceX or None
-        Mean and extremes of the reference's finite x (None: it has none).
+        Mean and extremes of the reference's finite x over the whole log (None: it has none).
     grid : BucketGrid
         The log's display buckets.
     count : int
         Ellipse poses wanted.
     cycles : int
         Periods of the motion drawn.
+    slice_rows : int
+        Longest span read into memory in one piece; a longer one (the whole
+        log, or periods of a slow motion) is read in blocks of this size.
 
     Returns
     -------
@@ -271,7 +307,13 @@ def streamed_path_view(source: Source, estimates: Sequence[str], reference: Refe
         envelopes give on the whole columns.
     """
     span = streamed_span(source, f"{estimates[0]}_x", reference, cycles)
-    if span.stop - span.start == source.samples:
-        return _whole_log_view(source, estimates, reference, count, grid)
+    length = span.stop - span.start
+    if length == source.samples:
+        return _streamed_view(source, estimates, reference, count, grid, whole=True)
+    if length > slice_rows:
+        part = _Rows(source, span.start, span.stop, slice_rows)
+        ends = (part.rows(["t"], 0, 1)["t"][0], part.rows(["t"], length - 1, length)["t"][0])
+        span_grid = BucketGrid(float(ends[0]), float(ends[1]), length, grid.buckets)
+        return _streamed_view(part, estimates, _reference_of(part, f"{estimates[0]}_x"), count, span_grid, whole=False)
     columns = source.rows(["t", *[c for name in estimates for c in path_columns(name)]], span.start, span.stop)
     return view_of_rows(columns["t"], columns, estimates, count, grid.buckets)

@@ -1,10 +1,11 @@
 """Part of a report's work in a forked child process, redone here if the child fails.
 
 The report stage is single-threaded Python (matplotlib), and a machine has a
-second core. Once the data are in memory, :func:`start` forks a child that
-runs one share of the work on the same data (copy-on-write: nothing is
-pickled but the child's result) while the parent runs the other share;
-:func:`finish` then collects the child's result.
+second core. Once the report's digest is built (:mod:`plpipe.report.digest`:
+envelopes and sums, a few hundred kilobytes whatever the log's length),
+:func:`start` forks a child that runs one share of the work on the same data
+(copy-on-write: nothing is pickled but the child's result) while the parent
+runs the other share; :func:`finish` then collects the child's result.
 
 Whatever goes wrong in the child (fork refused, an exception, the child
 killed or hung) the parent runs the same work itself, so the output is the
@@ -18,7 +19,7 @@ neither keeps running nor keeps the experiment's lock, whose descriptor it
 inherited.
 
 Fork without exec is used on Linux only. The child runs Python and numpy
-code only (no Arrow: the tables are read before the fork) and leaves with
+code only (no Arrow: the tables are digested before the fork) and leaves with
 ``os._exit``, so no exit handler, buffer or lock of the parent runs twice.
 """
 
