@@ -94,3 +94,13 @@ def test_the_export_reads_the_folder_without_config(demo_processed):
         system: [f"{system}_bias{j}" for j in (1, 2, 3)] for system in ("manipulator", "pl1", "pl2")}
     assert digest.timeline.samples == 5000
     assert not digest.path.whole and digest.path.span_s == (9.002, 11.002)  # two periods of the 1 Hz weave
+
+
+def test_truth_whose_times_do_not_increase_is_refused_naming_the_file(demo_processed, tmp_path):
+    path = tmp_path / "truth.parquet"
+    pq.write_table(pa.table({"t": [0.0, 2.0, 1.0], "x": [0.0, 0.0, 0.0], "y": [0.0, 0.0, 0.0]}), path)
+    files = processed_files(demo_processed)
+    source = TableSource(column_files(files, ("manipulator",), ()), logged_samples(files), truth_file(path, 5000))
+    with pytest.raises(InputError, match="strictly increasing") as caught:
+        next(source.blocks(["t", TRUE_X, TRUE_Y]))
+    assert caught.value.file == str(path) and caught.value.where == "t"

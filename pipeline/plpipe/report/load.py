@@ -27,7 +27,7 @@ from plpipe.report.digest import TRUE_X, TRUE_Y, ReportDigest, build_digest
 from plpipe.report.export import read_check
 from plpipe.report.inputs import COVARIANCE, ReportDocuments
 from plpipe.report.style import MLE
-from plpipe.report.truth import truth_on_samples
+from plpipe.report.truth import check_truth_times, interpolate_truth
 
 TRUE_T = "true_t"  # the truth's own time column, compared with the samples' block by block
 
@@ -68,17 +68,20 @@ class TruthFile:
     _whole: tuple[np.ndarray, np.ndarray, np.ndarray] | None = field(default=None, repr=False)
 
     def whole(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``t, x, y`` of the whole truth [s, m, m] (read on first use)."""
+        """``t, x, y`` of the whole truth [s, m, m], its times checked (read on first use)."""
         if self._whole is None:
             columns = read_table_columns(self.path, ["t", "x", "y"])
-            self._whole = (columns["t"], columns["x"], columns["y"])
+            try:
+                self._whole = (check_truth_times(columns["t"]), columns["x"], columns["y"])
+            except InputError as error:
+                raise InputError(error.message, self.path, error.where) from None
         return self._whole
 
     def on_samples(self, t: np.ndarray, block: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         """True x, y at the block's sample times [m] (``block`` holds the truth's own rows when aligned)."""
         if self.aligned and np.array_equal(block[TRUE_T], t):
             return block[TRUE_X], block[TRUE_Y]
-        return truth_on_samples(t, *self.whole())
+        return interpolate_truth(t, *self.whole())
 
 
 @dataclass(frozen=True)

@@ -28,6 +28,33 @@ TRUTH_COLUMNS = (
 XY = tuple[np.ndarray, np.ndarray]  # x and y columns of one estimate [m]
 
 
+def check_truth_times(truth_t: np.ndarray) -> np.ndarray:
+    """The truth's times as floats, checked: at least two, strictly increasing [s].
+
+    Raises
+    ------
+    InputError
+        Fewer than two times, or a time not after the one before.
+    """
+    truth_t = np.asarray(truth_t, dtype=float)
+    if truth_t.size < 2 or np.any(np.diff(truth_t) <= 0):
+        raise InputError("truth times must be at least two strictly increasing values", where="t")
+    return truth_t
+
+
+def interpolate_truth(t: np.ndarray, truth_t: np.ndarray, truth_x: np.ndarray, truth_y: np.ndarray) -> XY:
+    """True position at the sample times, linearly interpolated between checked truth times (:func:`check_truth_times`).
+
+    Returns
+    -------
+    x, y : ndarray, shape (n,)
+        Truth at ``t`` [m]; NaN outside ``[truth_t[0], truth_t[-1]]``.
+    """
+    x = np.interp(t, truth_t, truth_x, left=np.nan, right=np.nan)
+    y = np.interp(t, truth_t, truth_y, left=np.nan, right=np.nan)
+    return x, y
+
+
 def truth_on_samples(t: np.ndarray, truth_t: np.ndarray, truth_x: np.ndarray, truth_y: np.ndarray) -> XY:
     """True position at the sample times, linearly interpolated.
 
@@ -45,14 +72,10 @@ def truth_on_samples(t: np.ndarray, truth_t: np.ndarray, truth_x: np.ndarray, tr
     x, y : ndarray, shape (n,)
         Truth at ``t`` [m]; NaN outside ``[truth_t[0], truth_t[-1]]``.
     """
-    truth_t = np.asarray(truth_t, dtype=float)
-    if truth_t.size < 2 or np.any(np.diff(truth_t) <= 0):
-        raise InputError("truth times must be at least two strictly increasing values", where="t")
+    truth_t = check_truth_times(truth_t)
     if np.array_equal(t, truth_t):  # simulated on the sample times: the truth itself, no interpolation
         return np.asarray(truth_x, dtype=float), np.asarray(truth_y, dtype=float)
-    x = np.interp(t, truth_t, truth_x, left=np.nan, right=np.nan)
-    y = np.interp(t, truth_t, truth_y, left=np.nan, right=np.nan)
-    return x, y
+    return interpolate_truth(t, truth_t, truth_x, truth_y)
 
 
 @dataclass(frozen=True)
