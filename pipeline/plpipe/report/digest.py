@@ -31,7 +31,7 @@ from plpipe.report.decimate import (
     EnvelopeBuilder,
 )
 from plpipe.report.inputs import ReportDocuments, ReportInputs, bias_columns_by_system
-from plpipe.report.path_view import POSES_PER_PATH, PathView, ReferenceX, Source, streamed_path_view
+from plpipe.report.path_view import POSES_PER_PATH, FiniteSums, PathView, Source, streamed_path_view
 from plpipe.report.rls_view import named_samples
 from plpipe.report.timeline import Timeline
 from plpipe.report.truth import ErrorSums, truth_on_samples
@@ -126,7 +126,7 @@ class _Pass:
         self.times: dict[int, float] = {}
         self.bias_at: dict[str, dict[int, float]] = {column: {} for column in bias_columns}
         self.final: dict[str, float] = {}
-        self.finite, self.sum_x, self.low, self.high = 0, 0.0, np.inf, -np.inf
+        self.reference_x = FiniteSums()
 
     def columns(self) -> list[str]:
         """The source columns the pass reads."""
@@ -147,7 +147,7 @@ class _Pass:
             self.biases[column].add(buckets, block[column])
             self.final[column] = float(block[column][-1])
         self._named(buckets.offset, block)
-        self._reference(block[f"{self.estimates[0]}_x"])
+        self.reference_x = self.reference_x.add(block[f"{self.estimates[0]}_x"])
         if self.truth:
             self._truth(buckets, block)
 
@@ -158,13 +158,6 @@ class _Pass:
             for column in self.bias_columns:
                 self.bias_at[column][sample] = float(block[column][sample - offset])
 
-    def _reference(self, x: np.ndarray) -> None:
-        finite = x[np.isfinite(x)]
-        if finite.size:
-            self.finite += finite.size
-            self.sum_x += float(np.sum(finite))
-            self.low, self.high = min(self.low, float(finite.min())), max(self.high, float(finite.max()))
-
     def _truth(self, buckets: BlockBuckets, block: Mapping[str, np.ndarray]) -> None:
         for when, suffix in WHEN:
             for name in self.estimates:
@@ -173,9 +166,6 @@ class _Pass:
                 self.errors[when][name].add(buckets, ey)
                 self.sums[when][name] = self.sums[when][name].add(ex, ey)
 
-    def reference(self) -> ReferenceX | None:
-        """Mean and extremes of the reference's finite x, None if it had none."""
-        return ReferenceX(self.sum_x / self.finite, self.low, self.high) if self.finite else None
 
 
 def _grid(source: Source, buckets: int) -> BucketGrid:
@@ -228,7 +218,7 @@ def build_digest(source: Source, documents: ReportDocuments, bias_columns: Seque
         biases={system: {c: scan.biases[c].result() for c in names} for system, names in grouped.items()},
         bias_at=scan.bias_at,
         final_biases=scan.final,
-        path=streamed_path_view(source, documents.estimates, scan.reference(), grid, POSES_PER_PATH),
+        path=streamed_path_view(source, documents.estimates, scan.reference_x.reference(), grid, POSES_PER_PATH),
         truth=_truth_digest(scan) if truth else None,
     )
 

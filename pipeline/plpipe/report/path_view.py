@@ -131,6 +131,28 @@ class ReferenceX:
     high: float
 
 
+@dataclass(frozen=True)
+class FiniteSums:
+    """Count, sum and extremes of the finite values of a column, block by block (for :class:`ReferenceX`) [m]."""
+
+    count: int = 0
+    total: float = 0.0
+    low: float = np.inf
+    high: float = -np.inf
+
+    def add(self, values: np.ndarray) -> FiniteSums:
+        """The sums with one block's finite values added."""
+        finite = values[np.isfinite(values)]
+        if not finite.size:
+            return self
+        return FiniteSums(self.count + finite.size, self.total + float(np.sum(finite)),
+                          min(self.low, float(finite.min())), max(self.high, float(finite.max())))
+
+    def reference(self) -> ReferenceX | None:
+        """Mean and extremes of the values added, None if none was finite."""
+        return ReferenceX(self.total / self.count, self.low, self.high) if self.count else None
+
+
 def path_columns(name: str) -> list[str]:
     """Columns of one estimate the path figure reads."""
     return [f"{name}_x", f"{name}_y"] + [f"{name}_{q}" for q in COVARIANCE]
@@ -242,13 +264,10 @@ class _Rows:
 
 def _reference_of(source: Source, column: str) -> ReferenceX | None:
     """Mean and extremes of the finite values of a column, in one pass (None if it has none)."""
-    count, total, low, high = 0, 0.0, np.inf, -np.inf
+    sums = FiniteSums()
     for block in source.blocks([column]):
-        finite = block[column][np.isfinite(block[column])]
-        if finite.size:
-            count, total = count + finite.size, total + float(np.sum(finite))
-            low, high = min(low, float(finite.min())), max(high, float(finite.max()))
-    return ReferenceX(total / count, low, high) if count else None
+        sums = sums.add(block[column])
+    return sums.reference()
 
 
 def _streamed_view(source: Source, estimates: Sequence[str], reference: ReferenceX | None, count: int,
