@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from plpipe.errors import InputError
 from plpipe.report.decimate import DISPLAY_BUCKETS, envelope_indices, minmax_envelope, time_buckets
-from plpipe.report.digest import digest_of_inputs
+from plpipe.report.digest import TRUE_X, TRUE_Y, ArraySource, build_digest, digest_of_inputs
 from plpipe.report.truth import truth_on_samples
 
 from tests.helpers.report_fixtures import SUMS_REL, assert_same
@@ -74,3 +74,20 @@ def test_a_decreasing_time_axis_is_refused_in_whichever_block_it_is(make_inputs)
     broken = dataclasses.replace(inputs, positions={**inputs.positions, "t": t})
     with pytest.raises(InputError, match="non-decreasing"):
         digest_of_inputs(broken, block_rows=150)
+
+
+def test_the_digest_memory_does_not_grow_with_the_log(make_inputs):
+    """Peak allocations while digesting 4x the samples stay within 1.3x (blocks and buckets, nothing per sample)."""
+    import tracemalloc
+
+    peaks = []
+    for samples in (100_000, 400_000):
+        inputs = make_inputs(samples=samples)
+        columns = {**inputs.columns(), TRUE_X: inputs.truth["x"], TRUE_Y: inputs.truth["y"]}  # truth on the sample times
+        source = ArraySource(columns, samples, block_rows=10_000)
+        tracemalloc.start()
+        build_digest(source, inputs, inputs.bias_columns(), truth=True)
+        peaks.append(tracemalloc.get_traced_memory()[1])
+        tracemalloc.stop()
+    assert peaks[1] <= 1.3 * peaks[0], peaks
+    assert peaks[1] < 400_000 * 8  # below one whole column of the longer log [B]
