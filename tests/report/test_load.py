@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -14,12 +15,12 @@ from plpipe.report.digest import TRUE_X, TRUE_Y, build_digest, digest_of_inputs
 from plpipe.report.inputs import ReportInputs
 from plpipe.report.load import (
     TableSource,
-    TruthFile,
     column_files,
     inputs_from_processed,
     logged_samples,
     truth_file,
 )
+from plpipe.report.truth import truth_on_samples
 from plpipe.stages.report import processed_files
 
 from tests.helpers.report_fixtures import assert_same
@@ -50,21 +51,23 @@ def test_the_digest_of_the_files_is_that_of_their_whole_columns(demo_processed):
     assert_same(streamed, digest_of_inputs(inputs, block_rows=samples))
 
 
-def test_truth_on_other_times_is_interpolated(demo_processed, tmp_path):
+@pytest.mark.parametrize(("step", "shift"), [(3, 1e-4), (1, 0.0), (1, 2e-3)])
+def test_truth_on_other_times_is_interpolated(demo_processed, tmp_path, step, shift):
+    """Another length (every third row, shifted); the same rows on the same times; the same length, shifted."""
     files = processed_files(demo_processed)
     inputs = whole_columns(demo_processed)
     t = inputs.positions["t"]
-    coarse = {"t": t[::3] + 1e-4, "x": inputs.truth["x"][::3], "y": inputs.truth["y"][::3]}
+    truth = {"t": t[::step] + shift, "x": inputs.truth["x"][::step], "y": inputs.truth["y"][::step]}
     path = tmp_path / "truth.parquet"
-    pq.write_table(pa.table(coarse), path)
-    located = column_files(files, inputs.systems, ())
-    for truth in (truth_file(path, t.size), TruthFile(path, aligned=True)):  # another length; one of the same length
-        source = TableSource(located, t.size, truth, block_rows=1000)
-        block = next(source.blocks(["t", TRUE_X, TRUE_Y]))
-        x, y = (np.interp(t[:1000], coarse["t"], coarse[q], left=np.nan, right=np.nan) for q in "xy")
-        np.testing.assert_array_equal(block[TRUE_X], x)
-        np.testing.assert_array_equal(block[TRUE_Y], y)
-    assert not truth_file(path, t.size).aligned and truth_file(tmp_path / "none.parquet", t.size) is None
+    pq.write_table(pa.table(truth), path)
+    x, y = truth_on_samples(t, truth["t"], truth["x"], truth["y"])
+    found = truth_file(path, t.size)
+    assert found.aligned == (step == 1)
+    source = TableSource(column_files(files, inputs.systems, ()), t.size, replace(found, block_rows=333), block_rows=1000)
+    blocks = list(source.blocks(["t", TRUE_X, TRUE_Y]))
+    np.testing.assert_array_equal(np.concatenate([b[TRUE_X] for b in blocks]), x)
+    np.testing.assert_array_equal(np.concatenate([b[TRUE_Y] for b in blocks]), y)
+    assert truth_file(tmp_path / "none.parquet", t.size) is None
 
 
 def test_blocks_of_another_size_than_the_row_groups_and_rows_named_as_asked(tmp_path):

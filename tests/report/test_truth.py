@@ -5,8 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from plpipe.errors import InputError
-from plpipe.report.truth import TRUTH_COLUMNS, ErrorSums, truth_error_table, truth_on_samples
+from plpipe.report.truth import TRUTH_COLUMNS, ErrorSums, TruthCursor, truth_error_table, truth_on_samples
 
 UM_TOL = 1e-9  # [um]
 BLOCK_ORDER_REL = 1e-12  # sums block by block against sums of the whole columns (another summation order) [1]
@@ -108,3 +110,35 @@ def test_sums_of_a_block_with_no_finite_sample_add_nothing():
     sums = ErrorSums().add(np.array([1.0, 2.0]), np.array([0.0, 0.0]))
     assert sums.add(np.array([np.nan]), np.array([1.0])) == sums
     assert sums.add(np.zeros(0), np.zeros(0)) == sums
+
+
+def chunked(columns: dict, rows: int):
+    n = columns["t"].size
+    return iter([{k: v[a:a + rows] for k, v in columns.items()} for a in range(0, n, rows)])
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(2, 400), st.integers(1, 500), st.integers(1, 97), st.integers(1, 97), st.floats(-0.5, 0.5),
+       st.sampled_from([0.3, 1.0, 4.0]))
+def test_the_cursor_gives_the_whole_interpolation_block_by_block(m, n, truth_rows, sample_rows, shift, density):
+    """Truth chunks and sample blocks of any sizes, samples before, inside and after the truth's span."""
+    rng = np.random.default_rng(m + n)
+    truth = {"t": np.cumsum(rng.uniform(0.5, 1.5, m)) / density, "x": rng.normal(size=m), "y": rng.normal(size=m)}
+    span = truth["t"][-1] - truth["t"][0]
+    t = np.sort(rng.uniform(truth["t"][0] + shift * span, truth["t"][-1] + shift * span, n))
+    t[: n // 5] = t[0]  # repeated sample times are allowed
+    cursor = TruthCursor(chunked(truth, truth_rows))
+    parts = [cursor.at(t[a:a + sample_rows]) for a in range(0, n, sample_rows)]
+    expected = truth_on_samples(t, truth["t"], truth["x"], truth["y"])
+    np.testing.assert_array_equal(np.concatenate([p[0] for p in parts]), expected[0])
+    np.testing.assert_array_equal(np.concatenate([p[1] for p in parts]), expected[1])
+    last = t[(n - 1) // sample_rows * sample_rows:]  # the last block
+    spanned = np.count_nonzero((truth["t"] > last[0]) & (truth["t"] <= last[-1]))
+    assert cursor.t.size <= 1 + spanned + truth_rows  # held: the knot before the block, its span, one chunk more
+
+
+@pytest.mark.parametrize("times", [[0.0], [0.0, 1.0, 1.0], [0.0, 2.0, 1.5]])
+def test_the_cursor_refuses_truth_times_that_do_not_increase(times):
+    columns = {"t": np.asarray(times), "x": np.zeros(len(times)), "y": np.zeros(len(times))}
+    with pytest.raises(InputError, match="strictly increasing"):
+        TruthCursor(chunked(columns, 2)).at(np.array([0.5, 5.0]))

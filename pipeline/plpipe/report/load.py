@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -22,12 +22,12 @@ import numpy as np
 import pyarrow.parquet as pq
 from plpipe.errors import InputError
 from plpipe.io.columns import CHUNK_ROWS
-from plpipe.io.parquet import iter_chunks, read_metadata, read_rows, read_table_columns
+from plpipe.io.parquet import iter_chunks, read_metadata, read_rows
 from plpipe.report.digest import TRUE_X, TRUE_Y, ReportDigest, build_digest
 from plpipe.report.export import read_check
 from plpipe.report.inputs import COVARIANCE, ReportDocuments
 from plpipe.report.style import MLE
-from plpipe.report.truth import check_truth_times, interpolate_truth
+from plpipe.report.truth import TruthCursor
 
 TRUE_T = "true_t"  # the truth's own time column, compared with the samples' block by block
 
@@ -54,34 +54,32 @@ def column_files(files: ProcessedFiles, systems: Sequence[str], bias_columns: Se
     return located
 
 
-@dataclass
+@dataclass(frozen=True)
 class TruthFile:
     """``truth.parquet`` of a simulated experiment, as the true position at the sample times.
 
-    Where it holds a row per sample on the sample times it is read block by
-    block with the tables; otherwise (other times or another length) it is
-    read whole once and interpolated (:func:`plpipe.report.truth.truth_on_samples`).
+    Where it holds a row per sample (``aligned``) its rows are read block by
+    block with the tables and used as they are where their times are the
+    samples'; elsewhere (other times, another length) it is interpolated,
+    read once in order beside the tables (:class:`plpipe.report.truth.TruthCursor`).
     """
 
     path: Path
     aligned: bool
-    _whole: tuple[np.ndarray, np.ndarray, np.ndarray] | None = field(default=None, repr=False)
+    block_rows: int = CHUNK_ROWS
 
-    def whole(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``t, x, y`` of the whole truth [s, m, m], its times checked (read on first use)."""
-        if self._whole is None:
-            columns = read_table_columns(self.path, ["t", "x", "y"])
-            try:
-                self._whole = (check_truth_times(columns["t"]), columns["x"], columns["y"])
-            except InputError as error:
-                raise InputError(error.message, self.path, error.where) from None
-        return self._whole
+    def cursor(self) -> TruthCursor:
+        """A fresh interpolating cursor over the file, for one pass over the samples."""
+        return TruthCursor(iter_chunks(self.path, ["t", "x", "y"], self.block_rows))
 
-    def on_samples(self, t: np.ndarray, block: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    def on_samples(self, cursor: TruthCursor, block: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         """True x, y at the block's sample times [m] (``block`` holds the truth's own rows when aligned)."""
-        if self.aligned and np.array_equal(block[TRUE_T], t):
+        if self.aligned and np.array_equal(block[TRUE_T], block["t"]):
             return block[TRUE_X], block[TRUE_Y]
-        return interpolate_truth(t, *self.whole())
+        try:
+            return cursor.at(block["t"])
+        except InputError as error:
+            raise InputError(error.message, self.path, error.where) from None
 
 
 @dataclass(frozen=True)
@@ -119,21 +117,25 @@ class TableSource:
         return grouped
 
     def _named(self, parts: Sequence[Mapping[str, np.ndarray]], grouped: dict[Path, list[tuple[str, str]]],
-               columns: Sequence[str]) -> dict[str, np.ndarray]:
+               truth: TruthCursor | None) -> dict[str, np.ndarray]:
         block = {name: part[column] for part, pairs in zip(parts, grouped.values()) for name, column in pairs}
         if len({values.size for values in block.values()}) > 1:
             raise InputError("the processed tables differ in length (run the earlier stages again)", next(iter(grouped)))
-        if TRUE_X in columns and self.truth is not None:
-            block[TRUE_X], block[TRUE_Y] = self.truth.on_samples(block["t"], block)
+        if truth is not None and self.truth is not None:
+            block[TRUE_X], block[TRUE_Y] = self.truth.on_samples(truth, block)
         return block
+
+    def _truth_cursor(self, columns: Sequence[str]) -> TruthCursor | None:
+        return self.truth.cursor() if self.truth is not None and TRUE_X in columns else None
 
     def blocks(self, columns: Sequence[str]) -> Iterator[dict[str, np.ndarray]]:
         """Consecutive blocks of the columns, the tables zipped row for row."""
         grouped = self._by_file(columns)
         streams = [iter_chunks(path, [c for _, c in pairs], self.block_rows) for path, pairs in grouped.items()]
+        truth = self._truth_cursor(columns)
         try:
             for parts in zip(*streams, strict=True):
-                yield self._named(parts, grouped, columns)  # blocks of one length, or an InputError
+                yield self._named(parts, grouped, truth)  # blocks of one length, or an InputError
         except ValueError:  # zip: one table ended blocks before the others
             raise InputError("the processed tables differ in length (run the earlier stages again)",
                              next(iter(grouped))) from None
@@ -142,7 +144,7 @@ class TableSource:
         """Rows ``start`` to ``stop - 1`` of the columns, from the row groups that hold them."""
         grouped = self._by_file(columns)
         parts = [read_rows(path, [c for _, c in pairs], start, stop) for path, pairs in grouped.items()]
-        return self._named(parts, grouped, columns)
+        return self._named(parts, grouped, self._truth_cursor(columns))
 
 
 def truth_file(path: Path, samples: int) -> TruthFile | None:

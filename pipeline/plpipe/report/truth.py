@@ -6,7 +6,7 @@ judged directly instead of through the laser interval (Eq. 31).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -76,6 +76,49 @@ def truth_on_samples(t: np.ndarray, truth_t: np.ndarray, truth_x: np.ndarray, tr
     if np.array_equal(t, truth_t):  # simulated on the sample times: the truth itself, no interpolation
         return np.asarray(truth_x, dtype=float), np.asarray(truth_y, dtype=float)
     return interpolate_truth(t, truth_t, truth_x, truth_y)
+
+
+class TruthCursor:
+    """The truth interpolated at the sample times block after block, reading the truth once, in order.
+
+    Sample blocks must come in time order (non-decreasing times). The cursor
+    keeps the truth's rows from the last one at or before the current block's
+    first time: at most one chunk of the truth plus its rows within one
+    block's time span. The result is that of :func:`interpolate_truth` on the
+    whole truth (the same two knots bracket every sample).
+
+    Parameters
+    ----------
+    chunks : iterator of mappings with ``t``, ``x``, ``y``
+        Consecutive chunks of the truth [s, m, m].
+    """
+
+    def __init__(self, chunks: Iterator[Mapping[str, np.ndarray]]) -> None:
+        self.chunks = chunks
+        self.t, self.x, self.y = np.zeros(0), np.zeros(0), np.zeros(0)
+        self.read = 0  # truth rows read so far
+        self.exhausted = False
+
+    def _more(self) -> None:
+        chunk = next(self.chunks, None)
+        if chunk is None:
+            self.exhausted = True
+            if self.read < 2:
+                raise InputError("truth times must be at least two strictly increasing values", where="t")
+            return
+        t = np.asarray(chunk["t"], dtype=float)
+        if np.any(np.diff(t) <= 0) or (self.t.size and t.size and t[0] <= self.t[-1]):
+            raise InputError("truth times must be at least two strictly increasing values", where="t")
+        self.read += t.size
+        self.t, self.x, self.y = (np.concatenate([old, chunk[q]]) for old, q in ((self.t, "t"), (self.x, "x"), (self.y, "y")))
+
+    def at(self, t: np.ndarray) -> XY:
+        """True x, y at the times of the next block ``t`` [m]; NaN outside the truth's time span."""
+        while not self.exhausted and (not self.t.size or self.t[-1] < t[-1]):
+            self._more()
+        keep = max(int(np.searchsorted(self.t, t[0], side="right")) - 1, 0)  # the last knot at or before t[0]
+        self.t, self.x, self.y = self.t[keep:], self.x[keep:], self.y[keep:]
+        return interpolate_truth(t, self.t, self.x, self.y)
 
 
 @dataclass(frozen=True)
