@@ -6,6 +6,11 @@ long log is a tangle of identical loops. The path figure draws a span of
 upward crossings of x through its mean, and puts its ellipses at poses
 spread evenly over the x extent of that span (evenly spaced sample times
 can all fall at the same phase of the weave: the same x).
+
+A long log is never held whole for it (:func:`streamed_path_view`): the
+upward crossings are counted block by block, then only the span is read
+back, in one slice when it is short (two periods of a weave), in blocks
+when it is long (a motion without repeats: the whole log).
 """
 
 from __future__ import annotations
