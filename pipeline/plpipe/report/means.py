@@ -84,18 +84,26 @@ def streamed_means_table(files: ProcessedFiles, block_rows: int = CHUNK_ROWS) ->
 
 
 def whole_column_means_table(files: ProcessedFiles) -> Table:
-    """Table III of a processed folder over check.json's window, from whole columns in memory (the reference)."""
+    """Table III of a processed folder over check.json's window, from whole columns in memory (the reference).
+
+    The laser interval is held whole, each y column whole in turn: at most
+    four whole float64 columns at once (3.2 GB at 100 M samples).
+    """
     check = read_check(files.check)
     estimates = _estimates(check)
     located = column_files(files, estimates[:-1], ())
-    by_file: dict[Any, list[str]] = {}
-    for name in _columns(estimates):
-        by_file.setdefault(located[name][0], []).append(name)
     rows = logged_samples(files)
-    columns = {k: v for path, names in by_file.items() for k, v in read_table_columns(path, names, rows).items()}
-    mask = check_window(columns["t"], columns["yr_lo"], columns["yr_hi"], *_window(check))
-    lo, hi = columns["yr_lo"][mask], columns["yr_hi"][mask]
-    sums = {when: {name: IntervalSums().add(columns[f"{name}_y{suffix}"][mask], lo, hi) for name in estimates}
+
+    def whole(name: str) -> np.ndarray:
+        path, column = located[name]
+        return read_table_columns(path, [column], rows)[column]
+
+    t = whole("t")
+    lo, hi = whole("yr_lo"), whole("yr_hi")
+    mask = check_window(t, lo, hi, *_window(check))
+    del t
+    lo, hi = lo[mask], hi[mask]
+    sums = {when: {name: IntervalSums().add(whole(f"{name}_y{suffix}")[mask], lo, hi) for name in estimates}
             for when, suffix in WHEN}
     return _table(check, (float(np.mean(lo)), float(np.mean(hi))), sums)
 
