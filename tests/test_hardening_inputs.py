@@ -486,3 +486,10 @@ def test_real_process_prints_no_numpy_warning(tmp_path, edit, value, expected):
         assert done.returncode == 0, done.stderr
     else:
         assert done.returncode == 2 and done.stderr.count("\n") == 1 and expected in done.stderr
+
+
+@pytest.mark.parametrize("value", [5e-324, 1e-320])
+def test_a_subnormal_pulse_count_is_one_error_line_without_a_warning(value):
+    """Found by the mutation test above: 2 pi / 5e-324 overflows; the config check must say so alone."""
+    document = set_key(base_config(), ("system", 0, "pulses_per_rev"), value)
+    rerun_after(lambda folder: (folder / "experiment.toml").write_text(to_toml(document), encoding="utf-8"))

@@ -47,7 +47,8 @@ def encoder_resolution(
         [rad/count]; a float when every argument is a number.
     """
     counts_per_rev = np.multiply(np.multiply(pulses_per_rev, quadrature), gear_ratio)
-    resolution = TWO_PI / counts_per_rev
+    with np.errstate(over="ignore", divide="ignore"):  # a subnormal product gives inf: the config check names it
+        resolution = TWO_PI / counts_per_rev
     return float(resolution) if np.ndim(resolution) == 0 else resolution
 
 
