@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 from markupsafe import escape
 from matplotlib.image import imread
-from plpipe.report.html import CONTENT_SECURITY_POLICY, render_report
+from plpipe.report.html import render_report
+from plpipe.report.pages import CONTENT_SECURITY_POLICY
 from plpipe.report.layout import FIGURE_NAMES
 
 from tests.helpers.html_tree import parse

@@ -8,7 +8,7 @@ from pathlib import Path
 from urllib.parse import urljoin, urlsplit
 
 import pytest
-from plpipe.report.html import CONTENT_SECURITY_POLICY, relative_url
+from plpipe.report.pages import CONTENT_SECURITY_POLICY, relative_url
 from plpipe.report.index import write_index
 
 from tests.helpers.html_tree import parse
@@ -90,3 +90,12 @@ def test_rendered_pages_carry_the_policy_and_no_script(page, index, rendered):
     assert [m.attrs["content"] for m in metas] == [CONTENT_SECURITY_POLICY]
     assert not tree.find_all("script") and not re.search(r"\son[a-z]+=", text)
     assert "default-src 'none'" in CONTENT_SECURITY_POLICY and "script-src" not in CONTENT_SECURITY_POLICY
+
+
+def test_writing_the_index_does_not_import_matplotlib():
+    """The batch writes index.html after every run, no-op reruns included: the page code must not pull in the drawing code."""
+    import subprocess
+    import sys
+
+    code = "import sys, plpipe.report.index; print('matplotlib' in sys.modules)"
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "False"

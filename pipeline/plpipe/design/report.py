@@ -34,7 +34,7 @@ from plpipe.design import (
 from plpipe.design.setup import reference_resolution
 from plpipe.report.ellipses import display_scale, ellipse_outline, largest_semi_axis
 from plpipe.report.figure_files import inline_svg
-from plpipe.report.html import environment
+from plpipe.report.pages import environment
 from plpipe.report.numbers import MM_PER_M, format_fixed, format_scientific
 from plpipe.report.style import MLE, display_name, series_colours
 

@@ -18,7 +18,6 @@ import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
-from urllib.parse import quote
 
 import jinja2
 import plpipe
@@ -40,43 +39,15 @@ from plpipe.report.layout import (
     TABLES_DIR,
 )
 from plpipe.report.numbers import format_fixed
+from plpipe.report.pages import environment
 from plpipe.report.rls_view import rls_view
 from plpipe.report.style import display_name
 from plpipe.report.tables import Table
 
 TEMPLATE = "report.html"
 TABLE_SUFFIX = dict(zip((TableFormat.CSV, TableFormat.LATEX, TableFormat.MARKDOWN), TABLE_SUFFIXES))
-# what a page may load or run: nothing but its own inline CSS and data: images (no script, no request)
-CONTENT_SECURITY_POLICY = "default-src 'none'; img-src data:; style-src 'unsafe-inline'; base-uri 'none'; form-action 'none'"
 TABLE_DECIMALS = 2  # LaTeX/Markdown decimals of the report's tables, as the paper
 TRUTH_DECIMALS = 1  # [um] on the page
-
-
-@functools.cache
-def environment() -> jinja2.Environment:
-    """Jinja2 environment of the report templates, autoescaping everything (one per process: it keeps them compiled).
-
-    Every page gets the global ``content_security_policy`` for its meta tag.
-    """
-    env = jinja2.Environment(
-        loader=jinja2.PackageLoader("plpipe.report", "templates"),
-        autoescape=True,
-        undefined=jinja2.StrictUndefined,
-        trim_blocks=True,
-        lstrip_blocks=True,
-    )
-    env.globals["content_security_policy"] = CONTENT_SECURITY_POLICY
-    return env
-
-
-def relative_url(*segments: str) -> str:
-    """A relative URL of path segments, each percent-encoded.
-
-    No character of a name (``:``, ``/``, ``#``, ``%``, ``?``, ``\\``) can then
-    make a scheme (``javascript:``), a query, a fragment or another folder:
-    ``relative_url("a:b#c", "report.html") == "a%3Ab%23c/report.html"``.
-    """
-    return "/".join(quote(segment, safe="") for segment in segments)
 
 
 def draw_figures(builders: Sequence[FigureBuilder], figures_dir: Path) -> list[dict[str, Any]]:

@@ -8,7 +8,7 @@ from typing import Any
 
 import plpipe
 from plpipe.io.atomic import atomic_write_text
-from plpipe.report.html import environment, relative_url
+from plpipe.report.pages import environment, relative_url
 from plpipe.report.numbers import format_fixed
 
 MM_PER_M = 1000.0
