@@ -12,17 +12,18 @@ import importlib
 from importlib import resources
 from pathlib import Path
 from types import ModuleType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from plpipe.io.columns import bias_columns
 from plpipe.io.experiment import StageContext
 from plpipe.io.overlap import Background
 from plpipe.io.parquet import read_metadata
-from plpipe.report.digest import ReportDigest
-from plpipe.report.inputs import ReportDocuments
 from plpipe.report.layout import written_files
-from plpipe.report.load import ProcessedFiles, logged_samples, read_digest, truth_file as truth_on_disk
 from plpipe.stages import bias, check, fuse, ingest, positions
+
+if TYPE_CHECKING:  # the report's reading code is imported when a report is made, not at the start of every command
+    from plpipe.report.digest import ReportDigest
+    from plpipe.report.load import ProcessedFiles
 
 NAME = "report"
 OUTPUT = "report.html"
@@ -66,6 +67,8 @@ def templates_hash() -> str:
 
 def processed_files(folder: Path) -> ProcessedFiles:
     """The outputs of the earlier stages in one experiment's processed folder."""
+    from plpipe.report.load import ProcessedFiles
+
     return ProcessedFiles(*(folder / stage.OUTPUT for stage in (ingest, positions, fuse, bias, check)))
 
 
@@ -76,6 +79,9 @@ def _import_drawing() -> ModuleType:
 
 def _digest(ctx: StageContext) -> ReportDigest:
     """Read everything the report shows, block by block."""
+    from plpipe.report.inputs import ReportDocuments
+    from plpipe.report.load import logged_samples, read_digest, truth_file as truth_on_disk
+
     files = processed_files(ctx.processed)
     bias_meta = read_metadata(ctx.processed / bias.OUTPUT)
     documents = ReportDocuments(
