@@ -10,6 +10,7 @@ $(STAMP): pyproject.toml setup.py pipeline/plpipe/core/_rls_kernel.c
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test,dask]'
+	$(BIN)/python -m compileall -q pipeline/plpipe
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -22,6 +23,7 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)
+	$(BIN)/python -m compileall -q pipeline/plpipe  # as an installed wheel has them: start-up is measured with bytecode
 	$(BIN)/python -m benchmarks
 
 clean:
