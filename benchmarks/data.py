@@ -8,6 +8,18 @@ started where the previous piece ends, with its own seed) and the pieces'
 logs are joined: the simulator keeps the whole truth in memory, about
 1.8 GB per million samples. A folder is reused when its marker file says it
 was completed with the same recipe.
+
+Above REPEAT_SAMPLES (the opt-in 100M) simulating would take hours, so the
+experiment is assembled from the cached REPEAT_SAMPLES Parquet experiment
+(:func:`repeated_experiment`): each log, and truth.parquet, is that
+experiment's repeated ``samples / REPEAT_SAMPLES`` times, repetition ``k``
+with every clock shifted by ``k`` times its duration (REPEAT_SAMPLES /
+RATE_HZ), dropping the rows not later than the previous repetition's last (as
+:func:`join_logs` does at a seam). It is streamed through ParquetWriter in
+row groups of ROW_GROUP_ROWS, so memory stays bounded. The weave ends near
+the pose it starts at (the 16-bit PL counters move a few hundred counts over
+a seam), so the unwrapped counts of every repetition are those of the first.
+The check window spans all repetitions; the recipe names the source's.
 """
 
 from __future__ import annotations
@@ -19,8 +31,11 @@ import shutil
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
+import pyarrow as pa
 import pyarrow.parquet as pq
+from plpipe.io.arrow_numpy import column_values, float_array
 from plpipe.io.atomic import atomic_path, atomic_write_text
 from plpipe.simulate.model import SimulationSetup
 from plpipe.simulate.writer import CONFIG_FILE, LASER_FILE, PASSIVE_FILE, REFERENCE_FILE, TRUTH_FILE, simulate_experiment
@@ -31,6 +46,9 @@ PIECE_SAMPLES = 1_000_000  # samples simulated in one go
 SEED = 2024  # seed of the first piece; piece i uses SEED + i
 MARKER = "benchmark-input.json"
 RECIPE_VERSION = 1  # bump to regenerate every cached input
+REPEAT_SAMPLES = 10_000_000  # above it an experiment repeats this one's Parquet logs (see the module docstring)
+ROW_GROUP_ROWS = 1_048_576  # rows per row group of a repeated log (pyarrow's default limit, as pandas writes)
+TIME_COLUMN = "t"  # of every simulated log and of truth.parquet
 LOGS = (REFERENCE_FILE, PASSIVE_FILE, LASER_FILE)
 SUFFIXES = {"k": 1_000, "M": 1_000_000}
 
@@ -115,11 +133,11 @@ def _join_truth(pieces: list[Path], target: Path) -> None:
                 writer.write_table(pq.read_table(piece))
 
 
-def _joined_config(first_piece: Path, name: str, pieces: int, duration_s: float) -> str:
-    """experiment.toml of the first piece, renamed and with the check window over the whole log."""
+def _joined_config(first_piece: Path, name: str, pieces: int, duration_s: float, how: str = "simulated pieces") -> str:
+    """experiment.toml of the first piece, renamed and with the check window over ``pieces`` of ``duration_s``."""
     text = (first_piece / CONFIG_FILE).read_text(encoding="utf-8")
     start = float(re.search(r"^t_start = ([0-9.e+-]+)", text, re.M).group(1))
-    text = re.sub(r"^# Regenerate it with: .*$", f"# Assembled by benchmarks/data.py from {pieces} simulated pieces of {duration_s:g} s.", text, flags=re.M)
+    text = re.sub(r"^# (Regenerate it with: |Assembled by ).*$", f"# Assembled by benchmarks/data.py from {pieces} {how} of {duration_s:g} s.", text, flags=re.M)
     text = re.sub(r'^id = "[^"]*"', f'id = "{name}"', text, flags=re.M)
     return re.sub(r"^t_end = [0-9.e+-]+", f"t_end = {round(start + pieces * duration_s, 6)!r}", text, flags=re.M)
 
@@ -141,6 +159,87 @@ def _simulate_in_pieces(folder: Path, samples: int, seed: int) -> None:
     _join_truth([piece / TRUTH_FILE for piece in pieces], folder / TRUTH_FILE)
     atomic_write_text(folder / CONFIG_FILE, _joined_config(pieces[0], folder.name, count, duration_s))
     shutil.rmtree(scratch)
+
+
+def repeat_log(source: Path, target: Path, times: int, shift_s: float) -> None:
+    """A Parquet log repeated ``times`` times, repetition k on clocks ``k * shift_s`` later, streamed.
+
+    Parameters
+    ----------
+    source : Path
+        A Parquet log (or truth.parquet) whose first column need not be the time
+        but whose column TIME_COLUMN is strictly increasing [s].
+    target : Path
+        The repeated log, written atomically, row groups of at most ROW_GROUP_ROWS.
+    times : int
+        Repetitions, >= 1.
+    shift_s : float
+        Shift of each repetition's clock against the previous one [s].
+
+    Rows not later than the previous repetition's last are dropped (a clock
+    that started before the previous one ended); the schema (and its metadata)
+    is the source's.
+    """
+    handle = pq.ParquetFile(source)
+    schema = handle.schema_arrow
+    index = schema.get_field_index(TIME_COLUMN)
+    last = -np.inf
+    with atomic_path(target) as tmp, pq.ParquetWriter(tmp, schema, compression="zstd") as writer:
+        for k in range(times):
+            for batch in handle.iter_batches(batch_size=ROW_GROUP_ROWS):
+                t = column_values(batch.column(index)) + k * shift_s
+                table = pa.Table.from_batches([batch]).set_column(index, schema.field(index), float_array(t))
+                writer.write_table(table.filter(pa.array(t > last)), row_group_size=ROW_GROUP_ROWS)
+                last = float(t[-1])
+
+
+def _logs_and_truth(folder: Path) -> list[str]:
+    """The log files experiment.toml names, and truth.parquet when present."""
+    config = (folder / CONFIG_FILE).read_text(encoding="utf-8")
+    logs = sorted(set(re.findall(r'^file\s*=\s*"([^"]+)"', config, re.M)))
+    return logs + ([TRUTH_FILE] if (folder / TRUTH_FILE).is_file() else [])
+
+
+def repeated_experiment(source: Path, target: Path, times: int, duration_s: float) -> Path:
+    """An experiment whose logs and truth are those of ``source`` repeated ``times`` times (see the module docstring).
+
+    Parameters
+    ----------
+    source : Path
+        An experiment with Parquet logs whose clocks span ``duration_s``.
+    target : Path
+        The new experiment folder (replaced if it exists).
+    times : int
+        Repetitions.
+    duration_s : float
+        Duration of the source's logs, the shift of each repetition [s].
+
+    Returns
+    -------
+    Path
+        ``target``.
+    """
+    _fresh(target)
+    target.mkdir(parents=True)
+    for log in _logs_and_truth(source):
+        if not log.endswith(".parquet"):
+            raise ValueError(f"{source / log}: only Parquet logs are repeated")
+        repeat_log(source / log, target / log, times, duration_s)
+    atomic_write_text(target / CONFIG_FILE, _joined_config(source, target.name, times, duration_s, f"repetitions of {source.name}"))
+    return target
+
+
+def _repeated(samples: int, root: Path) -> Path:
+    """The cached Parquet experiment of ``samples`` (a multiple of REPEAT_SAMPLES) assembled by repetition."""
+    if samples % REPEAT_SAMPLES:
+        raise ValueError(f"{samples} samples: above {REPEAT_SAMPLES} use a multiple of it")
+    source = experiment(REPEAT_SAMPLES, "parquet", root)
+    folder = root / f"sim-{size_label(samples)}-parquet"
+    recipe = {**_recipe(samples, SEED, "parquet"), "repeats": json.loads((source / MARKER).read_text(encoding="utf-8"))}
+    if not _cached(folder, recipe):
+        repeated_experiment(source, folder, samples // REPEAT_SAMPLES, REPEAT_SAMPLES / RATE_HZ)
+        atomic_write_text(folder / MARKER, json.dumps(recipe) + "\n")
+    return folder
 
 
 def csv_experiment(samples: int, root: Path = DATA_ROOT, seed: int = SEED) -> Path:
@@ -207,7 +306,14 @@ def parquet_experiment(csv_folder: Path, target: Path) -> Path:
 
 
 def experiment(samples: int, fmt: str, root: Path = DATA_ROOT) -> Path:
-    """The cached benchmark experiment of ``samples`` samples in format ``fmt`` ("csv" or "parquet")."""
+    """The cached benchmark experiment of ``samples`` samples in format ``fmt`` ("csv" or "parquet").
+
+    Above REPEAT_SAMPLES only Parquet, assembled by repetition (see the module docstring).
+    """
+    if samples > REPEAT_SAMPLES:
+        if fmt != "parquet":
+            raise ValueError(f"above {size_label(REPEAT_SAMPLES)} samples only Parquet experiments are assembled, not {fmt!r}")
+        return _repeated(samples, root)
     csv_folder = csv_experiment(samples, root)
     if fmt == "csv":
         return csv_folder

@@ -1,7 +1,11 @@
-"""The targets of issue 7, evaluated on the suite's results.
+"""The targets of issues 7, 13 and 16, evaluated on the suite's results.
 
 A target whose measurement is not part of the run (a size or the batch was
-skipped) is reported as not measured (``met`` is None).
+skipped) is reported as not measured (``met`` is None). Issue 16's targets
+replace those of issue 7 they supersede: the 4 GB at 10M (now 1 GB), the
+speed-up of ``plpipe run`` at 1M (8x, now 15x), the bias stage's ratio (now
+the user's rerun, ``plpipe bias --lambda``, start-up included) and the peak
+RSS slope (now the ratio peak(10M) / peak(1M)).
 """
 
 from __future__ import annotations
@@ -11,12 +15,17 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-TARGET_SAMPLES = 1_000_000  # size of the speed and 1.5 GB targets
+TARGET_SAMPLES = 1_000_000  # size of the speed targets
 LONG_SAMPLES = 10_000_000  # a 3-hour log at 1 kHz
-BIAS_RATIO = 25.0  # [1] bias stage vs the baseline's RLS
-RUN_RATIO = 8.0  # [1] plpipe run vs the whole baseline (Parquet input)
-RUN_RSS_MB = 1500.0  # [MB] peak RSS of plpipe run at TARGET_SAMPLES
-LONG_RSS_MB = 4000.0  # [MB] peak RSS of plpipe run at LONG_SAMPLES
+HUGE_SAMPLES = 100_000_000  # a weekend of tests at 1 kHz (opt-in size, Parquet)
+BIAS_RATIO = 25.0  # [1] one `plpipe bias --lambda` process vs the baseline's RLS loop
+RUN_RATIO = 15.0  # [1] plpipe run vs the whole baseline (Parquet input)
+LONG_RSS_MB = 1000.0  # [MB] peak RSS of plpipe run at LONG_SAMPLES
+RSS_GROWTH = 1.5  # [1] largest peak(LONG_SAMPLES) / peak(TARGET_SAMPLES) of plpipe run
+HUGE_RSS_MB = 1500.0  # [MB] peak RSS of plpipe run at HUGE_SAMPLES
+TABLE3_TOLERANCE_M = 1e-12  # [m] streamed Table III against the one computed from whole columns
+STARTUP_SECONDS = 0.3  # [s] from the command's start to its first stage, fresh process
+RLS_KERNEL_SECONDS = 0.2  # [s] per million samples, the RLS kernel alone
 LINEAR_SLOPE = 1.1  # [1] largest log-log slope of cost against samples that counts as linear
 LINEAR_FROM_SAMPLES = 100_000  # smaller logs are dominated by fixed costs (start-up, imports)
 BATCH_EXPERIMENTS = 100
@@ -92,63 +101,120 @@ def _at_most(name: str, goal_value: float, value: float, unit: str, digits: int 
     return Target(name, f"<= {goal_value:g} {unit}".strip(), f"{value:.{digits}f} {unit}".strip(), value <= goal_value, value)
 
 
-def bias_target(runs: list[dict[str, Any]]) -> Target:
-    """bias stage >= 25x faster than the baseline's RLS at 1M samples."""
-    name = f"bias stage vs baseline RLS (filterpy), {TARGET_SAMPLES // 1_000_000}M samples"
-    run = _find(runs, TARGET_SAMPLES)
-    if run is None or "bias" not in run.get("stages", {}) or not run.get("baseline"):
-        return _missing(name, f">= {BIAS_RATIO:g}x", "no 1M run with stages and baseline")
-    return _at_least(name, BIAS_RATIO, run["baseline"]["seconds"]["rls"] / run["stages"]["bias"]["seconds"])
+def _label(samples: int) -> str:
+    return f"{samples // 1_000_000}M"
 
 
-def run_targets(runs: list[dict[str, Any]]) -> list[Target]:
-    """plpipe run >= 8x faster than the whole baseline at 1M (Parquet), peak RSS <= 1.5 GB."""
-    speed = "plpipe run vs whole baseline, 1M samples, Parquet"
-    memory = "plpipe run peak RSS, 1M samples, Parquet"
-    run = _find(runs, TARGET_SAMPLES, "parquet")
+def _failed(run: dict[str, Any]) -> str | None:
+    """Why the run's ``plpipe run`` does not count, or None when it succeeded."""
+    code = run["plpipe_run"]["returncode"]
+    return None if code == 0 else f"plpipe run failed (exit {code})"
+
+
+def memory_targets(runs: list[dict[str, Any]]) -> list[Target]:
+    """Per format: peak RSS at 10M <= 1 GB and peak(10M) / peak(1M) <= 1.5; at 100M (Parquet) <= 1.5 GB."""
+    targets = []
+    for fmt in sorted({r["format"] for r in runs}) or ["parquet"]:
+        long_run, short_run = _find(runs, LONG_SAMPLES, fmt), _find(runs, TARGET_SAMPLES, fmt)
+        name = f"plpipe run peak RSS, {_label(LONG_SAMPLES)} samples, {fmt}"
+        growth = f"plpipe run peak RSS growth, {_label(TARGET_SAMPLES)} -> {_label(LONG_SAMPLES)} samples, {fmt}"
+        if long_run is None:
+            targets += [_missing(name, f"<= {LONG_RSS_MB:g} MB", "no 10M run"), _missing(growth, f"<= {RSS_GROWTH:g}", "no 10M run")]
+            continue
+        if _failed(long_run):
+            targets += [Target(name, f"<= {LONG_RSS_MB:g} MB", _failed(long_run), False), Target(growth, f"<= {RSS_GROWTH:g}", _failed(long_run), False)]
+            continue
+        peak = long_run["plpipe_run"]["peak_rss_mb"]
+        targets.append(_at_most(name, LONG_RSS_MB, peak, "MB"))
+        if short_run is None or _failed(short_run):
+            targets.append(_missing(growth, f"<= {RSS_GROWTH:g}", "no 1M run"))
+        else:
+            targets.append(_at_most(growth, RSS_GROWTH, peak / short_run["plpipe_run"]["peak_rss_mb"], "", digits=2))
+    return targets + [huge_target(runs)]
+
+
+def huge_target(runs: list[dict[str, Any]]) -> Target:
+    """100M samples in Parquet complete with peak RSS <= 1.5 GB; the time it took is reported with it."""
+    name = f"plpipe run completes, {_label(HUGE_SAMPLES)} samples, parquet, peak RSS"
+    goal = f"<= {HUGE_RSS_MB:g} MB"
+    run = _find(runs, HUGE_SAMPLES, "parquet")
     if run is None:
-        return [_missing(speed, f">= {RUN_RATIO:g}x", "no 1M Parquet run"), _missing(memory, f"<= {RUN_RSS_MB:g} MB", "no 1M Parquet run")]
-    if run["plpipe_run"]["returncode"] != 0:
-        failed = f"plpipe run failed (exit {run['plpipe_run']['returncode']})"
-        return [Target(speed, f">= {RUN_RATIO:g}x", failed, False), Target(memory, f"<= {RUN_RSS_MB:g} MB", failed, False)]
-    memory_target = _at_most(memory, RUN_RSS_MB, run["plpipe_run"]["peak_rss_mb"], "MB")
-    if not run.get("baseline"):
-        return [_missing(speed, f">= {RUN_RATIO:g}x", "no baseline"), memory_target]
-    ratio = run["baseline"]["total_seconds"] / run["plpipe_run"]["seconds"]
-    return [_at_least(speed, RUN_RATIO, ratio), memory_target]
+        return _missing(name, goal, "no 100M run: opt-in, --sizes 100M")
+    if _failed(run):
+        return Target(name, goal, _failed(run), False)
+    outcome = run["plpipe_run"]
+    peak = outcome["peak_rss_mb"]
+    return Target(name, goal, f"{peak:.0f} MB in {outcome['seconds']:.0f} s", peak <= HUGE_RSS_MB, peak)
+
+
+def table3_targets(runs: list[dict[str, Any]]) -> list[Target]:
+    """Where the suite compared them: the streamed Table III equals the one computed from whole columns."""
+    targets = []
+    for run in runs:
+        comparison = run.get("table3")
+        if comparison is None:
+            continue
+        name = f"streamed Table III = whole-column Table III, {run['label']} samples, {run['format']}"
+        goal = f"<= {TABLE3_TOLERANCE_M:g} m, same flags"
+        measured = f"max |difference| {comparison['max_abs_difference_m']:.1e} m" + ("" if comparison["flags_equal"] else ", flags differ")
+        targets.append(Target(name, goal, measured, bool(comparison["ok"]), comparison["max_abs_difference_m"]))
+    return targets
+
+
+def speed_targets(runs: list[dict[str, Any]]) -> list[Target]:
+    """At 1M: plpipe run >= 15x the whole baseline (Parquet); one `plpipe bias --lambda` process >= 25x its RLS loop."""
+    speed = f"plpipe run vs whole baseline, {_label(TARGET_SAMPLES)} samples, Parquet"
+    rerun = f"bias rerun (one plpipe bias --lambda process) vs baseline RLS (filterpy), {_label(TARGET_SAMPLES)} samples"
+    targets = []
+    run = _find(runs, TARGET_SAMPLES, "parquet")
+    if run is None or not run.get("baseline"):
+        targets.append(_missing(speed, f">= {RUN_RATIO:g}x", "no 1M Parquet run with the baseline"))
+    elif _failed(run):
+        targets.append(Target(speed, f">= {RUN_RATIO:g}x", _failed(run), False))
+    else:
+        targets.append(_at_least(speed, RUN_RATIO, run["baseline"]["total_seconds"] / run["plpipe_run"]["seconds"]))
+    run = _find(runs, TARGET_SAMPLES)
+    if run is None or not run.get("bias_rerun") or not run.get("baseline"):
+        targets.append(_missing(rerun, f">= {BIAS_RATIO:g}x", "no 1M run with the bias rerun and the baseline"))
+    elif run["bias_rerun"]["returncode"] != 0:
+        targets.append(Target(rerun, f">= {BIAS_RATIO:g}x", f"plpipe bias failed (exit {run['bias_rerun']['returncode']})", False))
+    else:
+        targets.append(_at_least(rerun, BIAS_RATIO, run["baseline"]["seconds"]["rls"] / run["bias_rerun"]["seconds"]))
+    return targets
 
 
 def linear_targets(runs: list[dict[str, Any]]) -> list[Target]:
-    """Time and peak RSS of plpipe run grow at most linearly: slope over the two largest sizes, per format."""
+    """Time of plpipe run grows at most linearly: log-log slope over the two largest sizes, per format."""
     targets = []
     for fmt in sorted({r["format"] for r in runs}):
-        done = [r for r in runs if r["format"] == fmt and r["samples"] >= LINEAR_FROM_SAMPLES and r["plpipe_run"]["returncode"] == 0]
+        done = [r for r in runs if r["format"] == fmt and r["samples"] >= LINEAR_FROM_SAMPLES and not _failed(r)]
         sized = sorted(done, key=lambda r: r["samples"])[-2:]
-        for quantity, key in (("time", "seconds"), ("peak RSS", "peak_rss_mb")):
-            name = f"plpipe run {quantity} linear in samples, {fmt} (log-log slope)"
-            if len(sized) < 2:
-                targets.append(_missing(name, f"<= {LINEAR_SLOPE:g}", f"needs two sizes >= {LINEAR_FROM_SAMPLES}"))
-                continue
-            slope = loglog_slope([r["samples"] for r in sized], [r["plpipe_run"][key] for r in sized])
-            span = f"{sized[0]['label']} -> {sized[1]['label']}"
-            targets.append(Target(f"{name} {span}", f"<= {LINEAR_SLOPE:g}", f"{slope:.2f}", slope <= LINEAR_SLOPE, slope))
+        name = f"plpipe run time linear in samples, {fmt} (log-log slope)"
+        if len(sized) < 2:
+            targets.append(_missing(name, f"<= {LINEAR_SLOPE:g}", f"needs two sizes >= {LINEAR_FROM_SAMPLES}"))
+            continue
+        slope = loglog_slope([r["samples"] for r in sized], [r["plpipe_run"]["seconds"] for r in sized])
+        span = f"{sized[0]['label']} -> {sized[1]['label']}"
+        targets.append(Target(f"{name} {span}", f"<= {LINEAR_SLOPE:g}", f"{slope:.2f}", slope <= LINEAR_SLOPE, slope))
     return targets
 
 
-def long_log_targets(runs: list[dict[str, Any]]) -> list[Target]:
-    """10 million samples complete with peak RSS <= 4 GB, per format."""
-    targets = []
-    long_runs = [r for r in runs if r["samples"] == LONG_SAMPLES]
-    if not long_runs:
-        return [_missing("plpipe run completes, 10M samples, peak RSS", f"<= {LONG_RSS_MB:g} MB", "no 10M run")]
-    for run in long_runs:
-        name = f"plpipe run completes, 10M samples, {run['format']}, peak RSS"
-        outcome = run["plpipe_run"]
-        if outcome["returncode"] != 0:
-            targets.append(Target(name, f"<= {LONG_RSS_MB:g} MB", f"failed (exit {outcome['returncode']})", False))
-        else:
-            targets.append(_at_most(name, LONG_RSS_MB, outcome["peak_rss_mb"], "MB"))
-    return targets
+def startup_target(startup: dict[str, Any] | None) -> Target:
+    """Start-up of the plpipe command (fresh process to its first stage, best of several) < 0.3 s."""
+    name = "start-up of plpipe run (fresh process to its first stage)"
+    if startup is None:
+        return _missing(name, f"< {STARTUP_SECONDS:g} s", "start-up not measured")
+    seconds = startup["seconds"]
+    return Target(name, f"< {STARTUP_SECONDS:g} s", f"{seconds:.3f} s", seconds < STARTUP_SECONDS, seconds)
+
+
+def rls_kernel_target(core: dict[str, Any] | None) -> Target:
+    """The RLS kernel alone (bench_rls, FAST engine, CPU time) < 0.2 s per million samples."""
+    name = "RLS kernel alone (bench_rls), per 1M samples"
+    if core is None:
+        return _missing(name, f"< {RLS_KERNEL_SECONDS:g} s", "bench_rls skipped")
+    per_million = core["fast_seconds"] * 1e6 / core["samples"]
+    return Target(name, f"< {RLS_KERNEL_SECONDS:g} s", f"{per_million:.3f} s", per_million < RLS_KERNEL_SECONDS, per_million)
 
 
 def batch_targets(batch: dict[str, Any] | None) -> list[Target]:
@@ -184,9 +250,14 @@ def dask_targets(batch: dict[str, Any] | None) -> list[Target]:
     return [first, Target(noop, f"< {NOOP_SECONDS:g} s", f"{rerun['seconds']:.1f} s" + ("" if rerun["returncode"] == 0 else " (failed)"), ok, rerun["seconds"])]
 
 
-def evaluate_targets(runs: list[dict[str, Any]], batch: dict[str, Any] | None) -> list[Target]:
-    """Every target of issues 7 and 13, in the issues' order."""
-    return [bias_target(runs), *run_targets(runs), *linear_targets(runs), *long_log_targets(runs), *batch_targets(batch), *dask_targets(batch)]
+def evaluate_targets(
+    runs: list[dict[str, Any]], batch: dict[str, Any] | None, startup: dict[str, Any] | None = None, rls_core: dict[str, Any] | None = None
+) -> list[Target]:
+    """Every target of issues 16, 7 and 13: memory, Table III, speed, growth, start-up, RLS kernel, batch, Dask."""
+    return [
+        *memory_targets(runs), *table3_targets(runs), *speed_targets(runs), *linear_targets(runs), startup_target(startup),
+        rls_kernel_target(rls_core), *batch_targets(batch), *dask_targets(batch),
+    ]
 
 
 def kinematics_target(core: dict[str, Any] | None) -> list[Target]:
