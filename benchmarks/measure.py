@@ -58,11 +58,12 @@ class Measurement:
         return json.loads(lines[-1])
 
 
-def environment(peak_file: Path) -> dict[str, str]:
-    """The current environment with the repository on PYTHONPATH and where to write the peak."""
-    env = dict(os.environ)
+def environment(peak_file: Path | None = None, extra: dict[str, str] | None = None) -> dict[str, str]:
+    """The current environment with the repository on PYTHONPATH, where to write the peak (if given), and ``extra``."""
+    env = {**os.environ, **(extra or {})}
     env["PYTHONPATH"] = os.pathsep.join([str(REPO_ROOT), *filter(None, [env.get("PYTHONPATH")])])
-    env[PEAK_FILE_ENV] = str(peak_file)
+    if peak_file is not None:
+        env[PEAK_FILE_ENV] = str(peak_file)
     return env
 
 
@@ -73,7 +74,7 @@ def _reported_peak(peak_file: Path) -> float | None:
     return max(peak["self_mb"], peak["children_mb"])
 
 
-def run_measured(command: list[str], cwd: Path | None = None) -> Measurement:
+def run_measured(command: list[str], cwd: Path | None = None, extra_env: dict[str, str] | None = None) -> Measurement:
     """Run ``command`` to completion; measure its wall time and read its reported peak RSS.
 
     Parameters
@@ -82,6 +83,8 @@ def run_measured(command: list[str], cwd: Path | None = None) -> Measurement:
         Program and arguments.
     cwd : Path, optional
         Working directory (default: the repository root).
+    extra_env : dict, optional
+        Variables added to its environment.
 
     Returns
     -------
@@ -91,7 +94,7 @@ def run_measured(command: list[str], cwd: Path | None = None) -> Measurement:
         peak_file = Path(scratch) / "peak.json"
         with open(Path(scratch) / "out", "w+b") as out, open(Path(scratch) / "err", "w+b") as err:
             start = time.perf_counter()
-            completed = subprocess.run(command, stdout=out, stderr=err, cwd=cwd or REPO_ROOT, env=environment(peak_file))
+            completed = subprocess.run(command, stdout=out, stderr=err, cwd=cwd or REPO_ROOT, env=environment(peak_file, extra_env))
             seconds = time.perf_counter() - start
             out.seek(0)
             err.seek(0)

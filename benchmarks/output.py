@@ -73,11 +73,40 @@ def run_rows(run: dict[str, Any]) -> list[tuple[str, ...]]:
         if stage == "bias" and baseline:
             note = f"vs baseline RLS only; baseline correction {baseline['seconds']['correct']:.2f} s"
         rows.append((run["label"], run["format"], stage, _seconds(measured["seconds"]), _mb(measured["peak_rss_mb"]), _seconds(reference, mark if stage == "bias" else ""), ratio, note))
+    if run.get("bias_rerun"):
+        rows.append(_rerun_row(run, baseline, mark))
     e2e = run["plpipe_run"]
     total = None if baseline is None else baseline["total_seconds"]
     ratio = "-" if total is None else f"{total / e2e['seconds']:.1f}x"
     rows.append((run["label"], run["format"], "plpipe run", _seconds(e2e["seconds"]), _mb(e2e["peak_rss_mb"]), _seconds(total, mark), ratio, _baseline_note(baseline)))
+    if run.get("table3"):
+        rows.append(_table3_row(run))
     return rows
+
+
+def _rerun_row(run: dict[str, Any], baseline: dict[str, Any] | None, mark: str) -> tuple[str, ...]:
+    """``plpipe bias --lambda`` after the run, one process, against the baseline's RLS loop."""
+    rerun = run["bias_rerun"]
+    reference = None if baseline is None else baseline["seconds"]["rls"]
+    ratio = "-" if reference is None else f"{reference / rerun['seconds']:.1f}x"
+    note = f"one process, start-up included, new --lambda ({rerun['lambda']!r}); vs baseline RLS only"
+    return (run["label"], run["format"], "bias rerun (plpipe bias --lambda)", _seconds(rerun["seconds"]), _mb(rerun["peak_rss_mb"]), _seconds(reference, mark), ratio, note)
+
+
+def _table3_row(run: dict[str, Any]) -> tuple[str, ...]:
+    """The run's streamed Table III (check.json and the report's CSV) against the one from whole columns."""
+    comparison = run["table3"]
+    verdict = "equal" if comparison["ok"] else "DIFFERENT"
+    note = (f"{verdict}: max |difference| {comparison['max_abs_difference_m']:.1e} m (tolerance {comparison['tolerance_m']:g} m), "
+            f"inside flags {'equal' if comparison['flags_equal'] else 'DIFFER'}, {comparison['samples']} samples")
+    return (run["label"], run["format"], "Table III streamed vs whole columns", "-", "-", "-", "-", note)
+
+
+def startup_rows(startup: dict[str, Any]) -> list[tuple[str, ...]]:
+    """Row of the start-up of plpipe run: fresh process to its first stage."""
+    heavy = ", ".join(startup["heavy"]) or "none"
+    note = f"best of {len(startup['all_seconds'])}; {startup['modules']} modules imported before {startup['stage']}, heavy: {heavy}"
+    return [("-", "-", "start-up of plpipe run (to its first stage)", f"{startup['seconds']:.3f}", "-", "-", "-", note)]
 
 
 def batch_rows(batch: dict[str, Any]) -> list[tuple[str, ...]]:
@@ -106,7 +135,8 @@ def rls_core_rows(core: dict[str, Any]) -> list[tuple[str, ...]]:
 
 def all_rows(results: dict[str, Any]) -> list[tuple[str, ...]]:
     """Every row of the results table."""
-    rows = [row for run in results["runs"] for row in run_rows(run)]
+    rows = startup_rows(results["startup"]) if results.get("startup") else []
+    rows += [row for run in results["runs"] for row in run_rows(run)]
     if results.get("batch"):
         rows += batch_rows(results["batch"])
     if results.get("rls_core"):

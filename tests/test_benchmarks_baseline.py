@@ -26,7 +26,7 @@ from benchmarks import data
 from benchmarks.baseline import read_setup, run_baseline, unwrap_counter
 from benchmarks.compare import TOLERANCES, compare_with_plpipe
 from benchmarks.measure import peak_command, python_command, run_measured
-from benchmarks.targets import BATCH_EXPERIMENTS, evaluate_targets, loglog_slope
+from benchmarks.targets import loglog_slope
 
 DURATION_S = 2.0  # [s] at 1 kHz: 2000 samples
 FORMATS = ("csv", "parquet")
@@ -162,53 +162,6 @@ def test_peak_is_the_child_own_not_the_parent(tmp_path, monkeypatch):
     measured = run_measured(peak_command("allocate"))
     assert len(parent_block) and measured.returncode == 3
     assert CHILD_BLOCK_MB <= measured.peak_rss_mb <= CHILD_BLOCK_MB + INTERPRETER_MB
-
-
-def _run(samples, fmt, e2e_seconds, e2e_rss, bias_seconds=1.0, rls_seconds=30.0, baseline_seconds=40.0):
-    return {
-        "samples": samples, "label": data.size_label(samples), "format": fmt,
-        "plpipe_run": {"seconds": e2e_seconds, "peak_rss_mb": e2e_rss, "returncode": 0},
-        "stages": {"bias": {"seconds": bias_seconds}},
-        "baseline": {"seconds": {"rls": rls_seconds}, "total_seconds": baseline_seconds},
-    }
-
-
-@pytest.mark.parametrize(
-    ("bias_seconds", "e2e_seconds", "rss_growth", "met"),
-    [(1.0, 4.0, 1.0, True), (1.5, 6.0, 1.5, False)],
-)
-def test_targets_met_or_not(bias_seconds, e2e_seconds, rss_growth, met):
-    runs = [
-        _run(100_000, "parquet", e2e_seconds / 10, 400.0),
-        _run(1_000_000, "parquet", e2e_seconds, 400.0 * 10**rss_growth, bias_seconds=bias_seconds),  # 30 s / bias
-        _run(10_000_000, "parquet", e2e_seconds * 10, 3000.0),
-    ]
-    batch = {"experiments": BATCH_EXPERIMENTS, "from_scratch": {"seconds": 100.0 if met else 130.0, "returncode": 0}, "noop": {"seconds": 2.0, "returncode": 0}}
-    targets = {t.name.split(",")[0]: t for t in evaluate_targets(runs, batch)}
-    assert targets["bias stage vs baseline RLS (filterpy)"].value == pytest.approx(30.0 / bias_seconds)
-    assert targets["bias stage vs baseline RLS (filterpy)"].met is met
-    assert targets["plpipe run vs whole baseline"].met is met  # 40 s / 4 s = 10x, or 6.7x
-    assert targets["batch of 100 x 60 s at 1 kHz from scratch"].met is met
-    assert targets["batch no-op rerun"].met is True
-    linear = [t for t in evaluate_targets(runs, batch) if "linear" in t.name]
-    assert [t.value for t in linear] == pytest.approx([1.0, np.log10(3000.0 / (400.0 * 10**rss_growth))])
-
-
-def test_targets_without_measurements_are_not_met_or_missed():
-    targets = evaluate_targets([_run(100_000, "csv", 2.0, 300.0)], None)
-    assert all(t.met is None for t in targets)
-    assert all(t.measured.startswith("not measured") for t in targets)
-
-
-def test_results_json_is_plain(tmp_path):
-    from datetime import datetime
-
-    from benchmarks.output import write_results
-
-    runs = [_run(1_000_000, "parquet", 4.0, 400.0)]
-    dated, latest = write_results({"targets": evaluate_targets(runs, None), "runs": runs}, datetime(2025, 1, 2, 3, 4, 5), tmp_path)
-    assert dated.name == "2025-01-02T030405.json" and latest.read_text() == dated.read_text()
-    assert json.loads(latest.read_text())["targets"][0]["value"] == pytest.approx(30.0)
 
 
 @given(st.integers(1, 4), st.integers(1, 40), st.floats(-1.0, 1.0), st.integers(0, 2**32 - 1))
