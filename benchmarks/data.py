@@ -217,7 +217,7 @@ def repeated_experiment(source: Path, target: Path, times: int, duration_s: floa
     Returns
     -------
     Path
-        ``target``.
+        The assembled experiment, ``target``.
     """
     _fresh(target)
     target.mkdir(parents=True)
