@@ -13,8 +13,9 @@ same number of samples::
 
     python -m benchmarks.table3 PROCESSED_DIR REPORT_DIR    # prints one JSON line
 
-Memory: three whole columns at a time (t and the laser interval), 8 bytes a
-sample each: 2.4 GB at 100M samples. It is a check, not a measurement.
+Memory: one whole column at a time (8 bytes a sample, its Arrow copy while
+it is converted and its masked copy) and the mask: about 2.5 GB at 100M
+samples (0.5 GB measured at 10M). It is a check, not a measurement.
 """
 
 from __future__ import annotations
@@ -64,12 +65,13 @@ def whole_column_table3(processed: Path, window_s: tuple[float, float], systems:
         ``samples``, ``true_range_m`` [m] and per system ``mean_y_before_m``,
         ``mean_y_after_m`` [m], ``inside_before``, ``inside_after``.
     """
-    t = _column(processed / ingest.OUTPUT, "t")
-    lo, hi = (_column(processed / ingest.OUTPUT, name) for name in ("yr_lo", "yr_hi"))
-    mask = np.isfinite(lo) & np.isfinite(hi) & (t >= window_s[0]) & (t <= window_s[1])
-    del t
-    true_range = (float(np.mean(lo[mask])), float(np.mean(hi[mask])))
-    del lo, hi
+    laser = processed / ingest.OUTPUT
+    t = _column(laser, "t")
+    mask = (t >= window_s[0]) & (t <= window_s[1])
+    del t  # one whole column at a time
+    for name in ("yr_lo", "yr_hi"):
+        mask &= np.isfinite(_column(laser, name))
+    true_range = tuple(float(np.mean(_column(laser, name)[mask])) for name in ("yr_lo", "yr_hi"))
     table: dict[str, Any] = {"samples": int(np.count_nonzero(mask)), "true_range_m": list(true_range), "systems": {}}
     for name in systems:
         before_file = processed / (fuse.OUTPUT if name == MLE else positions.OUTPUT)
