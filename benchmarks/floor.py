@@ -15,6 +15,12 @@ best of ``repeats``:
   vectorisation, no overlap): the rate of a latency-bound recursion such as
   the RLS's per-sample update, far below the matmul's. It is reported beside
   the floor, not used in it.
+- **the Parquet codec**: writing a float64 table (a smooth signal with noise
+  in its last digits, like a processed column) with the stages' own options
+  (``plpipe.io.parquet.WRITE_OPTIONS``: zstd, byte-stream split) to memory,
+  and reading it back, in decoded bytes per second. Not part of the floor
+  either (encoding is neither a flop nor a plain memory stream): it says how
+  much of a stage's time its Parquet files cost at the least.
 
 Per stage (:func:`stage_io`, read from the files of a run): the bytes of the
 files it reads and writes (``inputs(ctx)`` and ``outputs(ctx)`` of the stage
@@ -24,7 +30,9 @@ check and the report, which read a subset of the columns, are charged a
 little more than they read. The floor of a stage is
 ``max(bytes moved / bandwidth, flops / flop rate)`` with bytes moved = file
 and decoded bytes read + decoded and file bytes written (each crosses memory
-at least once), and flops = FLOPS_PER_SAMPLE x samples.
+at least once), and flops = FLOPS_PER_SAMPLE x samples. Beside it, the least time of the
+stage's Parquet encoding and decoding: decoded bytes read / the codec's read
+rate + decoded bytes written / its write rate.
 """
 
 from __future__ import annotations
@@ -41,6 +49,8 @@ BANDWIDTH_BYTES = 256 * 2**20  # [B] of the probe's array: far larger than the c
 MATMUL_N = 1024  # matmul of n x n: 2 n^3 = 2.1e9 flops
 CHAIN_STEPS = 2_000_000  # dependent multiply-add steps
 REPEATS = 5
+CODEC_ROWS = 1_000_000  # rows of the probe's Parquet table
+CODEC_COLUMNS = 4
 CHAIN_FACTOR = 0.5  # c of y[i] = x[i] + c y[i-1]: keeps the chain bounded
 THREAD_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}  # one core's matmul
 TRIG_FLOPS = 20  # a vectorised sin or cos (libm's polynomial), counted as flops
@@ -75,8 +85,31 @@ def _best(call: Callable[[], Any], repeats: int) -> float:
     return min(times)
 
 
-def probe(bandwidth_bytes: int = BANDWIDTH_BYTES, matmul_n: int = MATMUL_N, chain_steps: int = CHAIN_STEPS, repeats: int = REPEATS) -> dict[str, float]:
-    """Memory bandwidth, one core's flop rate and a dependent chain's rate, best of ``repeats`` (module docstring).
+def _codec(rows: int, repeats: int) -> tuple[float, float]:
+    """Decoded bytes per second [B/s] of writing and of reading a Parquet table as the stages write theirs."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    from plpipe.io.parquet import WRITE_OPTIONS
+
+    rng = np.random.default_rng(1)
+    signal = np.sin(np.linspace(0.0, 200.0, rows)) * 0.05 + rng.normal(0.0, 1e-7, rows)  # [m] smooth, noisy last digits
+    table = pa.table({f"c{i}": signal + i for i in range(CODEC_COLUMNS)})
+
+    def write() -> pa.Buffer:
+        sink = pa.BufferOutputStream()
+        pq.write_table(table, sink, **WRITE_OPTIONS)
+        return sink.getvalue()
+
+    encoded = write()
+    write_s = _best(write, repeats)
+    read_s = _best(lambda: pq.read_table(pa.BufferReader(encoded), use_threads=False), repeats)  # one core
+    return table.nbytes / write_s, table.nbytes / read_s
+
+
+def probe(
+    bandwidth_bytes: int = BANDWIDTH_BYTES, matmul_n: int = MATMUL_N, chain_steps: int = CHAIN_STEPS, repeats: int = REPEATS, codec_rows: int = CODEC_ROWS
+) -> dict[str, float]:
+    """Memory bandwidth, one core's flop rate, a dependent chain's rate and the Parquet codec's, best of ``repeats`` (module docstring).
 
     Returns
     -------
@@ -84,7 +117,8 @@ def probe(bandwidth_bytes: int = BANDWIDTH_BYTES, matmul_n: int = MATMUL_N, chai
         ``copy_bytes_per_s``, ``sum_bytes_per_s``, ``bandwidth_bytes_per_s``
         (the larger) [B/s]; ``matmul_flops_per_s`` [flop/s];
         ``chain_flops_per_s`` [flop/s] and ``chain_step_s`` [s per dependent
-        step]; the sizes used.
+        step]; ``parquet_write_bytes_per_s``, ``parquet_read_bytes_per_s``
+        [decoded B/s]; the sizes used.
     """
     from scipy.signal import lfilter
 
@@ -99,6 +133,7 @@ def probe(bandwidth_bytes: int = BANDWIDTH_BYTES, matmul_n: int = MATMUL_N, chai
     x = rng.random(chain_steps)
     chain_s = _best(lambda: lfilter([1.0], [1.0, -CHAIN_FACTOR], x), repeats)
     copy, total = 2 * bandwidth_bytes / copy_s, bandwidth_bytes / sum_s
+    parquet_write, parquet_read = _codec(codec_rows, repeats)
     return {
         "copy_bytes_per_s": copy,
         "sum_bytes_per_s": total,
@@ -106,9 +141,12 @@ def probe(bandwidth_bytes: int = BANDWIDTH_BYTES, matmul_n: int = MATMUL_N, chai
         "matmul_flops_per_s": 2.0 * matmul_n**3 / matmul_s,
         "chain_flops_per_s": 2.0 * chain_steps / chain_s,
         "chain_step_s": chain_s / chain_steps,
+        "parquet_write_bytes_per_s": parquet_write,
+        "parquet_read_bytes_per_s": parquet_read,
         "bandwidth_bytes": bandwidth_bytes,
         "matmul_n": matmul_n,
         "chain_steps": chain_steps,
+        "codec_rows": codec_rows,
         "repeats": repeats,
     }
 
@@ -176,17 +214,19 @@ def floor_rows(samples: int, io: dict[str, dict[str, int]], seconds: dict[str, f
         memory_s = moved_bytes(counts) / machine["bandwidth_bytes_per_s"]
         compute_s = flops / machine["matmul_flops_per_s"]
         floor_s = max(memory_s, compute_s)
+        codec_s = counts["read_decoded_bytes"] / machine["parquet_read_bytes_per_s"] + counts["written_decoded_bytes"] / machine["parquet_write_bytes_per_s"]
         rows.append({
             "stage": stage, "samples": samples, **counts, "moved_bytes": moved_bytes(counts),
             "flops_per_sample": FLOPS_PER_SAMPLE[stage], "flops": flops, "measured_s": seconds[stage],
             "memory_floor_s": memory_s, "flop_floor_s": compute_s, "floor_s": floor_s, "ratio": seconds[stage] / floor_s,
+            "codec_s": codec_s,
         })
     return rows
 
 
 FLOOR_COLUMNS = (
     "stage", "read [MB] file / decoded", "written [MB] file / decoded", "flops/sample", "Gflop", "measured [s]",
-    "floor [s] memory / flops", "measured / floor",
+    "floor [s] memory / flops", "measured / floor", "Parquet codec [s]",
 )
 
 
@@ -196,7 +236,7 @@ def floor_table_rows(rows: list[dict[str, Any]]) -> list[tuple[str, ...]]:
     return [
         (r["stage"], f"{mb(r['read_file_bytes'])} / {mb(r['read_decoded_bytes'])}", f"{mb(r['written_file_bytes'])} / {mb(r['written_decoded_bytes'])}",
          str(r["flops_per_sample"]), f"{r['flops'] / 1e9:.2f}", f"{r['measured_s']:.2f}", f"{r['memory_floor_s']:.3f} / {r['flop_floor_s']:.3f}",
-         f"{r['ratio']:.1f}x")
+         f"{r['ratio']:.1f}x", f"{r['codec_s']:.2f}")
         for r in rows
     ]
 
@@ -205,7 +245,8 @@ def probe_line(machine: dict[str, float]) -> str:
     """One line: what the probe measured."""
     return (f"floor probe (one core): memory {machine['copy_bytes_per_s'] / 1e9:.1f} GB/s copy (read + write), "
             f"{machine['sum_bytes_per_s'] / 1e9:.1f} GB/s sum; matmul {machine['matmul_flops_per_s'] / 1e9:.1f} Gflop/s; "
-            f"dependent multiply-add chain {machine['chain_step_s'] * 1e9:.2f} ns/step ({machine['chain_flops_per_s'] / 1e9:.2f} Gflop/s)")
+            f"dependent multiply-add chain {machine['chain_step_s'] * 1e9:.2f} ns/step ({machine['chain_flops_per_s'] / 1e9:.2f} Gflop/s); "
+            f"Parquet (zstd) write {machine['parquet_write_bytes_per_s'] / 1e9:.2f} GB/s, read {machine['parquet_read_bytes_per_s'] / 1e9:.2f} GB/s decoded")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -216,9 +257,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--bandwidth-mb", type=int, default=BANDWIDTH_BYTES // 2**20, help="size of the copied array [MiB]")
     parser.add_argument("--matmul-n", type=int, default=MATMUL_N)
     parser.add_argument("--chain-steps", type=int, default=CHAIN_STEPS)
+    parser.add_argument("--codec-rows", type=int, default=CODEC_ROWS)
     parser.add_argument("--repeats", type=int, default=REPEATS)
     args = parser.parse_args(argv)
-    print(json.dumps(probe(args.bandwidth_mb * 2**20, args.matmul_n, args.chain_steps, args.repeats)))
+    print(json.dumps(probe(args.bandwidth_mb * 2**20, args.matmul_n, args.chain_steps, args.repeats, args.codec_rows)))
 
 
 if __name__ == "__main__":

@@ -12,7 +12,7 @@ from benchmarks import floor
 from benchmarks.measure import python_command, run_measured
 from tests.helpers.bench import processed_run, tiny_parquet_experiment
 
-SMALL = {"bandwidth_bytes": 16 * 2**20, "matmul_n": 192, "chain_steps": 200_000, "repeats": 2}
+SMALL = {"bandwidth_bytes": 16 * 2**20, "matmul_n": 192, "chain_steps": 200_000, "repeats": 2, "codec_rows": 50_000}
 
 
 def test_probe_gives_positive_sane_rates():
@@ -23,14 +23,17 @@ def test_probe_gives_positive_sane_rates():
     assert 1e-10 < result["chain_step_s"] < 1e-5  # [s] a dependent step: 0.1 ns to 10 us
     assert result["chain_flops_per_s"] == pytest.approx(2.0 / result["chain_step_s"])
     assert result["chain_flops_per_s"] < result["matmul_flops_per_s"]  # a latency-bound chain is far slower
+    assert 1e6 < result["parquet_write_bytes_per_s"] < result["bandwidth_bytes_per_s"]  # encoding is slower than copying
+    assert 1e6 < result["parquet_read_bytes_per_s"] < 1e12
 
 
 def test_probe_command_prints_one_json_line_with_one_blas_thread():
-    arguments = ["--bandwidth-mb", "16", "--matmul-n", "128", "--chain-steps", "100000", "--repeats", "1"]
+    arguments = ["--bandwidth-mb", "16", "--matmul-n", "128", "--chain-steps", "100000", "--codec-rows", "20000", "--repeats", "1"]
     measured = run_measured(python_command("-m", "benchmarks.floor", *arguments), extra_env=floor.THREAD_ENV)
     result = measured.json_line()
     assert result["matmul_n"] == 128 and result["bandwidth_bytes"] == 16 * 2**20 and result["repeats"] == 1
-    assert all(result[key] > 0 for key in ("bandwidth_bytes_per_s", "matmul_flops_per_s", "chain_flops_per_s"))
+    assert result["codec_rows"] == 20000
+    assert all(result[key] > 0 for key in ("bandwidth_bytes_per_s", "matmul_flops_per_s", "chain_flops_per_s", "parquet_write_bytes_per_s"))
 
 
 def test_every_stage_has_a_flop_count():
@@ -61,7 +64,7 @@ def test_stage_io_counts_each_stage_files(tmp_path):
     assert io["report"]["written_file_bytes"] == 0  # not run: nothing there yet
 
 
-MACHINE = {"bandwidth_bytes_per_s": 1e10, "matmul_flops_per_s": 2e10}
+MACHINE = {"bandwidth_bytes_per_s": 1e10, "matmul_flops_per_s": 2e10, "parquet_read_bytes_per_s": 1e9, "parquet_write_bytes_per_s": 5e8}
 
 
 @pytest.mark.parametrize(
@@ -77,8 +80,9 @@ def test_floor_is_the_larger_of_memory_and_flops(moved, stage, seconds, floor_s,
     assert row["moved_bytes"] == moved and row["flops"] == floor.FLOPS_PER_SAMPLE[stage] * 1_000_000
     assert row["floor_s"] == pytest.approx(floor_s) and row["ratio"] == pytest.approx(seconds / floor_s)
     assert (row["memory_floor_s"] > row["flop_floor_s"]) is (bound == "memory")
+    assert row["codec_s"] == pytest.approx(moved / 4 / 1e9 + moved / 4 / 5e8)  # decoded bytes read, then written
     (cells,) = floor.floor_table_rows([row])
-    assert cells[0] == stage and cells[-1] == f"{seconds / floor_s:.1f}x" and len(cells) == len(floor.FLOOR_COLUMNS)
+    assert cells[0] == stage and cells[-2] == f"{seconds / floor_s:.1f}x" and len(cells) == len(floor.FLOOR_COLUMNS)
 
 
 def test_a_stage_without_a_time_has_no_row():
