@@ -7,6 +7,7 @@ stage diagnostics).
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from collections.abc import Callable, Collection, Iterable, Iterator, Mapping
@@ -21,13 +22,15 @@ from plpipe.io.arrow_numpy import column_values, float_array
 from plpipe.io.atomic import atomic_path
 from plpipe.io.contract import table_units
 from plpipe.io.overlap import WriteBehind
+from plpipe.io.provenance import remember_sha256
 
 if TYPE_CHECKING:
     import pandas as pd
 
 METADATA_KEY = b"plpipe"
-# floats: byte-stream split then light zstd writes twice as fast as default zstd, and smaller
-WRITE_OPTIONS = {"compression": "zstd", "compression_level": 1, "use_dictionary": False, "use_byte_stream_split": True}
+# floats: byte-stream split, then LZ4 (raw): files 5 % larger than with zstd level 1, written 1.3x and decoded
+# 4x as fast (every stage reads the one before; measured at 1M rows, docs/performance.md)
+WRITE_OPTIONS = {"compression": "lz4", "use_dictionary": False, "use_byte_stream_split": True}
 
 
 def _schema(names: list[str], units: Mapping[str, str]) -> pa.Schema:
@@ -69,7 +72,8 @@ def write_chunks(
     one write in flight; a failed write is raised here, and a failing
     producer leaves no file behind.
     """
-    with atomic_path(path) as tmp:
+    with atomic_path(path) as tmp, open(tmp, "wb", buffering=0) as sink:
+        hashing = _HashingSink(sink)
         flush = os.open(tmp, os.O_RDONLY)  # any descriptor of the file: fdatasync on it flushes the file's pages
         writer = None
         try:
@@ -77,7 +81,7 @@ def write_chunks(
                 for chunk in chunks:
                     if writer is None:
                         schema = _schema(list(chunk), table_units(table, chunk))
-                        writer = pq.ParquetWriter(tmp, schema, **WRITE_OPTIONS)
+                        writer = pq.ParquetWriter(hashing, schema, **WRITE_OPTIONS)
                     behind.submit(_write_and_flush, writer, _batch(schema, chunk), flush)
                 if writer is None:
                     raise ValueError("write_chunks needs at least one chunk")
@@ -87,6 +91,28 @@ def write_chunks(
             if writer is not None:
                 writer.close()
             os.close(flush)
+    remember_sha256(path, hashing.digest.hexdigest())  # the stage record stamps it without reading it back
+
+
+class _HashingSink:
+    """A binary file that hashes (SHA-256) every byte written through it; Parquet writes its files front to back."""
+
+    def __init__(self, file: Any) -> None:
+        self.file, self.digest, self.position, self.closed = file, hashlib.sha256(), 0, False
+
+    def write(self, data: bytes) -> int:
+        self.digest.update(data)
+        self.position += len(data)
+        return self.file.write(data)
+
+    def tell(self) -> int:
+        return self.position
+
+    def flush(self) -> None:
+        self.file.flush()
+
+    def close(self) -> None:
+        self.closed = True
 
 
 def _write_and_flush(writer: pq.ParquetWriter, batch: pa.RecordBatch, flush: int) -> None:
