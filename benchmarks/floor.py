@@ -17,7 +17,7 @@ best of ``repeats``:
   the floor, not used in it.
 - **the Parquet codec**: writing a float64 table (a smooth signal with noise
   in its last digits, like a processed column) with the stages' own options
-  (``plpipe.io.parquet.WRITE_OPTIONS``: zstd, byte-stream split) to memory,
+  (``plpipe.io.parquet.WRITE_OPTIONS``: byte-stream split, compressed) to memory,
   and reading it back, in decoded bytes per second. Not part of the floor
   either (encoding is neither a flop nor a plain memory stream): it says how
   much of a stage's time its Parquet files cost at the least.
@@ -246,7 +246,7 @@ def probe_line(machine: dict[str, float]) -> str:
     return (f"floor probe (one core): memory {machine['copy_bytes_per_s'] / 1e9:.1f} GB/s copy (read + write), "
             f"{machine['sum_bytes_per_s'] / 1e9:.1f} GB/s sum; matmul {machine['matmul_flops_per_s'] / 1e9:.1f} Gflop/s; "
             f"dependent multiply-add chain {machine['chain_step_s'] * 1e9:.2f} ns/step ({machine['chain_flops_per_s'] / 1e9:.2f} Gflop/s); "
-            f"Parquet (zstd) write {machine['parquet_write_bytes_per_s'] / 1e9:.2f} GB/s, read {machine['parquet_read_bytes_per_s'] / 1e9:.2f} GB/s decoded")
+            f"Parquet (the stages' options) write {machine['parquet_write_bytes_per_s'] / 1e9:.2f} GB/s, read {machine['parquet_read_bytes_per_s'] / 1e9:.2f} GB/s decoded")
 
 
 def main(argv: list[str] | None = None) -> None:
