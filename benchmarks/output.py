@@ -96,6 +96,8 @@ def _rerun_row(run: dict[str, Any], baseline: dict[str, Any] | None, mark: str) 
 def _table3_row(run: dict[str, Any]) -> tuple[str, ...]:
     """The run's streamed Table III (check.json and the report's CSV) against the one from whole columns."""
     comparison = run["table3"]
+    if comparison.get("error") is not None:
+        return (run["label"], run["format"], "Table III streamed vs whole columns", "-", "-", "-", "-", "COMPARISON FAILED (see table3.error in the JSON)")
     verdict = "equal" if comparison["ok"] else "DIFFERENT"
     note = (f"{verdict}: max |difference| {comparison['max_abs_difference_m']:.1e} m (tolerance {comparison['tolerance_m']:g} m), "
             f"inside flags {'equal' if comparison['flags_equal'] else 'DIFFER'}, {comparison['samples']} samples")

@@ -121,7 +121,9 @@ def _say(message: str) -> None:
 
 
 def _outcome(measurement: Measurement) -> dict[str, Any]:
-    return {"seconds": measurement.seconds, "peak_rss_mb": measurement.peak_rss_mb, "returncode": measurement.returncode}
+    """Time, peak and exit status; the end of its error output when it failed."""
+    failure = {} if measurement.returncode == 0 else {"error": measurement.stderr[-2000:]}
+    return {"seconds": measurement.seconds, "peak_rss_mb": measurement.peak_rss_mb, "returncode": measurement.returncode, **failure}
 
 
 def _checked(measurement: Measurement) -> Measurement:
@@ -179,9 +181,15 @@ def rerun_lambdas() -> Iterator[float]:
 
 
 def table3_check(folder: Path, work: Path) -> dict[str, Any]:
-    """The run's streamed Table III against one from whole columns, in a separate process (benchmarks.table3)."""
+    """The run's streamed Table III against one from whole columns, in a separate process (benchmarks.table3).
+
+    A check that could not run is recorded as not ok, with its error output (the run's results are kept).
+    """
     processed, report = work / "processed" / folder.name, work / "reports" / folder.name
-    return _checked(run_measured(python_command("-m", "benchmarks.table3", str(processed), str(report)))).json_line()
+    measurement = run_measured(python_command("-m", "benchmarks.table3", str(processed), str(report)))
+    if measurement.returncode != 0:
+        return {"ok": False, "error": measurement.stderr[-2000:], "max_abs_difference_m": None, "flags_equal": False, "samples": None}
+    return measurement.json_line()
 
 
 def require_free_space(path: Path, needed_bytes: float, why: str) -> None:
@@ -277,9 +285,8 @@ def _measure_size(samples: int, label: str, fmt: str, work: Path, options: Suite
     run = {"samples": samples, "label": label, "format": fmt, "experiment": str(folder), "repeats": repeats}
     run["plpipe_run"] = _fastest(lambda: _outcome(plpipe_run(folder, work)), repeats, lambda m: m["seconds"] if m["returncode"] == 0 else math.inf)
     if run["plpipe_run"]["returncode"] != 0:
-        failed = plpipe_run(folder, work)  # once more for its error output
-        run["error"] = failed.stderr[-2000:]
-        _say(f"{label} {fmt}: plpipe run FAILED ({failed.returncode})")
+        run["error"] = run["plpipe_run"]["error"]
+        _say(f"{label} {fmt}: plpipe run FAILED ({run['plpipe_run']['returncode']})")
         return run
     if samples >= TABLE3_FROM:
         _say(f"{label} {fmt}: Table III from whole columns")

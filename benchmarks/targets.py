@@ -156,6 +156,9 @@ def table3_targets(runs: list[dict[str, Any]]) -> list[Target]:
             continue
         name = f"streamed Table III = whole-column Table III, {run['label']} samples, {run['format']}"
         goal = f"<= {TABLE3_TOLERANCE_M:g} m, same flags"
+        if comparison.get("error") is not None:
+            targets.append(Target(name, goal, "the comparison failed to run", False))
+            continue
         measured = f"max |difference| {comparison['max_abs_difference_m']:.1e} m" + ("" if comparison["flags_equal"] else ", flags differ")
         targets.append(Target(name, goal, measured, bool(comparison["ok"]), comparison["max_abs_difference_m"]))
     return targets

@@ -83,3 +83,16 @@ def test_rows_of_the_rerun_the_table3_check_and_startup():
     assert rows["Table III streamed vs whole columns"][-1].startswith("DIFFERENT: max |difference| 3.0e-09 m")
     (row,) = startup_rows({"seconds": 0.41234, "all_seconds": [0.5, 0.41234], "modules": 300, "stage": "ingest", "heavy": []})
     assert row[3] == "0.412" and "best of 2" in row[-1] and "heavy: none" in row[-1]
+
+
+def test_a_table3_check_that_cannot_run_is_recorded_not_raised(tmp_path):
+    result = suite.table3_check(tmp_path / "never-run", tmp_path / "work")
+    assert result["ok"] is False and "check.json" in result["error"] and result["max_abs_difference_m"] is None
+
+
+def test_a_failed_measurement_keeps_its_error_output():
+    from benchmarks.measure import Measurement
+
+    failed = suite._outcome(Measurement(("plpipe",), 1.0, None, 137, "", "Killed\n"))
+    assert failed == {"seconds": 1.0, "peak_rss_mb": None, "returncode": 137, "error": "Killed\n"}
+    assert "error" not in suite._outcome(Measurement(("plpipe",), 1.0, 10.0, 0, "", "warning\n"))

@@ -85,6 +85,11 @@ def test_table3_target_follows_the_comparison(ok, difference, flags, met):
     assert ("flags differ" in target.measured) is not flags
 
 
+def test_a_table3_check_that_failed_to_run_is_not_met():
+    (target,) = table3_targets([run(100_000_000, table3={"ok": False, "error": "MemoryError", "max_abs_difference_m": None, "flags_equal": False})])
+    assert target.met is False and target.measured == "the comparison failed to run"
+
+
 @pytest.mark.parametrize(
     ("baseline_seconds", "rls_seconds", "rerun_seconds", "met"),
     [(60.0, 25.0, 1.0, (True, True)), (59.9, 24.9, 1.0, (False, False)), (80.0, 30.0, 1.5, (True, False))],
