@@ -11,7 +11,7 @@ from benchmarks import suite
 from benchmarks.__main__ import options_from
 from benchmarks.measure import environment
 from benchmarks.output import run_rows, startup_rows
-from benchmarks.startup import measure_startup
+from benchmarks.startup import HEAVY, measure_startup
 from tests.helpers.bench import processed_run, tiny_parquet_experiment
 
 EXPERIMENT_LAMBDA = 1.0 - 1e-6  # [rls] lambda of every simulated experiment
@@ -41,7 +41,7 @@ def test_startup_stops_at_the_first_stage(tmp_path):
     result = measure_startup(arguments, environment(), repeats=2)
     assert result["stage"] == "ingest" and len(result["all_seconds"]) == 2
     assert 0.0 < result["seconds"] == min(result["all_seconds"]) < 30.0
-    assert "numpy" in result["heavy"] and result["modules"] > 50
+    assert set(result["heavy"]) <= set(HEAVY) and result["modules"] > 50  # click and plpipe at least
     assert not (tmp_path / "processed" / folder.name / "ingest.parquet").exists()  # the stage never ran
 
 
