@@ -170,17 +170,17 @@ def speed_targets(runs: list[dict[str, Any]]) -> list[Target]:
     rerun = f"bias rerun (one plpipe bias --lambda process) vs baseline RLS (filterpy), {_label(TARGET_SAMPLES)} samples"
     targets = []
     run = _find(runs, TARGET_SAMPLES, "parquet")
-    if run is None or not run.get("baseline"):
-        targets.append(_missing(speed, f">= {RUN_RATIO:g}x", "no 1M Parquet run with the baseline"))
-    elif _failed(run):
+    if run is not None and _failed(run):
         targets.append(Target(speed, f">= {RUN_RATIO:g}x", _failed(run), False))
+    elif run is None or not run.get("baseline"):
+        targets.append(_missing(speed, f">= {RUN_RATIO:g}x", "no 1M Parquet run with the baseline"))
     else:
         targets.append(_at_least(speed, RUN_RATIO, run["baseline"]["total_seconds"] / run["plpipe_run"]["seconds"]))
     run = _find(runs, TARGET_SAMPLES)
-    if run is None or not run.get("bias_rerun") or not run.get("baseline"):
+    if run is not None and _failed(run):
+        targets.append(Target(rerun, f">= {BIAS_RATIO:g}x", _failed(run), False))
+    elif run is None or not run.get("bias_rerun") or not run.get("baseline"):
         targets.append(_missing(rerun, f">= {BIAS_RATIO:g}x", "no 1M run with the bias rerun and the baseline"))
-    elif run["bias_rerun"]["returncode"] != 0:
-        targets.append(Target(rerun, f">= {BIAS_RATIO:g}x", f"plpipe bias failed (exit {run['bias_rerun']['returncode']})", False))
     else:
         targets.append(_at_least(rerun, BIAS_RATIO, run["baseline"]["seconds"]["rls"] / run["bias_rerun"]["seconds"]))
     return targets

@@ -22,15 +22,16 @@ from benchmarks.targets import (
 )
 
 
-def run(samples, fmt="parquet", seconds=4.0, rss=400.0, code=0, rls_seconds=30.0, baseline_seconds=60.0, rerun_seconds=1.0, rerun_code=0, table3=None):
-    """One run of the results document, as the suite writes it."""
-    document = {
-        "samples": samples, "label": data.size_label(samples), "format": fmt,
-        "plpipe_run": {"seconds": seconds, "peak_rss_mb": rss, "returncode": code},
+def run(samples, fmt="parquet", seconds=4.0, rss=400.0, code=0, rls_seconds=30.0, baseline_seconds=60.0, rerun_seconds=1.0, table3=None):
+    """One run of the results document, as the suite writes it (a failed plpipe run stops there)."""
+    document = {"samples": samples, "label": data.size_label(samples), "format": fmt, "plpipe_run": {"seconds": seconds, "peak_rss_mb": rss, "returncode": code}}
+    if code != 0:
+        return document
+    document.update({
         "stages": {"bias": {"seconds": 0.5}},
-        "bias_rerun": {"seconds": rerun_seconds, "peak_rss_mb": 300.0, "returncode": rerun_code, "lambda": 0.99999},
+        "bias_rerun": {"seconds": rerun_seconds, "peak_rss_mb": 300.0, "returncode": 0, "lambda": 0.99999},
         "baseline": {"seconds": {"rls": rls_seconds}, "total_seconds": baseline_seconds},
-    }
+    })
     if table3 is not None:
         document["table3"] = table3
     return document
@@ -102,9 +103,9 @@ def test_speed_targets_at_1m(baseline_seconds, rls_seconds, rerun_seconds, met):
     assert rerun.value == pytest.approx(rls_seconds / rerun_seconds) and rerun.goal == ">= 25x"
 
 
-def test_a_failed_rerun_or_run_does_not_meet_the_speed_targets():
-    whole, rerun = speed_targets([run(1_000_000, code=2, rerun_code=2)])
-    assert whole.met is False and rerun.met is False and "exit 2" in rerun.measured
+def test_a_failed_run_does_not_meet_the_speed_targets():
+    whole, rerun = speed_targets([run(1_000_000, code=2)])
+    assert whole.met is False and rerun.met is False and rerun.measured == whole.measured == "plpipe run failed (exit 2)"
 
 
 def test_time_growth_is_the_loglog_slope_of_the_two_largest_sizes():
