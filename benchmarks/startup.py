@@ -17,7 +17,6 @@ import importlib.abc
 import importlib.machinery
 import json
 import os
-import subprocess
 import sys
 import time
 from collections.abc import Callable
@@ -69,6 +68,8 @@ def measure_startup(arguments: list[str], environment: dict[str, str], repeats: 
         ``seconds`` (the best) [s], ``all_seconds``, and the first stage,
         module count and heavy modules of the best process.
     """
+    import subprocess  # here, not at the top: the measured process imports this module too
+
     taken = []
     for _ in range(repeats):
         start = time.monotonic()
