@@ -17,8 +17,8 @@ with every clock shifted by ``k`` times its duration (REPEAT_SAMPLES /
 RATE_HZ), dropping the rows not later than the previous repetition's last (as
 :func:`join_logs` does at a seam). It is streamed through ParquetWriter in
 row groups of ROW_GROUP_ROWS, so memory stays bounded. The weave ends near
-the pose it starts at (the 16-bit PL counters move a few hundred counts over
-a seam), so the unwrapped counts of every repetition are those of the first.
+the pose it starts at (the 16-bit PL counters move under a thousand counts
+over a seam), so the unwrapped counts of every repetition are those of the first.
 The check window spans all repetitions; the recipe names the source's.
 """
 
@@ -191,6 +191,11 @@ def repeat_log(source: Path, target: Path, times: int, shift_s: float) -> None:
                 table = pa.Table.from_batches([batch]).set_column(index, schema.field(index), float_array(t))
                 writer.write_table(table.filter(pa.array(t > last)), row_group_size=ROW_GROUP_ROWS)
                 last = float(t[-1])
+
+
+def is_assembled(samples: int, fmt: str, root: Path = DATA_ROOT) -> bool:
+    """Whether the cached experiment of that size and format was completed (its marker is there)."""
+    return (root / f"sim-{size_label(samples)}-{fmt}" / MARKER).is_file()
 
 
 def _logs_and_truth(folder: Path) -> list[str]:

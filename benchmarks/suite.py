@@ -65,6 +65,7 @@ BASELINE_LIMIT = 1_000_000  # above it the baseline is not run at all, only extr
 STAGES_LIMIT = data.REPEAT_SAMPLES  # above it (100M) no stage alone, no bias rerun: plpipe run only
 TABLE3_FROM = 10_000_000  # from it Table III is also computed from whole columns (below: the baseline checks it)
 HUGE_FREE_BYTES = 40e9  # [B] free disk a run above STAGES_LIMIT needs (its outputs: about 30 GB at 100M)
+HUGE_INPUT_BYTES = 15e9  # [B] more before the 100M input is assembled (about 14 GB)
 RERUN_LAMBDA_STEP = 1e-5  # the k-th bias rerun uses lambda = 1 - (k + 1) step: new each time, never the experiment's 1 - 1e-6
 REPEATS = 3  # measurements at sizes up to BASELINE_LIMIT: plpipe and the baseline alike, the fastest kept
 BATCH_EXPERIMENTS = 100
@@ -388,8 +389,10 @@ def run_suite(options: SuiteOptions, say_table: Callable[[str], None] = print) -
     """Run everything; print the tables; write the JSON; return the results document."""
     stamp = datetime.now().astimezone()
     results: dict[str, Any] = {"date": stamp.isoformat(timespec="seconds"), "machine": machine(), "options": asdict(options)}
-    if max(options.sizes) > STAGES_LIMIT:
-        require_free_space(WORK, HUGE_FREE_BYTES, f"plpipe run of {data.size_label(max(options.sizes))} samples")
+    largest = max(options.sizes)
+    if largest > STAGES_LIMIT:
+        needed = HUGE_FREE_BYTES + (0.0 if data.is_assembled(largest, "parquet") else HUGE_INPUT_BYTES)
+        require_free_space(WORK, needed, f"plpipe run of {data.size_label(largest)} samples (with its input)")
     results["verification"] = verify(options.formats)
     if not results["verification"]["ok"]:
         write_results(results, stamp)

@@ -94,7 +94,9 @@ def test_repeat_refuses_csv_logs(tmp_path):
 
 def test_large_sizes_are_assembled_once_and_cached(tmp_path, monkeypatch):
     monkeypatch.setattr(data, "REPEAT_SAMPLES", 2000)  # pieces of 2 s at 1 kHz stand in for the 10M experiment
+    assert not data.is_assembled(6000, "parquet", root=tmp_path)
     folder = data.experiment(6000, "parquet", root=tmp_path)
+    assert data.is_assembled(6000, "parquet", root=tmp_path)
     assert folder.name == "sim-6k-parquet"
     assert pq.read_table(folder / "encoders.parquet").num_rows == 6000
     marker = json.loads((folder / data.MARKER).read_text())
