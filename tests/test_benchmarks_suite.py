@@ -96,3 +96,19 @@ def test_a_failed_measurement_keeps_its_error_output():
     failed = suite._outcome(Measurement(("plpipe",), 1.0, None, 137, "", "Killed\n"))
     assert failed == {"seconds": 1.0, "peak_rss_mb": None, "returncode": 137, "error": "Killed\n"}
     assert "error" not in suite._outcome(Measurement(("plpipe",), 1.0, 10.0, 0, "", "warning\n"))
+
+
+@pytest.mark.parametrize(("assembled", "free", "fails"), [(False, 50e9, True), (True, 50e9, False), (False, 56e9, False)])
+def test_a_100m_suite_checks_the_disk_before_any_work(tmp_path, monkeypatch, assembled, free, fails):
+    class Started(Exception):
+        pass
+
+    def started(formats):
+        raise Started
+
+    monkeypatch.setattr(suite, "WORK", tmp_path)
+    monkeypatch.setattr(suite.data, "is_assembled", lambda samples, fmt: assembled)
+    monkeypatch.setattr(suite.shutil, "disk_usage", lambda path: Usage(100e9, 100e9 - free, free))
+    monkeypatch.setattr(suite, "verify", started)
+    with pytest.raises(SystemExit if fails else Started, match="needs 55 GB" if fails else None):
+        suite.run_suite(options_from(["--sizes", "100M", "--formats", "parquet"]), say_table=lambda text: None)
