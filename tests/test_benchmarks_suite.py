@@ -112,3 +112,20 @@ def test_a_100m_suite_checks_the_disk_before_any_work(tmp_path, monkeypatch, ass
     monkeypatch.setattr(suite, "verify", started)
     with pytest.raises(SystemExit if fails else Started, match="needs 55 GB" if fails else None):
         suite.run_suite(options_from(["--sizes", "100M", "--formats", "parquet"]), say_table=lambda text: None)
+
+
+@pytest.mark.slow
+def test_a_size_above_the_stages_limit_runs_plpipe_and_the_table3_check_only(tmp_path, monkeypatch):
+    # the 100M path on a tiny experiment: plpipe run once, Table III from whole columns, no stage, rerun or baseline
+    folder = tiny_parquet_experiment(tmp_path)
+    monkeypatch.setattr(suite, "WORK", tmp_path / "work")
+    monkeypatch.setattr(suite, "BASELINE_LIMIT", 1000)
+    monkeypatch.setattr(suite, "STAGES_LIMIT", 1000)
+    monkeypatch.setattr(suite, "TABLE3_FROM", 1000)
+    monkeypatch.setattr(suite.data, "experiment", lambda samples, fmt: folder)
+    monkeypatch.setattr(suite.shutil, "disk_usage", lambda path: Usage(100e9, 0.0, 100e9))
+    run = suite.measure_size(2000, "parquet", options_from(["--repeats", "3"]), [])
+    assert run["repeats"] == 1 and run["plpipe_run"]["returncode"] == 0 and len(run["plpipe_run"]["all_seconds"]) == 1
+    assert run["table3"]["ok"] is True and run["table3"]["samples"] > 0
+    assert "stages" not in run and "bias_rerun" not in run and run["baseline"] is None  # no shorter run to scale
+    assert not (tmp_path / "work" / "2k-parquet").exists()  # outputs deleted
