@@ -162,7 +162,7 @@ def _simulate_in_pieces(folder: Path, samples: int, seed: int) -> None:
 
 
 def repeat_log(source: Path, target: Path, times: int, shift_s: float) -> None:
-    """A Parquet log repeated ``times`` times, repetition k on clocks ``k * shift_s`` later, streamed.
+    """Write a Parquet log repeated ``times`` times, repetition k on clocks ``k * shift_s`` later, streamed.
 
     Parameters
     ----------
