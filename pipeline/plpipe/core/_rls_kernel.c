@@ -33,7 +33,7 @@ typedef struct {
     double *power, *inverse_power; /* work: (B) each, lambda^s and lambda^-s of the block's samples */
     double *carry, *base, *running; /* (pp + p) each: S_n (packed) and b_n so far, and their stretch sums */
     Py_ssize_t *left, *right; /* (pp + p): entry c is (H^T H)_{left, right}, or (H^T z)_left for c >= pp */
-    char *used; /* (pp + p, q): row k contributes to entry c (neither factor is zero throughout) */
+    char *used; /* (pp + p, q): row k contributes to entry c (neither factor is zero throughout); then (q, p + 1) work */
 } Recursion;
 
 /* Samples per stretch of the scaled cumulative sums: lambda^-stretch <= 2 (all samples for lambda = 1). */
@@ -43,12 +43,15 @@ static Py_ssize_t stretch_length(double forgetting_factor, Py_ssize_t m) {
     return length < 1.0 ? 1 : (length > (double)m ? (m > 0 ? m : 1) : (Py_ssize_t)length);
 }
 
-/* Whether row k of H column i (or of z, for i < 0) is not zero somewhere in the samples. */
-static int row_used(const Recursion *r, Py_ssize_t k, Py_ssize_t i) {
-    const double *row = i >= 0 ? r->H + (k * r->p + i) * r->m : r->z + k * r->m;
-    for (Py_ssize_t n = 0; n < r->m; n++)
-        if (row[n] != 0.0) return 1; /* also NaN: it must reach the sums */
-    return 0;
+/* Whether row k of H column i (or of z, for i = p) is not zero somewhere in the samples: nonzero[k * (p + 1) + i]. */
+static void rows_used(const Recursion *r, char *nonzero) {
+    for (Py_ssize_t k = 0; k < r->q; k++)
+        for (Py_ssize_t i = 0; i <= r->p; i++) {
+            const double *row = i < r->p ? r->H + (k * r->p + i) * r->m : r->z + k * r->m;
+            char used = 0;
+            for (Py_ssize_t n = 0; n < r->m && !used; n++) used = row[n] != 0.0; /* also NaN: it must reach the sums */
+            nonzero[k * (r->p + 1) + i] = used;
+        }
 }
 
 /* The entries (pairs of columns) and, for each, the rows that can contribute to it. */
@@ -65,9 +68,12 @@ static void plan_entries(Recursion *r, const double *S, const double *b) {
         r->right[packed + i] = -1; /* z */
         r->carry[packed + i] = b[i];
     }
+    char *nonzero = r->used + (packed + p) * q; /* (q, p + 1) after the entries' flags */
+    rows_used(r, nonzero);
     for (Py_ssize_t c = 0; c < packed + p; c++) {
         r->base[c] = r->running[c] = 0.0;
-        for (Py_ssize_t k = 0; k < q; k++) r->used[c * q + k] = row_used(r, k, r->left[c]) && row_used(r, k, r->right[c]);
+        const Py_ssize_t right = r->right[c] < 0 ? p : r->right[c]; /* column p of nonzero is z */
+        for (Py_ssize_t k = 0; k < q; k++) r->used[c * q + k] = nonzero[k * (p + 1) + r->left[c]] && nonzero[k * (p + 1) + right];
     }
 }
 
@@ -243,7 +249,7 @@ PyDoc_STRVAR(information_recursion_doc,
 static int allocate(Recursion *r) {
     const Py_ssize_t q = r->q, p = r->p, entries = p * (p + 1) / 2 + p, B = PITCH;
     double *work = malloc(sizeof(double) * ((entries + p) * B + p * p + 2 * B + 3 * entries));
-    Py_ssize_t *index = malloc(sizeof(Py_ssize_t) * 2 * entries + (size_t)(entries * q));
+    Py_ssize_t *index = malloc(sizeof(Py_ssize_t) * 2 * entries + (size_t)(entries * q + q * (p + 1)));
     if (work == NULL || index == NULL) {
         free(work);
         free(index);
