@@ -3,7 +3,7 @@
 import threading
 
 import pytest
-from plpipe.io.overlap import Background, WriteBehind, map_split, read_ahead
+from plpipe.io.overlap import Background, WriteBehind, read_ahead
 
 
 def test_items_arrive_in_order_each_computed_once():
@@ -141,34 +141,3 @@ def test_background_error_is_raised_by_result():
     pending = Background(call)
     with pytest.raises(OSError, match="no such file"):
         pending.result()
-
-
-@pytest.mark.parametrize("count", [0, 1, 2, 3, 6])
-def test_map_split_keeps_order_and_uses_two_threads(count):
-    seen = []
-
-    def square(item):
-        seen.append((item, threading.current_thread().name))
-        return item * item
-
-    assert map_split(square, range(count)) == [i * i for i in range(count)]
-    assert sorted(item for item, _ in seen) == list(range(count))
-    main = threading.current_thread().name
-    assert all(name == main for item, name in seen if item % 2 == 0)
-    assert all(name != main for item, name in seen if item % 2 == 1)
-
-
-@pytest.mark.parametrize(("failing", "done"), [(0, [1, 3]), (1, [0, 2])])
-def test_map_split_raises_either_threads_error_after_both_finish(failing, done):
-    finished = []
-
-    def work(item):
-        if item == failing:
-            raise ValueError(f"item {item}")
-        finished.append(item)
-        return item
-
-    with pytest.raises(ValueError, match=f"item {failing}"):
-        map_split(work, range(4))
-    assert sorted(finished) == done  # the other thread's items were all finished before the error was raised
-    assert not [t for t in threading.enumerate() if t.name.startswith("background")]

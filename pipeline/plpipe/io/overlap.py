@@ -10,7 +10,6 @@ Where each is used, and what it saves, is listed in docs/performance.md.
 
 from __future__ import annotations
 
-import contextlib
 import threading
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -102,26 +101,3 @@ class Background:
         if self._error is not None:
             raise self._error
         return self._value
-
-
-def map_split(function: Callable[[Item], Any], items: Iterable[Item]) -> list[Any]:
-    """``[function(item) for item in items]``, every other item computed in a background thread.
-
-    For independent whole-column work of similar size per item (the
-    kinematics of each chain): the main thread takes items 0, 2, 4, ...,
-    one background thread items 1, 3, ...; results in order; an error of
-    either is raised here once both are done.
-    """
-    items = list(items)
-    if len(items) < 2:
-        return [function(item) for item in items]
-    behind = Background(lambda: [function(item) for item in items[1::2]])
-    try:
-        ahead = [function(item) for item in items[0::2]]
-    except BaseException:
-        with contextlib.suppress(BaseException):  # no thread outlives the call; the main thread's error is raised
-            behind.result()
-        raise
-    results: list[Any] = [None] * len(items)
-    results[0::2], results[1::2] = ahead, behind.result()
-    return results

@@ -11,7 +11,6 @@ from pathlib import Path
 
 from plpipe.io.columns import CHUNK_ROWS, pose_columns, theta_matrix, upstream_provenance
 from plpipe.io.experiment import StageContext
-from plpipe.io.overlap import map_split
 from plpipe.io.parquet import iter_chunks, write_chunks
 from plpipe.stages import ingest
 
@@ -42,8 +41,8 @@ def run(ctx: StageContext) -> Path:
     def blocks():
         for block in iter_chunks(source, wanted, CHUNK_ROWS):
             out = {"t": block["t"]}
-            for columns in map_split(lambda system: pose_columns(system, theta_matrix(system, block)), ctx.config.systems):  # noqa: B023
-                out.update(columns)
+            for system in ctx.config.systems:
+                out.update(pose_columns(system, theta_matrix(system, block)))
             yield out
 
     meta = {"provenance": upstream_provenance(source)}
