@@ -130,6 +130,11 @@ def write_table(path: str | Path, columns: Mapping[str, np.ndarray], table: str,
     write_chunks(path, [columns], table, metadata)
 
 
+def unreadable(path: str | Path, error: Exception) -> InputError:
+    """The error for a processed table Arrow or the OS cannot read: it names the file and says what to do."""
+    return InputError(f"cannot read processed table (run the earlier stage again): {error}", path)
+
+
 def _exact_batches(handle: pq.ParquetFile, columns: list[str], rows: int) -> Iterator[pa.RecordBatch]:
     """Batches of exactly ``rows`` rows (the last one shorter), whatever the file's row groups."""
     pending: list[pa.RecordBatch] = []
@@ -158,7 +163,7 @@ def iter_chunks(path: str | Path, columns: list[str], rows: int) -> Iterator[dic
         for batch in _exact_batches(handle, columns, rows):
             yield {name: column_values(batch.column(name)) for name in columns}  # read-only views where possible
     except (pa.ArrowException, OSError) as exc:
-        raise InputError(f"cannot read processed table (run the earlier stage again): {exc}", path) from None
+        raise unreadable(path, exc) from None
 
 
 def _check_columns(path: str | Path, present: list[str], wanted: list[str]) -> None:
@@ -198,7 +203,7 @@ def read_table_columns(
         try:
             rows = pq.read_metadata(path).num_rows
         except (pa.ArrowException, OSError) as exc:
-            raise InputError(f"cannot read processed table (run the earlier stage again): {exc}", path) from None
+            raise unreadable(path, exc) from None
     out = {name: np.empty(rows, np.float32 if name in single_precision else np.float64) for name in columns}
     filled = 0
     for chunk in iter_chunks(path, columns, READ_CHUNK_ROWS):
@@ -221,7 +226,7 @@ def read_table(path: str | Path, columns: list[str] | None = None, single_precis
         try:
             columns = pq.read_schema(path).names
         except (pa.ArrowException, OSError) as exc:
-            raise InputError(f"cannot read processed table (run the earlier stage again): {exc}", path) from None
+            raise unreadable(path, exc) from None
     return pd.DataFrame(read_table_columns(path, columns, single_precision=single_precision), copy=False)
 
 
@@ -230,7 +235,7 @@ def read_metadata(path: str | Path) -> dict[str, Any]:
     try:
         raw = pq.read_metadata(path).metadata or {}
     except (pa.ArrowException, OSError) as exc:
-        raise InputError(f"cannot read processed table (run the earlier stage again): {exc}", path) from None
+        raise unreadable(path, exc) from None
     return json.loads(raw.get(METADATA_KEY, b"{}"))
 
 
@@ -259,4 +264,4 @@ def read_rows(path: str | Path, columns: list[str], start: int, stop: int) -> di
         table = handle.read_row_groups(range(first, last + 1), columns=columns).slice(start - offset, stop - start)
         return {name: column_values(table.column(name)) for name in columns}
     except (pa.ArrowException, OSError) as exc:
-        raise InputError(f"cannot read processed table (run the earlier stage again): {exc}", path) from None
+        raise unreadable(path, exc) from None

@@ -45,6 +45,14 @@ class TimeBuckets:
     starts: np.ndarray | None
 
 
+def check_time_axis(t: np.ndarray, previous: float = -np.inf) -> None:
+    """Refuse times [s] that are not finite or go back, also against the ``previous`` block's last time (InputError)."""
+    if not np.all(np.isfinite(t)):
+        raise InputError("time column holds non-finite values", where="t")
+    if (t.size and t[0] < previous) or np.any(t[1:] < t[:-1]):
+        raise InputError("time column is not non-decreasing", where="t")
+
+
 def time_buckets(t: np.ndarray, buckets: int) -> TimeBuckets:
     """Check a time axis once and split it into ``buckets`` equal time intervals.
 
@@ -58,10 +66,7 @@ def time_buckets(t: np.ndarray, buckets: int) -> TimeBuckets:
     t = np.asarray(t, dtype=float)
     if t.ndim != 1:
         raise InputError(f"time and values must be 1-D of equal length, got time of shape {t.shape}")
-    if not np.all(np.isfinite(t)):
-        raise InputError("time column holds non-finite values", where="t")
-    if np.any(t[1:] < t[:-1]):
-        raise InputError("time column is not non-decreasing", where="t")
+    check_time_axis(t)
     return TimeBuckets(t, buckets, bucket_starts(t, buckets) if t.size > 2 * buckets else None)
 
 
@@ -229,10 +234,7 @@ class BlockCursor:
         t = np.asarray(t, dtype=float)
         if t.ndim != 1 or not t.size:
             raise InputError(f"a block of times must be 1-D and not empty, got shape {t.shape}", where="t")
-        if not np.all(np.isfinite(t)):
-            raise InputError("time column holds non-finite values", where="t")
-        if t[0] < self.last_t or np.any(t[1:] < t[:-1]):
-            raise InputError("time column is not non-decreasing", where="t")
+        check_time_axis(t, self.last_t)
         if (self.offset == 0 and t[0] != self.grid.t_first) or t[-1] > self.grid.t_last:
             raise InputError(f"times outside the announced span {self.grid.t_first} to {self.grid.t_last} s", where="t")
         if self.offset + t.size > self.grid.samples:

@@ -12,7 +12,6 @@ display labels, so those figures are left out or names shown as written.
 
 from __future__ import annotations
 
-import re
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,7 +24,7 @@ from plpipe.io.columns import CHUNK_ROWS
 from plpipe.io.parquet import iter_chunks, read_metadata, read_rows
 from plpipe.report.digest import TRUE_X, TRUE_Y, ReportDigest, build_digest
 from plpipe.report.export import read_check
-from plpipe.report.inputs import COVARIANCE, ReportDocuments
+from plpipe.report.inputs import COVARIANCE, ReportDocuments, bias_columns_by_system
 from plpipe.report.style import MLE
 from plpipe.report.truth import TruthCursor
 
@@ -182,12 +181,7 @@ def _bias_columns_in_schema(path: Path, systems: Sequence[str]) -> list[str]:
         names = pq.read_schema(path).names
     except (OSError, ValueError) as error:
         raise InputError(f"cannot read processed table (run the bias stage again): {error}", path) from None
-    found = []
-    for system in systems:
-        pattern = re.compile(rf"{re.escape(system)}_bias(\d+)")
-        joints = {int(m.group(1)): name for name in names if (m := pattern.fullmatch(name))}
-        found += [joints[j] for j in sorted(joints)]
-    return found
+    return [column for columns in bias_columns_by_system(systems, names).values() for column in columns]
 
 
 def inputs_from_processed(files: ProcessedFiles) -> ReportDigest:

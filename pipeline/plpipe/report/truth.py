@@ -13,6 +13,8 @@ import numpy as np
 from plpipe.errors import InputError
 from plpipe.report.tables import Table
 
+NOT_INCREASING = "truth times must be at least two strictly increasing values"  # the message of a bad truth time column
+
 UM_PER_M = 1e6  # [um/m]
 TRUTH_COLUMNS = (
     "experiment",
@@ -38,7 +40,7 @@ def check_truth_times(truth_t: np.ndarray) -> np.ndarray:
     """
     truth_t = np.asarray(truth_t, dtype=float)
     if truth_t.size < 2 or np.any(np.diff(truth_t) <= 0):
-        raise InputError("truth times must be at least two strictly increasing values", where="t")
+        raise InputError(NOT_INCREASING, where="t")
     return truth_t
 
 
@@ -104,11 +106,11 @@ class TruthCursor:
         if chunk is None:
             self.exhausted = True
             if self.read < 2:
-                raise InputError("truth times must be at least two strictly increasing values", where="t")
+                raise InputError(NOT_INCREASING, where="t")
             return
         t = np.asarray(chunk["t"], dtype=float)
         if np.any(np.diff(t) <= 0) or (self.t.size and t.size and t[0] <= self.t[-1]):
-            raise InputError("truth times must be at least two strictly increasing values", where="t")
+            raise InputError(NOT_INCREASING, where="t")
         self.read += t.size
         self.t, self.x, self.y = (np.concatenate([old, chunk[q]]) for old, q in ((self.t, "t"), (self.x, "x"), (self.y, "y")))
 
