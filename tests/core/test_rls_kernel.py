@@ -136,11 +136,59 @@ def test_indefinite_prior_fails_at_the_first_sample(kernel):
     assert failed == 0
 
 
-def test_compiled_kernel_refuses_buffers_of_the_wrong_size():
-    H = np.zeros((4, 2, 3))
-    with pytest.raises(ValueError, match="theta"):
-        _rls_kernel.information_recursion(H, np.zeros((2, 4)), 1.0, np.ones(3), np.ones(4), np.zeros((3, 3)), np.zeros(3),
-                  np.empty(0, dtype=np.int64), np.empty((3, 3)), np.empty((0, 3)), 4, 2, 3)
+def _compiled_call(H, z, theta, weights=None):
+    """The C kernel on H (q, p, m), z (q, m) and theta (p, m) with no prior, state or probes."""
+    p, m = theta.shape
+    weights = np.ones(m) if weights is None else weights
+    return _rls_kernel.information_recursion(H, z, 1.0, np.ones(p), weights, np.zeros((p, p)), np.zeros(p),
+                                             np.empty(0, dtype=np.int64), theta, np.empty((0, p)))
+
+
+@pytest.mark.parametrize(("shapes", "name"), [
+    (((2, 3, 4), (2, 4), (3, 3)), "theta"),
+    (((2, 3, 4), (2, 5), (3, 4)), "z"),
+    (((2, 3), (2, 4), (3, 4)), "H"),
+])
+def test_compiled_kernel_refuses_arrays_of_the_wrong_shape(shapes, name):
+    H, z, theta = (np.zeros(shape) for shape in shapes)
+    with pytest.raises(ValueError, match=f"^{name}: expected a float64 array"):
+        _compiled_call(H, z, theta)
+
+
+def test_compiled_kernel_refuses_weights_of_the_wrong_size():
+    with pytest.raises(ValueError, match="^weights: expected 4 items"):
+        _compiled_call(np.zeros((2, 3, 4)), np.zeros((2, 4)), np.zeros((3, 4)), weights=np.ones(5))
+
+
+@pytest.mark.parametrize("name", ["H", "z", "theta"])
+def test_compiled_kernel_refuses_samples_apart_in_memory(name):
+    arrays = {"H": np.zeros((2, 3, 4)), "z": np.zeros((2, 4)), "theta": np.zeros((3, 4))}
+    arrays[name] = np.zeros(arrays[name].shape[::-1]).T  # samples (last axis) not adjacent
+    with pytest.raises(ValueError, match=f"^{name}: the samples"):
+        _compiled_call(arrays["H"], arrays["z"], arrays["theta"])
+
+
+@pytest.mark.parametrize("kernel_name", list(KERNELS), ids=str)
+def test_strided_views_give_the_numbers_of_contiguous_arrays(kernel_name):
+    """H, z and theta as views into larger arrays (rows apart, samples adjacent) are read and written in place."""
+    rng = np.random.default_rng(11)
+    H, z = _problem(rng)
+    prior_information, weights, S0, b0, probes = _inputs(rng, 0.999)
+    run = KERNELS[kernel_name]
+    expected = _run(samples_last(run), H, z, 0.999, prior_information, weights, S0, b0, probes)
+    wide_H = np.zeros((ROWS + 1, UNKNOWNS + 2, SAMPLES + 7))  # the data sit inside, rows farther apart than m
+    wide_z = np.zeros((ROWS + 2, SAMPLES + 3))
+    wide_theta = np.full((UNKNOWNS + 1, SAMPLES + 5), np.nan)
+    wide_H[1:, 2:, 3 : 3 + SAMPLES] = H.transpose(1, 2, 0)
+    wide_z[2:, 1 : 1 + SAMPLES] = z.T
+    S, b, variance = S0.copy(), b0.copy(), np.empty((probes.size, UNKNOWNS))
+    theta = wide_theta[1:, 2 : 2 + SAMPLES]
+    failed = run(wide_H[1:, 2:, 3 : 3 + SAMPLES], wide_z[2:, 1 : 1 + SAMPLES], 0.999, prior_information, weights, S, b, probes,
+                 theta, variance)
+    assert failed == expected[0]
+    for got, want in zip((S, b, theta.T, variance), expected[1:]):
+        np.testing.assert_array_equal(got, want)
+    assert np.isnan(wide_theta[0]).all() and np.isnan(wide_theta[:, :2]).all() and np.isnan(wide_theta[:, 2 + SAMPLES :]).all()
 
 
 @pytest.mark.parametrize(("variable", "kernel", "reason"), [

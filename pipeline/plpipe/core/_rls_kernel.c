@@ -11,13 +11,16 @@
  * blocks of BLOCK_SAMPLES: first the running sums of the block, then the factorisations
  * and solves of all its samples with the sample index innermost (independent samples,
  * so the compiler vectorises them). Validation, the prior's weights and the diagnostics
- * are in plpipe/core/rls.py; this file only sees flat float64 / int64 buffers.
+ * are in plpipe/core/rls.py; this file only sees float64 / int64 buffers: H, z and Theta with any
+ * strides between their rows (views into the caller's arrays, never copied) and the samples
+ * adjacent, the others contiguous.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
+#include <string.h>
 
 #define BLOCK_SAMPLES 1024 /* samples per block: the (p (p + 1) / 2, BLOCK_SAMPLES) work array stays in cache */
 #define PITCH (BLOCK_SAMPLES + 8) /* doubles between rows of a work array: rows a power of two apart would share cache sets */
@@ -28,13 +31,22 @@ static inline Py_ssize_t packed_index(Py_ssize_t i, Py_ssize_t j) { return i * (
 
 typedef struct {
     Py_ssize_t m, q, p, stretch;
-    const double *H, *z, *prior_information, *weights; /* H (q, p, m) and z (q, m): samples last */
+    const char *H, *z; /* H (q, p, m) and z (q, m): samples last and adjacent, rows any number of bytes apart */
+    Py_ssize_t H_stride[2], z_stride; /* bytes between rows: H's k and i, z's k */
+    const double *prior_information, *weights;
+    char *theta; /* written: Theta (p, m), samples adjacent, rows theta_stride bytes apart */
+    Py_ssize_t theta_stride;
     double *A, *rhs, *inverse_pivot, *V; /* work: (pp, B), (p, B), (p, B), (p, p) with pp = p (p + 1) / 2 */
     double *power, *inverse_power; /* work: (B) each, lambda^s and lambda^-s of the block's samples */
     double *carry, *base, *running; /* (pp + p) each: S_n (packed) and b_n so far, and their stretch sums */
     Py_ssize_t *left, *right; /* (pp + p): entry c is (H^T H)_{left, right}, or (H^T z)_left for c >= pp */
     char *used; /* (pp + p, q): row k contributes to entry c (neither factor is zero throughout); then (q, p + 1) work */
 } Recursion;
+
+/* Row k of H's column i (all samples), or row k of z for i = p. */
+static inline const double *data_row(const Recursion *r, Py_ssize_t k, Py_ssize_t i) {
+    return (const double *)(i < r->p ? r->H + k * r->H_stride[0] + i * r->H_stride[1] : r->z + k * r->z_stride);
+}
 
 /* Samples per stretch of the scaled cumulative sums: lambda^-stretch <= 2 (all samples for lambda = 1). */
 static Py_ssize_t stretch_length(double forgetting_factor, Py_ssize_t m) {
@@ -47,7 +59,7 @@ static Py_ssize_t stretch_length(double forgetting_factor, Py_ssize_t m) {
 static void rows_used(const Recursion *r, char *nonzero) {
     for (Py_ssize_t k = 0; k < r->q; k++)
         for (Py_ssize_t i = 0; i <= r->p; i++) {
-            const double *row = i < r->p ? r->H + (k * r->p + i) * r->m : r->z + k * r->m;
+            const double *row = data_row(r, k, i);
             char used = 0;
             for (Py_ssize_t n = 0; n < r->m && !used; n++) used = row[n] != 0.0; /* also NaN: it must reach the sums */
             nonzero[k * (r->p + 1) + i] = used;
@@ -94,7 +106,7 @@ static void store_carry(const Recursion *r, double *S, double *b) {
  * keeps weakly excited directions of S accurate under wind-up (the plain recursion loses about two
  * digits more there). */
 static inline void block_sums(Recursion *r, double forgetting_factor, Py_ssize_t start, Py_ssize_t count) {
-    const Py_ssize_t q = r->q, p = r->p, m = r->m, packed = p * (p + 1) / 2;
+    const Py_ssize_t q = r->q, p = r->p, packed = p * (p + 1) / 2;
     double *restrict A = r->A, *restrict power = r->power, *restrict inverse_power = r->inverse_power;
     for (Py_ssize_t n = 0; n < count; n++) {
         const Py_ssize_t s = (start + n) % r->stretch;
@@ -106,8 +118,8 @@ static inline void block_sums(Recursion *r, double forgetting_factor, Py_ssize_t
         int first = 1;
         for (Py_ssize_t k = 0; k < q; k++) {
             if (!r->used[c * q + k]) continue;
-            const double *restrict left = r->H + (k * p + r->left[c]) * m + start; /* H_ki, samples contiguous */
-            const double *restrict right = c < packed ? r->H + (k * p + r->right[c]) * m + start : r->z + k * m + start;
+            const double *restrict left = data_row(r, k, r->left[c]) + start; /* H_ki, samples contiguous */
+            const double *restrict right = data_row(r, k, c < packed ? r->right[c] : p) + start; /* H_kj or z_k */
             if (first)
                 for (Py_ssize_t n = 0; n < count; n++) x[n] = 0.0 + left[n] * right[n]; /* (H^T H)_ij or (H^T z)_i */
             else
@@ -209,7 +221,7 @@ static void inverse_diagonal(Recursion *r, Py_ssize_t n, double *out) {
 /* The whole recursion; returns the first sample without a positive definite A_n, or NO_FAILURE.
  * Compiled twice (AVX2 + FMA and baseline x86-64), chosen at load time by the CPU. */
 __attribute__((target_clones("arch=x86-64-v3", "default")))
-static Py_ssize_t run(Recursion *r, double forgetting_factor, const int64_t *probes, Py_ssize_t probe_count, double *theta, double *variance) {
+static Py_ssize_t run(Recursion *r, double forgetting_factor, const int64_t *probes, Py_ssize_t probe_count, double *variance) {
     const Py_ssize_t p = r->p;
     Py_ssize_t probe = 0;
     for (Py_ssize_t start = 0; start < r->m; start += BLOCK_SAMPLES) {
@@ -222,8 +234,10 @@ static Py_ssize_t run(Recursion *r, double forgetting_factor, const int64_t *pro
         const Py_ssize_t failed = block_cholesky(r, count);
         if (failed != NO_FAILURE) return start + failed;
         block_solve(r, count);
-        for (Py_ssize_t i = 0; i < p; i++)
-            for (Py_ssize_t n = 0; n < count; n++) theta[i * r->m + start + n] = r->rhs[i * PITCH + n]; /* samples last */
+        for (Py_ssize_t i = 0; i < p; i++) {
+            double *restrict theta = (double *)(r->theta + i * r->theta_stride) + start;
+            for (Py_ssize_t n = 0; n < count; n++) theta[n] = r->rhs[i * PITCH + n];
+        }
         for (; probe < probe_count && probes[probe] < start + count; probe++)  /* ascending, from rls.py */
             inverse_diagonal(r, probes[probe] - start, variance + probe * p);
     }
@@ -238,12 +252,33 @@ static int check_size(const Py_buffer *buffer, Py_ssize_t items, Py_ssize_t item
     return 1;
 }
 
+/* A float64 array of `ndim` dimensions (shape[d] < 0: any length, then set) whose last axis is adjacent in memory. */
+static int get_rows(PyObject *object, Py_buffer *view, int writable, int ndim, Py_ssize_t *shape, const char *name) {
+    if (PyObject_GetBuffer(object, view, PyBUF_STRIDES | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0)) < 0) return 0;
+    int ok = view->ndim == ndim && view->itemsize == 8 && view->format != NULL && strcmp(view->format, "d") == 0;
+    for (int d = 0; ok && d < ndim; d++) {
+        ok = shape[d] < 0 || view->shape[d] == shape[d];
+        shape[d] = view->shape[d];
+    }
+    if (ok && view->shape[ndim - 1] > 1 && view->strides[ndim - 1] != 8) {
+        PyErr_Format(PyExc_ValueError, "%s: the samples (last axis) must be adjacent in memory", name);
+        PyBuffer_Release(view);
+        return 0;
+    }
+    if (!ok) {
+        PyErr_Format(PyExc_ValueError, "%s: expected a float64 array of %d dimensions with the shape of the others", name, ndim);
+        PyBuffer_Release(view);
+    }
+    return ok;
+}
+
 PyDoc_STRVAR(information_recursion_doc,
-    "information_recursion(H, z, forgetting_factor, prior_information, weights, S, b, probes, theta, variance, m, q, p) -> int\n\n"
-    "Eq. 34 in information form over m samples. Buffers are C-contiguous, samples last for the data:\n"
-    "H (q, p, m), z (q, m), prior_information (p,) = 1 / diag(P_0), weights (m,) = w_n, S (p, p) and\n"
-    "b (p,) carried and updated in place, probes (k,) int64 ascending; written: theta (p, m), samples\n"
-    "last, and variance (k, p). Returns -1, or the first sample whose A_n is not positive definite.");
+    "information_recursion(H, z, forgetting_factor, prior_information, weights, S, b, probes, theta, variance) -> int\n\n"
+    "Eq. 34 in information form over m samples. The data are samples last, the samples adjacent in\n"
+    "memory and the rows at any strides (views are not copied): H (q, p, m), z (q, m) and, written,\n"
+    "theta (p, m). C-contiguous: prior_information (p,) = 1 / diag(P_0), weights (m,) = w_n, S (p, p)\n"
+    "and b (p,) carried and updated in place, probes (k,) int64 ascending and, written, variance (k, p).\n"
+    "Returns -1, or the first sample whose A_n is not positive definite.");
 
 /* Work arrays of one call (see Recursion), in two allocations. */
 static int allocate(Recursion *r) {
@@ -270,35 +305,60 @@ static int allocate(Recursion *r) {
     return 1;
 }
 
+/* The strided data (H, z, theta) of the call into r, with its sizes; 0 with an exception set on a mismatch. */
+static int get_data(Recursion *r, PyObject *objects[3], Py_buffer views[3]) {
+    Py_ssize_t H_shape[3] = {-1, -1, -1}, z_shape[2], theta_shape[2];
+    if (!get_rows(objects[0], &views[0], 0, 3, H_shape, "H")) return 0;
+    z_shape[0] = H_shape[0], z_shape[1] = H_shape[2], theta_shape[0] = H_shape[1], theta_shape[1] = H_shape[2];
+    if (!get_rows(objects[1], &views[1], 0, 2, z_shape, "z")) {
+        PyBuffer_Release(&views[0]);
+        return 0;
+    }
+    if (!get_rows(objects[2], &views[2], 1, 2, theta_shape, "theta")) {
+        PyBuffer_Release(&views[0]);
+        PyBuffer_Release(&views[1]);
+        return 0;
+    }
+    r->q = H_shape[0], r->p = H_shape[1], r->m = H_shape[2];
+    r->H = views[0].buf, r->H_stride[0] = views[0].strides[0], r->H_stride[1] = views[0].strides[1];
+    r->z = views[1].buf, r->z_stride = views[1].strides[0];
+    r->theta = views[2].buf, r->theta_stride = views[2].strides[0];
+    return 1;
+}
+
 static PyObject *information_recursion(PyObject *self, PyObject *args) {
-    Py_buffer H, z, prior, weights, S, b, probes, theta, variance;
+    PyObject *data[3]; /* H, z, theta */
+    Py_buffer strided[3], prior, weights, S, b, probes, variance;
     double forgetting_factor;
-    Py_ssize_t m, q, p;
-    if (!PyArg_ParseTuple(args, "y*y*dy*y*w*w*y*w*w*nnn", &H, &z, &forgetting_factor, &prior, &weights, &S, &b, &probes, &theta, &variance, &m, &q, &p))
+    if (!PyArg_ParseTuple(args, "OOdy*y*w*w*y*Ow*", &data[0], &data[1], &forgetting_factor, &prior, &weights, &S, &b, &probes, &data[2], &variance))
         return NULL;
-    Py_buffer *all[] = {&H, &z, &prior, &weights, &S, &b, &probes, &theta, &variance};
+    Py_buffer *all[] = {&prior, &weights, &S, &b, &probes, &variance};
     const Py_ssize_t probe_count = probes.len / (Py_ssize_t)sizeof(int64_t);
     PyObject *result = NULL;
-    Recursion r = {m, q, p, stretch_length(forgetting_factor, m), H.buf, z.buf, prior.buf, weights.buf};
-    if (m < 0 || q < 1 || p < 1) {
-        PyErr_SetString(PyExc_ValueError, "need m >= 0 samples, q >= 1 rows and p >= 1 unknowns");
-    } else if (check_size(&H, m * q * p, 8, "H") && check_size(&z, m * q, 8, "z") && check_size(&prior, p, 8, "prior_information") &&
-               check_size(&weights, m, 8, "weights") && check_size(&S, p * p, 8, "S") && check_size(&b, p, 8, "b") &&
-               check_size(&probes, probe_count, 8, "probes") && check_size(&theta, m * p, 8, "theta") &&
-               check_size(&variance, probe_count * p, 8, "variance")) {
-        if (!allocate(&r)) {
-            PyErr_NoMemory();
-        } else {
-            Py_ssize_t failed;
-            Py_BEGIN_ALLOW_THREADS
-            plan_entries(&r, S.buf, b.buf);
-            failed = run(&r, forgetting_factor, probes.buf, probe_count, theta.buf, variance.buf);
-            store_carry(&r, S.buf, b.buf);
-            Py_END_ALLOW_THREADS
-            result = PyLong_FromSsize_t(failed);
-            free(r.A);
-            free(r.left);
+    Recursion r = {0};
+    if (get_data(&r, data, strided)) {
+        const Py_ssize_t m = r.m, q = r.q, p = r.p;
+        r.stretch = stretch_length(forgetting_factor, m);
+        r.prior_information = prior.buf, r.weights = weights.buf;
+        if (q < 1 || p < 1) {
+            PyErr_SetString(PyExc_ValueError, "need q >= 1 rows and p >= 1 unknowns");
+        } else if (check_size(&prior, p, 8, "prior_information") && check_size(&weights, m, 8, "weights") && check_size(&S, p * p, 8, "S") &&
+                   check_size(&b, p, 8, "b") && check_size(&probes, probe_count, 8, "probes") && check_size(&variance, probe_count * p, 8, "variance")) {
+            if (!allocate(&r)) {
+                PyErr_NoMemory();
+            } else {
+                Py_ssize_t failed;
+                Py_BEGIN_ALLOW_THREADS
+                plan_entries(&r, S.buf, b.buf);
+                failed = run(&r, forgetting_factor, probes.buf, probe_count, variance.buf);
+                store_carry(&r, S.buf, b.buf);
+                Py_END_ALLOW_THREADS
+                result = PyLong_FromSsize_t(failed);
+                free(r.A);
+                free(r.left);
+            }
         }
+        for (int i = 0; i < 3; i++) PyBuffer_Release(&strided[i]);
     }
     for (size_t i = 0; i < sizeof(all) / sizeof(all[0]); i++) PyBuffer_Release(all[i]);
     return result;

@@ -225,27 +225,28 @@ def _prior_weights(prior_weight: float, forgetting_factor: float, samples: int) 
 
 
 def _fast_run(
-    state: RlsState, H: np.ndarray, z: np.ndarray, forgetting_factor: float, weights: np.ndarray, probes: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    state: RlsState, H: np.ndarray, z: np.ndarray, forgetting_factor: float, weights: np.ndarray, probes: np.ndarray,
+    theta: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The recursion in information form, by this process's kernel (see :mod:`plpipe.core.rls_kernel`).
 
-    Returns S and b after the block, Theta (m, p) [rad] and diag(P_n) at the probes (len(probes), p) [rad^2].
+    Writes Theta into ``theta`` (m, p) [rad] (samples adjacent in memory); returns S and b after the block
+    and diag(P_n) at the probes (len(probes), p) [rad^2].
     """
     information = np.array(state.information)  # carried in, updated in place
     information_vector = np.array(state.information_vector)
-    theta = np.empty((state.unknowns, H.shape[0]))  # samples last: each unknown's history contiguous
     variance = np.empty((probes.size, state.unknowns))
     failed = selected_kernel().run(
-        np.ascontiguousarray(H.transpose(1, 2, 0)), np.ascontiguousarray(z.T),  # samples last (free if H was built so)
+        H.transpose(1, 2, 0), z.T,  # samples last: views, copied by the kernel only if the samples are not adjacent
         forgetting_factor, 1.0 / state.prior_variance, np.ascontiguousarray(weights), information, information_vector,
-        np.ascontiguousarray(probes, dtype=np.int64), theta, variance,
+        np.ascontiguousarray(probes, dtype=np.int64), theta.T, variance,
     )
     if failed != NO_FAILURE:
         raise NumericalError(
             "the information matrix is not positive definite (prior variance too large for the excitation?)",
             where=f"sample {state.samples + failed}",
         )
-    return information, information_vector, theta.T, variance
+    return information, information_vector, variance
 
 
 def _weighted_sums(state: RlsState, H: np.ndarray, z: np.ndarray, forgetting_factor: float) -> tuple[np.ndarray, np.ndarray]:
@@ -257,11 +258,13 @@ def _weighted_sums(state: RlsState, H: np.ndarray, z: np.ndarray, forgetting_fac
 
 
 def _filterpy_run(
-    state: RlsState, H: np.ndarray, z: np.ndarray, forgetting_factor: float, weights: np.ndarray, floored: np.ndarray, probes: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    state: RlsState, H: np.ndarray, z: np.ndarray, forgetting_factor: float, weights: np.ndarray, floored: np.ndarray, probes: np.ndarray,
+    theta: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The recursion sample by sample with filterpy's KalmanFilter (reference engine).
 
-    Returns S and b after the block, Theta (m, p) [rad] and diag(P_n) at the probes (len(probes), p) [rad^2].
+    Writes Theta into ``theta`` (m, p) [rad]; returns S and b after the block and diag(P_n) at the probes
+    (len(probes), p) [rad^2].
     """
     from filterpy.kalman import KalmanFilter
     from filterpy.kalman import update as kalman_update  # imported when the reference engine is used
@@ -276,7 +279,6 @@ def _filterpy_run(
     kf.P = state.covariance()
     # information the floor adds at each sample: (w_n - lambda w_{n-1}) P_0^-1
     deficit = np.where(floored, weights - forgetting_factor * np.r_[state.prior_weight, weights[:-1]], 0.0)
-    theta = np.empty((H.shape[0], p))
     variance = np.empty((H.shape[0], p))
     for n in range(H.shape[0]):
         kf.predict()
@@ -286,7 +288,7 @@ def _filterpy_run(
             kf.x, kf.P = kalman_update(kf.x, kf.P, np.zeros(p), np.eye(p), floor_rows)
         theta[n] = kf.x[:, 0]
         variance[n] = np.diag(kf.P)
-    return (*_weighted_sums(state, H, z, forgetting_factor), theta, variance[probes])
+    return (*_weighted_sums(state, H, z, forgetting_factor), variance[probes])
 
 
 def _probes(first_sample: int, samples: int, trace_stride: int) -> np.ndarray:
@@ -300,9 +302,10 @@ def _probes(first_sample: int, samples: int, trace_stride: int) -> np.ndarray:
 
 
 def _solve_block(
-    state: RlsState, H: np.ndarray, z: np.ndarray, forgetting_factor: float, engine: RlsEngine, probes: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """S and b after the block, prior weights (and where floored), Theta history and probe variances.
+    state: RlsState, H: np.ndarray, z: np.ndarray, forgetting_factor: float, engine: RlsEngine, probes: np.ndarray,
+    theta: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """S and b after the block, prior weights (and where floored) and probe variances; the Theta history into ``theta``.
 
     Non-finite data surface here (NaN spreads through the sums, numpy's
     warnings about it are silenced); they are then located in H and z for
@@ -312,9 +315,9 @@ def _solve_block(
     with np.errstate(invalid="ignore", over="ignore"):
         try:
             if engine is RlsEngine.FAST:
-                information, information_vector, theta, variance = _fast_run(state, H, z, forgetting_factor, weights, probes)
+                information, information_vector, variance = _fast_run(state, H, z, forgetting_factor, weights, probes, theta)
             elif engine is RlsEngine.FILTERPY:
-                information, information_vector, theta, variance = _filterpy_run(state, H, z, forgetting_factor, weights, floored, probes)
+                information, information_vector, variance = _filterpy_run(state, H, z, forgetting_factor, weights, floored, probes, theta)
             else:  # a programming error: settings are parsed into their enums where they enter
                 raise TypeError(f"engine must be an RlsEngine, got {engine!r}")
             bad = np.zeros(H.shape[0], dtype=bool)
@@ -328,13 +331,13 @@ def _solve_block(
             _check_finite(H, "H", state.samples)  # a bad input explains it better
             _check_finite(z, "z", state.samples)
             raise
-    return information, information_vector, weights, floored, theta, variance
+    return information, information_vector, weights, floored, variance
 
 
-def _advance(state: RlsState, H: np.ndarray, z: np.ndarray, forgetting_factor: float, engine: RlsEngine) -> tuple[RlsState, np.ndarray]:
-    """One block of samples: the new state and Theta after each sample (m, p)."""
+def _advance(state: RlsState, H: np.ndarray, z: np.ndarray, forgetting_factor: float, engine: RlsEngine, theta: np.ndarray) -> RlsState:
+    """One block of samples: the new state; Theta after each sample into ``theta`` (m, p), samples adjacent in memory."""
     probes = _probes(state.samples, H.shape[0], state.trace.stride)
-    information, information_vector, weights, floored, theta, variance = _solve_block(state, H, z, forgetting_factor, engine, probes)
+    information, information_vector, weights, floored, variance = _solve_block(state, H, z, forgetting_factor, engine, probes, theta)
     growth = variance / state.prior_variance  # P_jj / P0_jj at the probes
     per_sample = np.zeros(H.shape[0])
     per_sample[probes] = growth.max(axis=1, initial=0.0)
@@ -356,7 +359,7 @@ def _advance(state: RlsState, H: np.ndarray, z: np.ndarray, forgetting_factor: f
         peak_growth_sample=state.samples + int(probes[peak[0]]) if better_peak else state.peak_growth_sample,
         peak_growth_unknown=int(peak[1]) if better_peak else state.peak_growth_unknown,
     )
-    return new_state, theta
+    return new_state
 
 
 def _check_chunk(H: np.ndarray, z: np.ndarray, unknowns: int) -> tuple[np.ndarray, np.ndarray]:
@@ -404,7 +407,7 @@ def rls_update(
     H, z = _check_chunk(H_chunk, z_chunk, state.unknowns)
     history = np.empty((state.unknowns, H.shape[0])).T  # (m, p) view of memory laid out samples last
     for block in tiles(H.shape[0], UPDATE_BLOCK_SAMPLES):
-        state, history[block] = _advance(state, H[block], z[block], forgetting_factor, engine)
+        state = _advance(state, H[block], z[block], forgetting_factor, engine, history[block])
     return state, history
 
 

@@ -35,7 +35,8 @@ KERNEL_VARIABLE = "PLPIPE_RLS_KERNEL"  # environment variable choosing the kerne
 NO_FAILURE = -1  # returned by a kernel when every A_n was positive definite (as _rls_kernel.NO_FAILURE)
 
 # (H (q, p, m), z (q, m), forgetting_factor, prior_information (p,), weights (m,), S (p, p) in/out, b (p,) in/out,
-#  probes (k,) int64 ascending, theta (p, m) out, variance (k, p) out) -> NO_FAILURE or the first failing sample
+#  probes (k,) int64 ascending, theta (p, m) out, variance (k, p) out) -> NO_FAILURE or the first failing sample;
+#  H, z and theta may be views with any strides (theta's samples adjacent in memory for the compiled kernel)
 Recursion = Callable[..., int]
 
 
@@ -234,13 +235,17 @@ def _recursion(
     return NO_FAILURE
 
 
+def _samples_adjacent(array: np.ndarray) -> np.ndarray:
+    """``array`` itself when its samples (last axis) are adjacent in memory, as the C kernel reads them, else a copy."""
+    return array if array.shape[-1] <= 1 or array.strides[-1] == array.itemsize else np.ascontiguousarray(array)
+
+
 def _compiled() -> Recursion:
     """The C kernel behind the :data:`Recursion` signature (ImportError when it was not built)."""
     from plpipe.core import _rls_kernel
 
     def run(H: np.ndarray, z: np.ndarray, forgetting_factor: float, *buffers: np.ndarray) -> int:
-        rows, unknowns, samples = H.shape
-        return _rls_kernel.information_recursion(H, z, forgetting_factor, *buffers, samples, rows, unknowns)
+        return _rls_kernel.information_recursion(_samples_adjacent(H), _samples_adjacent(z), forgetting_factor, *buffers)
 
     return run
 
