@@ -76,6 +76,7 @@ The state and the diagnostics are in :mod:`plpipe.core.rls_state` and
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
@@ -217,9 +218,15 @@ def bias_regressors(
 # --- the two engines and one step ----------------------------------------------------------
 
 
+@functools.lru_cache(maxsize=4)
+def _powers(forgetting_factor: float, samples: int) -> np.ndarray:
+    """``lambda^j`` for j = 1 ... samples (read-only), computed once for the equal blocks of a log [1]."""
+    return frozen(forgetting_factor ** np.arange(1.0, samples + 1.0))
+
+
 def _prior_weights(prior_weight: float, forgetting_factor: float, samples: int) -> tuple[np.ndarray, np.ndarray]:
     """w_n for the next ``samples`` samples, ``max(lambda w_{n-1}, 1 / COVARIANCE_CAP)``, and where the floor holds it."""
-    decayed = prior_weight * forgetting_factor ** np.arange(1.0, samples + 1.0)  # lambda^j w_0
+    decayed = prior_weight * _powers(float(forgetting_factor), samples)  # lambda^j w_0
     floored = decayed < 1.0 / COVARIANCE_CAP
     return np.where(floored, 1.0 / COVARIANCE_CAP, decayed), floored
 
@@ -297,8 +304,8 @@ def _probes(first_sample: int, samples: int, trace_stride: int) -> np.ndarray:
     Every GROWTH_PROBE_STRIDE-th sample of the log and the last of every trace
     block: fixed by the sample index alone, so chunking does not change them.
     """
-    count = first_sample + np.arange(1, samples + 1)  # samples processed after each one
-    return np.flatnonzero((count % GROWTH_PROBE_STRIDE == 0) | (count % trace_stride == 0))
+    # sample j of the block is a probe when first_sample + j + 1 is a multiple of the stride
+    return np.union1d(*(np.arange(-(first_sample + 1) % stride, samples, stride) for stride in (GROWTH_PROBE_STRIDE, trace_stride)))
 
 
 def _solve_block(
