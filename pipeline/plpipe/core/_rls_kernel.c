@@ -25,20 +25,22 @@
 #define BLOCK_SAMPLES 1024 /* samples per block: the (p (p + 1) / 2, BLOCK_SAMPLES) work array stays in cache */
 #define PITCH (BLOCK_SAMPLES + 8) /* doubles between rows of a work array: rows a power of two apart would share cache sets */
 #define NO_FAILURE (-1)
+#define SUM_GROUP 8 /* rows of the work array whose scaled sums run interleaved (rows padded to a multiple of it) */
+#define PRODUCT_ROWS 4 /* rows of H whose products are summed in a register (more are added in memory, in order) */
 
 /* Position of entry (i, j), j <= i, in the packed lower triangle (row-major). */
 static inline Py_ssize_t packed_index(Py_ssize_t i, Py_ssize_t j) { return i * (i + 1) / 2 + j; }
 
 typedef struct {
-    Py_ssize_t m, q, p, stretch;
+    Py_ssize_t m, q, p, stretch, rows; /* rows: of the work array A, p (p + 1) / 2 + p padded to a multiple of SUM_GROUP */
     const char *H, *z; /* H (q, p, m) and z (q, m): samples last and adjacent, rows any number of bytes apart */
     Py_ssize_t H_stride[2], z_stride; /* bytes between rows: H's k and i, z's k */
     const double *prior_information, *weights;
     char *theta; /* written: Theta (p, m), samples adjacent, rows theta_stride bytes apart */
     Py_ssize_t theta_stride;
-    double *A, *rhs, *inverse_pivot, *V; /* work: (pp, B), (p, B), (p, B), (p, p) with pp = p (p + 1) / 2 */
+    double *A, *rhs, *inverse_pivot, *V; /* work: (rows, B) with rhs its rows pp ... pp + p - 1, (p, B), (p, p); pp = p (p + 1) / 2 */
     double *power, *inverse_power; /* work: (B) each, lambda^s and lambda^-s of the block's samples */
-    double *carry, *base, *running; /* (pp + p) each: S_n (packed) and b_n so far, and their stretch sums */
+    double *carry, *base, *running; /* (rows) each: S_n (packed) and b_n so far, and their stretch sums */
     Py_ssize_t *left, *right; /* (pp + p): entry c is (H^T H)_{left, right}, or (H^T z)_left for c >= pp */
     char *used; /* (pp + p, q): row k contributes to entry c (neither factor is zero throughout); then (q, p + 1) work */
 } Recursion;
@@ -96,6 +98,44 @@ static void store_carry(const Recursion *r, double *S, double *b) {
     for (Py_ssize_t i = 0; i < p; i++) b[i] = r->carry[packed + i];
 }
 
+/* x_n = 0.0 + l_0 r_0 + l_1 r_1 + ... over the first `rows` (<= PRODUCT_ROWS) row pairs, left to right, summed in a
+ * register (one store per sample); 0.0 first so that a product -0.0 gives +0.0. */
+static inline void first_products(const double *const *left, const double *const *right, Py_ssize_t rows, Py_ssize_t count, double *restrict x) {
+    const double *restrict l0 = left[0], *restrict l1 = left[1], *restrict l2 = left[2], *restrict l3 = left[3];
+    const double *restrict r0 = right[0], *restrict r1 = right[1], *restrict r2 = right[2], *restrict r3 = right[3];
+    switch (rows) {
+    case 0:
+        for (Py_ssize_t n = 0; n < count; n++) x[n] = 0.0;
+        break;
+    case 1:
+        for (Py_ssize_t n = 0; n < count; n++) x[n] = 0.0 + l0[n] * r0[n];
+        break;
+    case 2:
+        for (Py_ssize_t n = 0; n < count; n++) x[n] = 0.0 + l0[n] * r0[n] + l1[n] * r1[n];
+        break;
+    case 3:
+        for (Py_ssize_t n = 0; n < count; n++) x[n] = 0.0 + l0[n] * r0[n] + l1[n] * r1[n] + l2[n] * r2[n];
+        break;
+    default:
+        for (Py_ssize_t n = 0; n < count; n++) x[n] = 0.0 + l0[n] * r0[n] + l1[n] * r1[n] + l2[n] * r2[n] + l3[n] * r3[n];
+    }
+}
+
+/* y_n = power_n (base + running_n), running_n = running_{n-1} + x_n / power_n over the samples [from, to) of SUM_GROUP
+ * rows of the work array from x (x_n replaced by y_n). The rows' sums are independent: kept in registers and
+ * interleaved, they overlap in the CPU instead of each waiting on its own previous sample. */
+static inline void scaled_sums(double *restrict x, const double *restrict power, const double *restrict inverse_power,
+                               const double *restrict base, double *restrict running, Py_ssize_t from, Py_ssize_t to) {
+    double sum[SUM_GROUP], offset[SUM_GROUP];
+    for (int g = 0; g < SUM_GROUP; g++) sum[g] = running[g], offset[g] = base[g];
+    for (Py_ssize_t n = from; n < to; n++)
+        for (int g = 0; g < SUM_GROUP; g++) {
+            sum[g] += x[g * PITCH + n] * inverse_power[n];
+            x[g * PITCH + n] = power[n] * (offset[g] + sum[g]); /* S_n or b_n */
+        }
+    for (int g = 0; g < SUM_GROUP; g++) running[g] = sum[g];
+}
+
 /* Running sums of samples [start, start + count): A[c][n] = S_n[i][j] (packed), rhs[i][n] = b_n[i].
  *
  * First the products (H_n^T H_n)_ij = sum_k H_ki H_kj (summed over the rows k that are not zero
@@ -113,40 +153,36 @@ static inline void block_sums(Recursion *r, double forgetting_factor, Py_ssize_t
         power[n] = forgetting_factor == 1.0 ? 1.0 : pow(forgetting_factor, (double)s); /* lambda^s */
         inverse_power[n] = 1.0 / power[n];
     }
+    const double *left[PRODUCT_ROWS], *right[PRODUCT_ROWS];
     for (Py_ssize_t c = 0; c < packed + p; c++) {
-        double *restrict x = A + c * PITCH; /* the packed S entries, then b (rhs follows A) */
-        int first = 1;
-        for (Py_ssize_t k = 0; k < q; k++) {
+        Py_ssize_t rows = 0, k = 0;
+        for (; k < q && rows < PRODUCT_ROWS; k++) {
             if (!r->used[c * q + k]) continue;
-            const double *restrict left = data_row(r, k, r->left[c]) + start; /* H_ki, samples contiguous */
-            const double *restrict right = data_row(r, k, c < packed ? r->right[c] : p) + start; /* H_kj or z_k */
-            if (first)
-                for (Py_ssize_t n = 0; n < count; n++) x[n] = 0.0 + left[n] * right[n]; /* (H^T H)_ij or (H^T z)_i */
-            else
-                for (Py_ssize_t n = 0; n < count; n++) x[n] += left[n] * right[n];
-            first = 0;
+            left[rows] = data_row(r, k, r->left[c]) + start; /* H_ki, samples adjacent */
+            right[rows++] = data_row(r, k, c < packed ? r->right[c] : p) + start; /* H_kj or z_k */
         }
-        if (first)
-            for (Py_ssize_t n = 0; n < count; n++) x[n] = 0.0;
+        double *restrict x = A + c * PITCH; /* the packed S entries, then b (rhs follows A) */
+        first_products(left, right, rows, count, x);
+        for (; k < q; k++) /* rows beyond the first PRODUCT_ROWS used ones, in order */
+            if (r->used[c * q + k]) {
+                const double *restrict l = data_row(r, k, r->left[c]) + start, *restrict rt = data_row(r, k, c < packed ? r->right[c] : p) + start;
+                for (Py_ssize_t n = 0; n < count; n++) x[n] += l[n] * rt[n];
+            }
     }
-    /* The scaled sums, sample by sample with every entry inside: the entries' recursions are independent, so
-     * they overlap in the CPU instead of each waiting on its own previous sample. */
-    double *restrict carry = r->carry, *restrict base = r->base, *restrict running = r->running;
+    /* The scaled sums, stretch by stretch; the values after the block's last sample are carried to the next. */
     Py_ssize_t restart = (r->stretch - start % r->stretch) % r->stretch; /* first n with (start + n) % stretch == 0 */
-    for (Py_ssize_t n = 0; n < count; n++) {
-        if (n == restart) { /* a new stretch from y_prev, the sum after the previous sample */
-            for (Py_ssize_t c = 0; c < packed + p; c++) {
-                base[c] = forgetting_factor * carry[c];
-                running[c] = 0.0;
+    for (Py_ssize_t from = 0, to; from < count; from = to) {
+        if (from == restart) { /* a new stretch from y_prev, the sum after the previous sample */
+            for (Py_ssize_t c = 0; c < r->rows; c++) {
+                r->base[c] = forgetting_factor * (from > 0 ? A[c * PITCH + from - 1] : r->carry[c]);
+                r->running[c] = 0.0;
             }
             restart += r->stretch;
         }
-        for (Py_ssize_t c = 0; c < packed + p; c++) {
-            double *restrict x = A + c * PITCH + n;
-            running[c] += *x * inverse_power[n];
-            carry[c] = *x = power[n] * (base[c] + running[c]); /* S_n or b_n */
-        }
+        to = restart < count ? restart : count;
+        for (Py_ssize_t c = 0; c < r->rows; c += SUM_GROUP) scaled_sums(A + c * PITCH, power, inverse_power, r->base + c, r->running + c, from, to);
     }
+    for (Py_ssize_t c = 0; c < r->rows; c++) r->carry[c] = A[c * PITCH + count - 1];
 }
 
 /* A_n = L_n L_n^T for every sample of the block, L over A; the first failing sample or NO_FAILURE. */
@@ -283,22 +319,23 @@ PyDoc_STRVAR(information_recursion_doc,
 /* Work arrays of one call (see Recursion), in two allocations. */
 static int allocate(Recursion *r) {
     const Py_ssize_t q = r->q, p = r->p, entries = p * (p + 1) / 2 + p, B = PITCH;
-    double *work = malloc(sizeof(double) * ((entries + p) * B + p * p + 2 * B + 3 * entries));
+    const Py_ssize_t rows = r->rows = (entries + SUM_GROUP - 1) / SUM_GROUP * SUM_GROUP;
+    double *work = calloc((size_t)((rows + p) * B + p * p + 2 * B + 3 * rows), sizeof(double)); /* padding rows stay 0 */
     Py_ssize_t *index = malloc(sizeof(Py_ssize_t) * 2 * entries + (size_t)(entries * q + q * (p + 1)));
     if (work == NULL || index == NULL) {
         free(work);
         free(index);
         return 0;
     }
-    r->A = work; /* entries x B: the packed S_n then b_n (rhs) of the block */
+    r->A = work; /* rows x B: the packed S_n then b_n (rhs) of the block, then padding */
     r->rhs = work + (entries - p) * B;
-    r->inverse_pivot = work + entries * B;
+    r->inverse_pivot = work + rows * B;
     r->V = r->inverse_pivot + p * B;
     r->power = r->V + p * p;
     r->inverse_power = r->power + B;
     r->carry = r->inverse_power + B;
-    r->base = r->carry + entries;
-    r->running = r->base + entries;
+    r->base = r->carry + rows;
+    r->running = r->base + rows;
     r->left = index;
     r->right = index + entries;
     r->used = (char *)(index + 2 * entries);
