@@ -25,7 +25,10 @@
 #define BLOCK_SAMPLES 1024 /* samples per block: the (p (p + 1) / 2, BLOCK_SAMPLES) work array stays in cache */
 #define PITCH (BLOCK_SAMPLES + 8) /* doubles between rows of a work array: rows a power of two apart would share cache sets */
 #define NO_FAILURE (-1)
+#define INLINE static inline __attribute__((always_inline)) /* into both compilations of run() (see there) */
 #define SUM_GROUP 8 /* rows of the work array whose scaled sums run interleaved (rows padded to a multiple of it) */
+#define MAX_UNKNOWNS 64 /* p at most (information_recursion checks it) */
+#define REDUCE_TERMS 4 /* products subtracted from a row of the factorisation in one pass, in a register */
 #define PRODUCT_ROWS 4 /* rows of H whose products are summed in a register (more are added in memory, in order) */
 
 /* Position of entry (i, j), j <= i, in the packed lower triangle (row-major). */
@@ -44,6 +47,9 @@ typedef struct {
     Py_ssize_t *left, *right; /* (pp + p): entry c is (H^T H)_{left, right}, or (H^T z)_left for c >= pp */
     char *used; /* (pp + p, q): row k contributes to entry c (neither factor is zero throughout); then (q, p + 1) work */
 } Recursion;
+
+/* Row i of Theta (all samples). */
+static inline double *theta_row(const Recursion *r, Py_ssize_t i) { return (double *)(r->theta + i * r->theta_stride); }
 
 /* Row k of H's column i (all samples), or row k of z for i = p. */
 static inline const double *data_row(const Recursion *r, Py_ssize_t k, Py_ssize_t i) {
@@ -100,7 +106,7 @@ static void store_carry(const Recursion *r, double *S, double *b) {
 
 /* x_n = 0.0 + l_0 r_0 + l_1 r_1 + ... over the first `rows` (<= PRODUCT_ROWS) row pairs, left to right, summed in a
  * register (one store per sample); 0.0 first so that a product -0.0 gives +0.0. */
-static inline void first_products(const double *const *left, const double *const *right, Py_ssize_t rows, Py_ssize_t count, double *restrict x) {
+INLINE void first_products(const double *const *left, const double *const *right, Py_ssize_t rows, Py_ssize_t count, double *restrict x) {
     const double *restrict l0 = left[0], *restrict l1 = left[1], *restrict l2 = left[2], *restrict l3 = left[3];
     const double *restrict r0 = right[0], *restrict r1 = right[1], *restrict r2 = right[2], *restrict r3 = right[3];
     switch (rows) {
@@ -124,7 +130,7 @@ static inline void first_products(const double *const *left, const double *const
 /* y_n = power_n (base + running_n), running_n = running_{n-1} + x_n / power_n over the samples [from, to) of SUM_GROUP
  * rows of the work array from x (x_n replaced by y_n). The rows' sums are independent: kept in registers and
  * interleaved, they overlap in the CPU instead of each waiting on its own previous sample. */
-static inline void scaled_sums(double *restrict x, const double *restrict power, const double *restrict inverse_power,
+INLINE void scaled_sums(double *restrict x, const double *restrict power, const double *restrict inverse_power,
                                const double *restrict base, double *restrict running, Py_ssize_t from, Py_ssize_t to) {
     double sum[SUM_GROUP], offset[SUM_GROUP];
     for (int g = 0; g < SUM_GROUP; g++) sum[g] = running[g], offset[g] = base[g];
@@ -145,7 +151,7 @@ static inline void scaled_sums(double *restrict x, const double *restrict power,
  * enough that lambda^-s <= 2. The accumulator is only added to, never rescaled per sample, which
  * keeps weakly excited directions of S accurate under wind-up (the plain recursion loses about two
  * digits more there). */
-static inline void block_sums(Recursion *r, double forgetting_factor, Py_ssize_t start, Py_ssize_t count) {
+INLINE void block_sums(Recursion *r, double forgetting_factor, Py_ssize_t start, Py_ssize_t count) {
     const Py_ssize_t q = r->q, p = r->p, packed = p * (p + 1) / 2;
     double *restrict A = r->A, *restrict power = r->power, *restrict inverse_power = r->inverse_power;
     for (Py_ssize_t n = 0; n < count; n++) {
@@ -153,7 +159,7 @@ static inline void block_sums(Recursion *r, double forgetting_factor, Py_ssize_t
         power[n] = forgetting_factor == 1.0 ? 1.0 : pow(forgetting_factor, (double)s); /* lambda^s */
         inverse_power[n] = 1.0 / power[n];
     }
-    const double *left[PRODUCT_ROWS], *right[PRODUCT_ROWS];
+    const double *left[PRODUCT_ROWS] = {NULL}, *right[PRODUCT_ROWS] = {NULL};
     for (Py_ssize_t c = 0; c < packed + p; c++) {
         Py_ssize_t rows = 0, k = 0;
         for (; k < q && rows < PRODUCT_ROWS; k++) {
@@ -185,19 +191,62 @@ static inline void block_sums(Recursion *r, double forgetting_factor, Py_ssize_t
     for (Py_ssize_t c = 0; c < r->rows; c++) r->carry[c] = A[c * PITCH + count - 1];
 }
 
+/* out_n = (in_n - l_0 r_0 - l_1 r_1 - ...) for `terms` <= REDUCE_TERMS row pairs, subtracted in order in a
+ * register, times factor_n unless factor is NULL. out may be in. */
+INLINE void subtract_products(double *out, const double *in, const double *const *left, const double *const *right, Py_ssize_t terms,
+                              const double *restrict factor, Py_ssize_t count) {
+    const double *restrict l0 = left[0], *restrict l1 = left[1], *restrict l2 = left[2], *restrict l3 = left[3];
+    const double *restrict r0 = right[0], *restrict r1 = right[1], *restrict r2 = right[2], *restrict r3 = right[3];
+    switch (terms) {
+    case 0:
+        for (Py_ssize_t n = 0; n < count; n++) out[n] = factor ? in[n] * factor[n] : in[n];
+        break;
+    case 1:
+        for (Py_ssize_t n = 0; n < count; n++) {
+            const double t = in[n] - l0[n] * r0[n];
+            out[n] = factor ? t * factor[n] : t;
+        }
+        break;
+    case 2:
+        for (Py_ssize_t n = 0; n < count; n++) {
+            const double t = in[n] - l0[n] * r0[n] - l1[n] * r1[n];
+            out[n] = factor ? t * factor[n] : t;
+        }
+        break;
+    case 3:
+        for (Py_ssize_t n = 0; n < count; n++) {
+            const double t = in[n] - l0[n] * r0[n] - l1[n] * r1[n] - l2[n] * r2[n];
+            out[n] = factor ? t * factor[n] : t;
+        }
+        break;
+    default:
+        for (Py_ssize_t n = 0; n < count; n++) {
+            const double t = in[n] - l0[n] * r0[n] - l1[n] * r1[n] - l2[n] * r2[n] - l3[n] * r3[n];
+            out[n] = factor ? t * factor[n] : t;
+        }
+    }
+}
+
+/* out_n = (in_n - sum_k l_k r_k) factor_n (factor NULL: 1) over any number of row pairs, k in order:
+ * REDUCE_TERMS at a time through subtract_products. */
+INLINE void reduce_rows(double *out, const double *in, const double **left, const double **right, Py_ssize_t terms,
+                        const double *factor, Py_ssize_t count) {
+    Py_ssize_t k = 0;
+    for (; terms - k > REDUCE_TERMS; k += REDUCE_TERMS, in = out) subtract_products(out, in, left + k, right + k, REDUCE_TERMS, NULL, count);
+    subtract_products(out, in, left + k, right + k, terms - k, factor, count);
+}
+
 /* A_n = L_n L_n^T for every sample of the block, L over A; the first failing sample or NO_FAILURE. */
-static inline Py_ssize_t block_cholesky(Recursion *r, Py_ssize_t count) {
+INLINE Py_ssize_t block_cholesky(Recursion *r, Py_ssize_t count) {
     const Py_ssize_t p = r->p;
+    const double *left[MAX_UNKNOWNS + REDUCE_TERMS] = {NULL}, *right[MAX_UNKNOWNS + REDUCE_TERMS] = {NULL}; /* + unread tail of a pass */
     for (Py_ssize_t i = 0; i < p; i++) {
         for (Py_ssize_t j = 0; j <= i; j++) {
             double *restrict a = r->A + packed_index(i, j) * PITCH;
-            for (Py_ssize_t k = 0; k < j; k++) {
-                const double *restrict left = r->A + packed_index(i, k) * PITCH;
-                const double *restrict right = r->A + packed_index(j, k) * PITCH;
-                for (Py_ssize_t n = 0; n < count; n++) a[n] -= left[n] * right[n]; /* A_ij - sum_k L_ik L_jk */
-            }
+            for (Py_ssize_t k = 0; k < j; k++) left[k] = r->A + packed_index(i, k) * PITCH, right[k] = r->A + packed_index(j, k) * PITCH;
             double *restrict pivot = r->inverse_pivot + j * PITCH;
             if (i == j) {
+                reduce_rows(a, a, left, right, j, NULL, count); /* A_ii - sum_k L_ik^2 */
                 for (Py_ssize_t n = 0; n < count; n++)
                     if (!(a[n] > 0.0)) return n; /* not positive definite, or NaN */
                 for (Py_ssize_t n = 0; n < count; n++) {
@@ -205,33 +254,27 @@ static inline Py_ssize_t block_cholesky(Recursion *r, Py_ssize_t count) {
                     pivot[n] = 1.0 / a[n];
                 }
             } else {
-                for (Py_ssize_t n = 0; n < count; n++) a[n] *= pivot[n]; /* L_ij = (...) / L_jj */
+                reduce_rows(a, a, left, right, j, pivot, count); /* L_ij = (A_ij - sum_k L_ik L_jk) / L_jj */
             }
         }
     }
     return NO_FAILURE;
 }
 
-/* rhs <- A_n^-1 rhs for every sample: forward L y = b, then backward L^T Theta = y. */
-static inline void block_solve(Recursion *r, Py_ssize_t count) {
+/* Theta_n = A_n^-1 b_n for every sample: forward L y = b over rhs, then backward L^T Theta = y into theta. */
+INLINE void block_solve(Recursion *r, Py_ssize_t start, Py_ssize_t count) {
     const Py_ssize_t p = r->p;
+    const double *left[MAX_UNKNOWNS + REDUCE_TERMS] = {NULL}, *right[MAX_UNKNOWNS + REDUCE_TERMS] = {NULL};
     for (Py_ssize_t i = 0; i < p; i++) {
         double *restrict x = r->rhs + i * PITCH;
-        for (Py_ssize_t k = 0; k < i; k++) {
-            const double *restrict l = r->A + packed_index(i, k) * PITCH, *restrict y = r->rhs + k * PITCH;
-            for (Py_ssize_t n = 0; n < count; n++) x[n] -= l[n] * y[n];
-        }
-        const double *pivot = r->inverse_pivot + i * PITCH;
-        for (Py_ssize_t n = 0; n < count; n++) x[n] *= pivot[n];
+        for (Py_ssize_t k = 0; k < i; k++) left[k] = r->A + packed_index(i, k) * PITCH, right[k] = r->rhs + k * PITCH;
+        reduce_rows(x, x, left, right, i, r->inverse_pivot + i * PITCH, count); /* y_i = (b_i - sum_k L_ik y_k) / L_ii */
     }
     for (Py_ssize_t i = p - 1; i >= 0; i--) {
-        double *restrict x = r->rhs + i * PITCH;
-        for (Py_ssize_t k = i + 1; k < p; k++) {
-            const double *restrict l = r->A + packed_index(k, i) * PITCH, *restrict y = r->rhs + k * PITCH;
-            for (Py_ssize_t n = 0; n < count; n++) x[n] -= l[n] * y[n];
-        }
-        const double *pivot = r->inverse_pivot + i * PITCH;
-        for (Py_ssize_t n = 0; n < count; n++) x[n] *= pivot[n];
+        for (Py_ssize_t k = i + 1; k < p; k++)
+            left[k - i - 1] = r->A + packed_index(k, i) * PITCH, right[k - i - 1] = theta_row(r, k) + start;
+        /* Theta_i = (y_i - sum_k L_ki Theta_k) / L_ii, straight into the caller's array */
+        reduce_rows(theta_row(r, i) + start, r->rhs + i * PITCH, left, right, p - 1 - i, r->inverse_pivot + i * PITCH, count);
     }
 }
 
@@ -269,11 +312,7 @@ static Py_ssize_t run(Recursion *r, double forgetting_factor, const int64_t *pro
         }
         const Py_ssize_t failed = block_cholesky(r, count);
         if (failed != NO_FAILURE) return start + failed;
-        block_solve(r, count);
-        for (Py_ssize_t i = 0; i < p; i++) {
-            double *restrict theta = (double *)(r->theta + i * r->theta_stride) + start;
-            for (Py_ssize_t n = 0; n < count; n++) theta[n] = r->rhs[i * PITCH + n];
-        }
+        block_solve(r, start, count);
         for (; probe < probe_count && probes[probe] < start + count; probe++)  /* ascending, from rls.py */
             inverse_diagonal(r, probes[probe] - start, variance + probe * p);
     }
@@ -377,8 +416,8 @@ static PyObject *information_recursion(PyObject *self, PyObject *args) {
         const Py_ssize_t m = r.m, q = r.q, p = r.p;
         r.stretch = stretch_length(forgetting_factor, m);
         r.prior_information = prior.buf, r.weights = weights.buf;
-        if (q < 1 || p < 1) {
-            PyErr_SetString(PyExc_ValueError, "need q >= 1 rows and p >= 1 unknowns");
+        if (q < 1 || p < 1 || p > MAX_UNKNOWNS) {
+            PyErr_Format(PyExc_ValueError, "need q >= 1 rows and 1 <= p <= %d unknowns", MAX_UNKNOWNS);
         } else if (check_size(&prior, p, 8, "prior_information") && check_size(&weights, m, 8, "weights") && check_size(&S, p * p, 8, "S") &&
                    check_size(&b, p, 8, "b") && check_size(&probes, probe_count, 8, "probes") && check_size(&variance, probe_count * p, 8, "variance")) {
             if (!allocate(&r)) {
