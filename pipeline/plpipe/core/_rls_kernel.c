@@ -127,19 +127,50 @@ INLINE void first_products(const double *const *left, const double *const *right
     }
 }
 
+typedef double four_samples __attribute__((vector_size(4 * sizeof(double)), aligned(sizeof(double)))); /* 4 doubles, unaligned */
+typedef long long four_lanes __attribute__((vector_size(4 * sizeof(long long)))); /* lane indices of a shuffle */
+
+/* The 4 x 4 block v[g][s] -> v[s][g] in registers (its own inverse). */
+INLINE void transpose(four_samples v[4]) {
+    const four_samples low01 = __builtin_shuffle(v[0], v[1], (four_lanes){0, 4, 2, 6}), high01 = __builtin_shuffle(v[0], v[1], (four_lanes){1, 5, 3, 7});
+    const four_samples low23 = __builtin_shuffle(v[2], v[3], (four_lanes){0, 4, 2, 6}), high23 = __builtin_shuffle(v[2], v[3], (four_lanes){1, 5, 3, 7});
+    v[0] = __builtin_shuffle(low01, low23, (four_lanes){0, 1, 4, 5});
+    v[1] = __builtin_shuffle(high01, high23, (four_lanes){0, 1, 4, 5});
+    v[2] = __builtin_shuffle(low01, low23, (four_lanes){2, 3, 6, 7});
+    v[3] = __builtin_shuffle(high01, high23, (four_lanes){2, 3, 6, 7});
+}
+
 /* y_n = power_n (base + running_n), running_n = running_{n-1} + x_n / power_n over the samples [from, to) of SUM_GROUP
- * rows of the work array from x (x_n replaced by y_n). The rows' sums are independent: kept in registers and
- * interleaved, they overlap in the CPU instead of each waiting on its own previous sample. */
+ * rows of the work array from x (x_n replaced by y_n). The rows' sums are independent: four rows' sums share a
+ * vector register (their 4 x 4 blocks of samples transposed in and out) and the row groups are interleaved, so
+ * they overlap in the CPU instead of each waiting on its own previous sample. Every sum sees the same
+ * operations in the same order as one computed alone. */
 INLINE void scaled_sums(double *restrict x, const double *restrict power, const double *restrict inverse_power,
-                               const double *restrict base, double *restrict running, Py_ssize_t from, Py_ssize_t to) {
-    double sum[SUM_GROUP], offset[SUM_GROUP];
-    for (int g = 0; g < SUM_GROUP; g++) sum[g] = running[g], offset[g] = base[g];
-    for (Py_ssize_t n = from; n < to; n++)
-        for (int g = 0; g < SUM_GROUP; g++) {
-            sum[g] += x[g * PITCH + n] * inverse_power[n];
-            x[g * PITCH + n] = power[n] * (offset[g] + sum[g]); /* S_n or b_n */
+                        const double *restrict base, double *restrict running, Py_ssize_t from, Py_ssize_t to) {
+    four_samples sum[SUM_GROUP / 4], offset[SUM_GROUP / 4];
+    for (int h = 0; h < SUM_GROUP / 4; h++) sum[h] = *(const four_samples *)(running + 4 * h), offset[h] = *(const four_samples *)(base + 4 * h);
+    Py_ssize_t n = from;
+    for (; n + 4 <= to; n += 4)
+        for (int h = 0; h < SUM_GROUP / 4; h++) {
+            four_samples v[4];
+            for (int g = 0; g < 4; g++) v[g] = *(const four_samples *)(x + (4 * h + g) * PITCH + n);
+            transpose(v); /* v[s]: sample n + s of the four rows */
+            for (int t = 0; t < 4; t++) {
+                sum[h] += v[t] * inverse_power[n + t];
+                v[t] = power[n + t] * (offset[h] + sum[h]); /* S_n or b_n */
+            }
+            transpose(v);
+            for (int g = 0; g < 4; g++) *(four_samples *)(x + (4 * h + g) * PITCH + n) = v[g];
         }
-    for (int g = 0; g < SUM_GROUP; g++) running[g] = sum[g];
+    for (; n < to; n++) /* the last samples one by one */
+        for (int h = 0; h < SUM_GROUP / 4; h++) {
+            four_samples v;
+            for (int g = 0; g < 4; g++) v[g] = x[(4 * h + g) * PITCH + n];
+            sum[h] += v * inverse_power[n];
+            v = power[n] * (offset[h] + sum[h]);
+            for (int g = 0; g < 4; g++) x[(4 * h + g) * PITCH + n] = v[g];
+        }
+    for (int h = 0; h < SUM_GROUP / 4; h++) *(four_samples *)(running + 4 * h) = sum[h];
 }
 
 /* Running sums of samples [start, start + count): A[c][n] = S_n[i][j] (packed), rhs[i][n] = b_n[i].

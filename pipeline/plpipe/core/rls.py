@@ -304,8 +304,10 @@ def _probes(first_sample: int, samples: int, trace_stride: int) -> np.ndarray:
     Every GROWTH_PROBE_STRIDE-th sample of the log and the last of every trace
     block: fixed by the sample index alone, so chunking does not change them.
     """
-    # sample j of the block is a probe when first_sample + j + 1 is a multiple of the stride
-    return np.union1d(*(np.arange(-(first_sample + 1) % stride, samples, stride) for stride in (GROWTH_PROBE_STRIDE, trace_stride)))
+    probe = np.zeros(samples, dtype=bool)
+    for stride in (GROWTH_PROBE_STRIDE, trace_stride):
+        probe[-(first_sample + 1) % stride :: stride] = True  # first_sample + j + 1 a multiple of the stride
+    return np.flatnonzero(probe)
 
 
 def _solve_block(
