@@ -136,12 +136,56 @@ def test_indefinite_prior_fails_at_the_first_sample(kernel):
     assert failed == 0
 
 
-def _compiled_call(H, z, theta, weights=None):
+def _powers(forgetting_factor, samples):
+    """The C kernel's table of lambda^s and lambda^-s for `samples` samples."""
+    table = np.empty((2, samples))
+    _rls_kernel.stretch_powers(forgetting_factor, table)
+    return table
+
+
+def _compiled_call(H, z, theta, weights=None, powers=None, forgetting_factor=1.0):
     """The C kernel on H (q, p, m), z (q, m) and theta (p, m) with no prior, state or probes."""
     p, m = theta.shape
     weights = np.ones(m) if weights is None else weights
-    return _rls_kernel.information_recursion(H, z, 1.0, np.ones(p), weights, np.zeros((p, p)), np.zeros(p),
-                                             np.empty(0, dtype=np.int64), theta, np.empty((0, p)))
+    powers = _powers(forgetting_factor, m) if powers is None else powers
+    return _rls_kernel.information_recursion(H, z, forgetting_factor, np.ones(p), weights, np.zeros((p, p)), np.zeros(p),
+                                             np.empty(0, dtype=np.int64), theta, np.empty((0, p)), powers)
+
+
+@pytest.mark.parametrize(("forgetting_factor", "samples", "stretch"), [
+    (1.0, 700, 700),  # one stretch of all samples
+    (0.99, 700, 68),  # floor(ln 2 / -ln 0.99)
+    (0.5, 700, 1),
+    (0.99, 50, 50),  # shorter than a stretch
+    (0.99, 0, 0),
+])
+def test_the_powers_table_covers_a_stretch_or_the_samples(forgetting_factor, samples, stretch):
+    assert _rls_kernel.stretch_samples(forgetting_factor, samples) == stretch
+    table = _powers(forgetting_factor, 5)
+    np.testing.assert_array_equal(table[0], [forgetting_factor**s for s in range(5)])
+    np.testing.assert_array_equal(table[1], [1.0 / forgetting_factor**s for s in range(5)])
+
+
+def test_compiled_kernel_refuses_a_short_powers_table():
+    H, z, theta = np.zeros((2, 3, 200)), np.zeros((2, 200)), np.zeros((3, 200))
+    with pytest.raises(ValueError, match="^powers: expected at least 68 samples, got 67"):
+        _compiled_call(H, z, theta, powers=_powers(0.99, 67), forgetting_factor=0.99)
+    assert _compiled_call(H, z, theta, powers=_powers(0.99, 68), forgetting_factor=0.99) == NO_FAILURE
+
+
+def test_the_powers_tables_are_kept_for_the_next_blocks(monkeypatch):
+    """The wrapper computes a forgetting factor's table once, lengthens it when a call needs more, and keeps a few."""
+    filled = []
+    stretch_powers = _rls_kernel.stretch_powers
+    monkeypatch.setattr(_rls_kernel, "stretch_powers", lambda factor, table: (filled.append((factor, table.shape[1])), stretch_powers(factor, table)))
+    run = rls_kernel._compiled()
+    rng = np.random.default_rng(5)
+    calls = [(0.99, 30), (0.99, 20), (0.99, 60), (0.9, 10), (0.99, 60), *((factor, 5) for factor in (0.95, 0.93, 0.92, 0.91)), (0.99, 5)]
+    for factor, samples in calls:
+        H, z = rng.normal(size=(samples, ROWS, UNKNOWNS)), rng.normal(size=(samples, ROWS))
+        prior_information, _, S, b, _ = _inputs(rng, factor)
+        _run(samples_last(run), H, z, factor, prior_information, np.ones(samples), S, b, np.empty(0, dtype=np.int64))
+    assert filled == [(0.99, 30), (0.99, 60), (0.9, 6), (0.95, 5), (0.93, 5), (0.92, 5), (0.91, 5), (0.99, 5)]  # 0.99 dropped by the fourth new one
 
 
 @pytest.mark.parametrize(("shapes", "name"), [

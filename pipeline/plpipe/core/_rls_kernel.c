@@ -42,7 +42,7 @@ typedef struct {
     char *theta; /* written: Theta (p, m), samples adjacent, rows theta_stride bytes apart */
     Py_ssize_t theta_stride;
     double *A, *rhs, *inverse_pivot, *V; /* work: (rows, B) with rhs its rows pp ... pp + p - 1, (p, B), (p, p); pp = p (p + 1) / 2 */
-    double *power, *inverse_power; /* work: (B) each, lambda^s and lambda^-s of the block's samples */
+    const double *power, *inverse_power; /* lambda^s and lambda^-s for s < min(m, stretch): the caller's table */
     double *carry, *base, *running; /* (rows) each: S_n (packed) and b_n so far, and their stretch sums */
     Py_ssize_t *left, *right; /* (pp + p): entry c is (H^T H)_{left, right}, or (H^T z)_left for c >= pp */
     char *used; /* (pp + p, q): row k contributes to entry c (neither factor is zero throughout); then (q, p + 1) work */
@@ -140,16 +140,16 @@ INLINE void transpose(four_samples v[4]) {
     v[3] = __builtin_shuffle(high01, high23, (four_lanes){2, 3, 6, 7});
 }
 
-/* y_n = power_n (base + running_n), running_n = running_{n-1} + x_n / power_n over the samples [from, to) of SUM_GROUP
- * rows of the work array from x (x_n replaced by y_n). The rows' sums are independent: four rows' sums share a
+/* y_n = power_n (base + running_n), running_n = running_{n-1} + x_n inverse_power_n over the samples [0, to) of
+ * SUM_GROUP rows of the work array from x (x_n replaced by y_n). The rows' sums are independent: four rows' sums share a
  * vector register (their 4 x 4 blocks of samples transposed in and out) and the row groups are interleaved, so
  * they overlap in the CPU instead of each waiting on its own previous sample. Every sum sees the same
  * operations in the same order as one computed alone. */
 INLINE void scaled_sums(double *restrict x, const double *restrict power, const double *restrict inverse_power,
-                        const double *restrict base, double *restrict running, Py_ssize_t from, Py_ssize_t to) {
+                        const double *restrict base, double *restrict running, Py_ssize_t to) {
     four_samples sum[SUM_GROUP / 4], offset[SUM_GROUP / 4];
     for (int h = 0; h < SUM_GROUP / 4; h++) sum[h] = *(const four_samples *)(running + 4 * h), offset[h] = *(const four_samples *)(base + 4 * h);
-    Py_ssize_t n = from;
+    Py_ssize_t n = 0;
     for (; n + 4 <= to; n += 4)
         for (int h = 0; h < SUM_GROUP / 4; h++) {
             four_samples v[4];
@@ -184,12 +184,7 @@ INLINE void scaled_sums(double *restrict x, const double *restrict power, const 
  * digits more there). */
 INLINE void block_sums(Recursion *r, double forgetting_factor, Py_ssize_t start, Py_ssize_t count) {
     const Py_ssize_t q = r->q, p = r->p, packed = p * (p + 1) / 2;
-    double *restrict A = r->A, *restrict power = r->power, *restrict inverse_power = r->inverse_power;
-    for (Py_ssize_t n = 0; n < count; n++) {
-        const Py_ssize_t s = (start + n) % r->stretch;
-        power[n] = forgetting_factor == 1.0 ? 1.0 : pow(forgetting_factor, (double)s); /* lambda^s */
-        inverse_power[n] = 1.0 / power[n];
-    }
+    double *restrict A = r->A;
     const double *left[PRODUCT_ROWS] = {NULL}, *right[PRODUCT_ROWS] = {NULL};
     for (Py_ssize_t c = 0; c < packed + p; c++) {
         Py_ssize_t rows = 0, k = 0;
@@ -217,7 +212,9 @@ INLINE void block_sums(Recursion *r, double forgetting_factor, Py_ssize_t start,
             restart += r->stretch;
         }
         to = restart < count ? restart : count;
-        for (Py_ssize_t c = 0; c < r->rows; c += SUM_GROUP) scaled_sums(A + c * PITCH, power, inverse_power, r->base + c, r->running + c, from, to);
+        const Py_ssize_t s = (start + from) % r->stretch; /* lambda^s at sample from: s ... s + to - from - 1 < min(m, stretch) */
+        for (Py_ssize_t c = 0; c < r->rows; c += SUM_GROUP)
+            scaled_sums(A + c * PITCH + from, r->power + s, r->inverse_power + s, r->base + c, r->running + c, to - from);
     }
     for (Py_ssize_t c = 0; c < r->rows; c++) r->carry[c] = A[c * PITCH + count - 1];
 }
@@ -379,18 +376,19 @@ static int get_rows(PyObject *object, Py_buffer *view, int writable, int ndim, P
 }
 
 PyDoc_STRVAR(information_recursion_doc,
-    "information_recursion(H, z, forgetting_factor, prior_information, weights, S, b, probes, theta, variance) -> int\n\n"
+    "information_recursion(H, z, forgetting_factor, prior_information, weights, S, b, probes, theta, variance, powers) -> int\n\n"
     "Eq. 34 in information form over m samples. The data are samples last, the samples adjacent in\n"
     "memory and the rows at any strides (views are not copied): H (q, p, m), z (q, m) and, written,\n"
     "theta (p, m). C-contiguous: prior_information (p,) = 1 / diag(P_0), weights (m,) = w_n, S (p, p)\n"
-    "and b (p,) carried and updated in place, probes (k,) int64 ascending and, written, variance (k, p).\n"
-    "Returns -1, or the first sample whose A_n is not positive definite.");
+    "and b (p,) carried and updated in place, probes (k,) int64 ascending, written: variance (k, p);\n"
+    "powers (2, L) from stretch_powers, L >= stretch_samples(forgetting_factor, m) (kept by the caller\n"
+    "for the next calls). Returns -1, or the first sample whose A_n is not positive definite.");
 
 /* Work arrays of one call (see Recursion), in two allocations. */
 static int allocate(Recursion *r) {
     const Py_ssize_t q = r->q, p = r->p, entries = p * (p + 1) / 2 + p, B = PITCH;
     const Py_ssize_t rows = r->rows = (entries + SUM_GROUP - 1) / SUM_GROUP * SUM_GROUP;
-    double *work = calloc((size_t)((rows + p) * B + p * p + 2 * B + 3 * rows), sizeof(double)); /* padding rows stay 0 */
+    double *work = calloc((size_t)((rows + p) * B + p * p + 3 * rows), sizeof(double)); /* padding rows stay 0 */
     Py_ssize_t *index = malloc(sizeof(Py_ssize_t) * 2 * entries + (size_t)(entries * q + q * (p + 1)));
     if (work == NULL || index == NULL) {
         free(work);
@@ -401,9 +399,7 @@ static int allocate(Recursion *r) {
     r->rhs = work + (entries - p) * B;
     r->inverse_pivot = work + rows * B;
     r->V = r->inverse_pivot + p * B;
-    r->power = r->V + p * p;
-    r->inverse_power = r->power + B;
-    r->carry = r->inverse_power + B;
+    r->carry = r->V + p * p;
     r->base = r->carry + rows;
     r->running = r->base + rows;
     r->left = index;
@@ -433,13 +429,50 @@ static int get_data(Recursion *r, PyObject *objects[3], Py_buffer views[3]) {
     return 1;
 }
 
+PyDoc_STRVAR(stretch_powers_doc,
+    "stretch_powers(forgetting_factor, table) -> None\n\n"
+    "Fill table (2, L), C-contiguous float64, with lambda^s and lambda^-s for s = 0 ... L - 1: the table\n"
+    "information_recursion takes, L at least stretch_samples(forgetting_factor, m).");
+
+static PyObject *stretch_powers(PyObject *self, PyObject *args) {
+    Py_buffer table;
+    double forgetting_factor;
+    if (!PyArg_ParseTuple(args, "dw*", &forgetting_factor, &table)) return NULL;
+    const Py_ssize_t length = table.len / (Py_ssize_t)(2 * sizeof(double));
+    if (table.len != length * (Py_ssize_t)(2 * sizeof(double))) {
+        PyErr_SetString(PyExc_ValueError, "table: expected 2 rows of float64");
+        PyBuffer_Release(&table);
+        return NULL;
+    }
+    double *power = table.buf, *inverse_power = power + length;
+    for (Py_ssize_t s = 0; s < length; s++) {
+        power[s] = forgetting_factor == 1.0 ? 1.0 : pow(forgetting_factor, (double)s); /* lambda^s */
+        inverse_power[s] = 1.0 / power[s];
+    }
+    PyBuffer_Release(&table);
+    Py_RETURN_NONE;
+}
+
+PyDoc_STRVAR(stretch_samples_doc,
+    "stretch_samples(forgetting_factor, m) -> int\n\n"
+    "Samples of the powers table that information_recursion needs for m samples: min(m, stretch), the\n"
+    "stretch such that lambda^-stretch <= 2.");
+
+static PyObject *stretch_samples(PyObject *self, PyObject *args) {
+    double forgetting_factor;
+    Py_ssize_t m;
+    if (!PyArg_ParseTuple(args, "dn", &forgetting_factor, &m)) return NULL;
+    return PyLong_FromSsize_t(m > 0 ? stretch_length(forgetting_factor, m) : 0);
+}
+
 static PyObject *information_recursion(PyObject *self, PyObject *args) {
     PyObject *data[3]; /* H, z, theta */
-    Py_buffer strided[3], prior, weights, S, b, probes, variance;
+    Py_buffer strided[3], prior, weights, S, b, probes, variance, powers;
     double forgetting_factor;
-    if (!PyArg_ParseTuple(args, "OOdy*y*w*w*y*Ow*", &data[0], &data[1], &forgetting_factor, &prior, &weights, &S, &b, &probes, &data[2], &variance))
+    if (!PyArg_ParseTuple(args, "OOdy*y*w*w*y*Ow*y*", &data[0], &data[1], &forgetting_factor, &prior, &weights, &S, &b, &probes, &data[2],
+                          &variance, &powers))
         return NULL;
-    Py_buffer *all[] = {&prior, &weights, &S, &b, &probes, &variance};
+    Py_buffer *all[] = {&prior, &weights, &S, &b, &probes, &variance, &powers};
     const Py_ssize_t probe_count = probes.len / (Py_ssize_t)sizeof(int64_t);
     PyObject *result = NULL;
     Recursion r = {0};
@@ -447,11 +480,16 @@ static PyObject *information_recursion(PyObject *self, PyObject *args) {
         const Py_ssize_t m = r.m, q = r.q, p = r.p;
         r.stretch = stretch_length(forgetting_factor, m);
         r.prior_information = prior.buf, r.weights = weights.buf;
+        const Py_ssize_t table = powers.len / (Py_ssize_t)(2 * sizeof(double));
+        r.power = powers.buf, r.inverse_power = r.power + table;
         if (q < 1 || p < 1 || p > MAX_UNKNOWNS) {
             PyErr_Format(PyExc_ValueError, "need q >= 1 rows and 1 <= p <= %d unknowns", MAX_UNKNOWNS);
         } else if (check_size(&prior, p, 8, "prior_information") && check_size(&weights, m, 8, "weights") && check_size(&S, p * p, 8, "S") &&
-                   check_size(&b, p, 8, "b") && check_size(&probes, probe_count, 8, "probes") && check_size(&variance, probe_count * p, 8, "variance")) {
-            if (!allocate(&r)) {
+                   check_size(&b, p, 8, "b") && check_size(&probes, probe_count, 8, "probes") && check_size(&variance, probe_count * p, 8, "variance") &&
+                   check_size(&powers, 2 * table, 8, "powers")) {
+            if (table < (m > 0 ? r.stretch : 0)) {
+                PyErr_Format(PyExc_ValueError, "powers: expected at least %zd samples, got %zd", r.stretch, table);
+            } else if (!allocate(&r)) {
                 PyErr_NoMemory();
             } else {
                 Py_ssize_t failed;
@@ -473,6 +511,8 @@ static PyObject *information_recursion(PyObject *self, PyObject *args) {
 
 static PyMethodDef methods[] = {
     {"information_recursion", information_recursion, METH_VARARGS, information_recursion_doc},
+    {"stretch_powers", stretch_powers, METH_VARARGS, stretch_powers_doc},
+    {"stretch_samples", stretch_samples, METH_VARARGS, stretch_samples_doc},
     {NULL, NULL, 0, NULL},
 };
 

@@ -33,6 +33,7 @@ from plpipe.errors import ConfigError
 
 KERNEL_VARIABLE = "PLPIPE_RLS_KERNEL"  # environment variable choosing the kernel (see the module docstring)
 NO_FAILURE = -1  # returned by a kernel when every A_n was positive definite (as _rls_kernel.NO_FAILURE)
+POWER_TABLES = 4  # [1] forgetting factors whose tables of powers the compiled kernel keeps (2 doubles per sample of a stretch)
 
 # (H (q, p, m), z (q, m), forgetting_factor, prior_information (p,), weights (m,), S (p, p) in/out, b (p,) in/out,
 #  probes (k,) int64 ascending, theta (p, m) out, variance (k, p) out) -> NO_FAILURE or the first failing sample;
@@ -241,11 +242,30 @@ def _samples_adjacent(array: np.ndarray) -> np.ndarray:
 
 
 def _compiled() -> Recursion:
-    """The C kernel behind the :data:`Recursion` signature (ImportError when it was not built)."""
+    """The C kernel behind the :data:`Recursion` signature (ImportError when it was not built).
+
+    The kernel's table of lambda^s and lambda^-s (s within a stretch) is kept per forgetting factor,
+    for the last POWER_TABLES of them, and lengthened when a call needs more: the blocks of a log
+    share it instead of each computing its powers again.
+    """
     from plpipe.core import _rls_kernel
 
+    tables: dict[float, np.ndarray] = {}
+
+    def powers(forgetting_factor: float, samples: int) -> np.ndarray:
+        needed = _rls_kernel.stretch_samples(forgetting_factor, samples)
+        table = tables.pop(forgetting_factor, None)
+        if table is None or table.shape[1] < needed:
+            table = np.empty((2, needed))
+            _rls_kernel.stretch_powers(forgetting_factor, table)
+        tables[forgetting_factor] = table  # the most recently used last
+        while len(tables) > POWER_TABLES:
+            del tables[next(iter(tables))]
+        return table
+
     def run(H: np.ndarray, z: np.ndarray, forgetting_factor: float, *buffers: np.ndarray) -> int:
-        return _rls_kernel.information_recursion(_samples_adjacent(H), _samples_adjacent(z), forgetting_factor, *buffers)
+        table = powers(float(forgetting_factor), H.shape[-1])
+        return _rls_kernel.information_recursion(_samples_adjacent(H), _samples_adjacent(z), forgetting_factor, *buffers, table)
 
     return run
 
