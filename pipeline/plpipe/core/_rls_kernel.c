@@ -31,6 +31,9 @@
 #define REDUCE_TERMS 4 /* products subtracted from a row of the factorisation in one pass, in a register */
 #define PRODUCT_ROWS 4 /* rows of H whose products are summed in a register (more are added in memory, in order) */
 
+typedef double four_samples __attribute__((vector_size(4 * sizeof(double)), aligned(sizeof(double)))); /* 4 doubles, unaligned */
+typedef long long four_lanes __attribute__((vector_size(4 * sizeof(long long)))); /* lane indices of a shuffle */
+
 /* Position of entry (i, j), j <= i, in the packed lower triangle (row-major). */
 static inline Py_ssize_t packed_index(Py_ssize_t i, Py_ssize_t j) { return i * (i + 1) / 2 + j; }
 
@@ -41,7 +44,8 @@ typedef struct {
     const double *prior_information, *weights;
     char *theta; /* written: Theta (p, m), samples adjacent, rows theta_stride bytes apart */
     Py_ssize_t theta_stride;
-    double *A, *rhs, *inverse_pivot, *V; /* work: (rows, B) with rhs its rows pp ... pp + p - 1, (p, B), (p, p); pp = p (p + 1) / 2 */
+    double *A, *rhs, *inverse_pivot; /* work: (rows, B) with rhs its rows pp ... pp + p - 1, (p, B); pp = p (p + 1) / 2 */
+    four_samples *V, *gathered; /* (p, p) and (pp + p): L^-1 and L at four probes */
     const double *power, *inverse_power; /* lambda^s and lambda^-s for s < min(m, stretch): the caller's table */
     double *carry, *base, *running; /* (rows) each: S_n (packed) and b_n so far, and their stretch sums */
     Py_ssize_t *left, *right; /* (pp + p): entry c is (H^T H)_{left, right}, or (H^T z)_left for c >= pp */
@@ -127,8 +131,6 @@ INLINE void first_products(const double *const *left, const double *const *right
     }
 }
 
-typedef double four_samples __attribute__((vector_size(4 * sizeof(double)), aligned(sizeof(double)))); /* 4 doubles, unaligned */
-typedef long long four_lanes __attribute__((vector_size(4 * sizeof(long long)))); /* lane indices of a shuffle */
 
 /* The 4 x 4 block v[g][s] -> v[s][g] in registers (its own inverse). */
 INLINE void transpose(four_samples v[4]) {
@@ -306,23 +308,36 @@ INLINE void block_solve(Recursion *r, Py_ssize_t start, Py_ssize_t count) {
     }
 }
 
-/* diag(A_n^-1)_j = sum_i (L^-1)_ij^2 for sample n of the block, V = L^-1 column by column. */
-static void inverse_diagonal(Recursion *r, Py_ssize_t n, double *out) {
-    const Py_ssize_t p = r->p;
-    double *V = r->V;
-    for (Py_ssize_t j = 0; j < p; j++) {
-        V[j * p + j] = r->inverse_pivot[j * PITCH + n];
-        for (Py_ssize_t i = j + 1; i < p; i++) {
-            double s = 0.0;
-            for (Py_ssize_t k = j; k < i; k++) s -= r->A[packed_index(i, k) * PITCH + n] * V[k * p + j]; /* (L V)_ij = 0 */
-            V[i * p + j] = s * r->inverse_pivot[i * PITCH + n];
+/* diag(A_n^-1)_j = sum_i (L^-1)_ij^2 at the block's probes [probe, ...), four at a time (one vector lane each, the last
+ * group padded with its last probe), V = L^-1 column by column; returns the first probe after the block. */
+INLINE Py_ssize_t block_variances(Recursion *r, Py_ssize_t start, Py_ssize_t count, const int64_t *probes, Py_ssize_t probe,
+                                  Py_ssize_t probe_count, double *variance) {
+    const Py_ssize_t p = r->p, packed = p * (p + 1) / 2;
+    four_samples *restrict L = r->gathered, *restrict V = r->V; /* L: the packed factor, then 1 / L_ii */
+    while (probe < probe_count && probes[probe] < start + count) { /* ascending, from rls.py */
+        Py_ssize_t n[4], lanes = 0;
+        for (; lanes < 4 && probe + lanes < probe_count && probes[probe + lanes] < start + count; lanes++) n[lanes] = probes[probe + lanes] - start;
+        for (Py_ssize_t lane = lanes; lane < 4; lane++) n[lane] = n[lanes - 1];
+        for (Py_ssize_t e = 0; e < packed + p; e++) {
+            const double *row = e < packed ? r->A + e * PITCH : r->inverse_pivot + (e - packed) * PITCH;
+            L[e] = (four_samples){row[n[0]], row[n[1]], row[n[2]], row[n[3]]};
         }
+        for (Py_ssize_t j = 0; j < p; j++) {
+            V[j * p + j] = L[packed + j];
+            for (Py_ssize_t i = j + 1; i < p; i++) {
+                four_samples s = {0.0, 0.0, 0.0, 0.0};
+                for (Py_ssize_t k = j; k < i; k++) s -= L[packed_index(i, k)] * V[k * p + j]; /* (L V)_ij = 0 */
+                V[i * p + j] = s * L[packed + i];
+            }
+        }
+        for (Py_ssize_t j = 0; j < p; j++) {
+            four_samples s = {0.0, 0.0, 0.0, 0.0};
+            for (Py_ssize_t i = j; i < p; i++) s += V[i * p + j] * V[i * p + j];
+            for (Py_ssize_t lane = 0; lane < lanes; lane++) variance[(probe + lane) * p + j] = s[lane];
+        }
+        probe += lanes;
     }
-    for (Py_ssize_t j = 0; j < p; j++) {
-        double s = 0.0;
-        for (Py_ssize_t i = j; i < p; i++) s += V[i * p + j] * V[i * p + j];
-        out[j] = s;
-    }
+    return probe;
 }
 
 /* The whole recursion; returns the first sample without a positive definite A_n, or NO_FAILURE.
@@ -341,8 +356,7 @@ static Py_ssize_t run(Recursion *r, double forgetting_factor, const int64_t *pro
         const Py_ssize_t failed = block_cholesky(r, count);
         if (failed != NO_FAILURE) return start + failed;
         block_solve(r, start, count);
-        for (; probe < probe_count && probes[probe] < start + count; probe++)  /* ascending, from rls.py */
-            inverse_diagonal(r, probes[probe] - start, variance + probe * p);
+        probe = block_variances(r, start, count, probes, probe, probe_count, variance);
     }
     return NO_FAILURE;
 }
@@ -388,7 +402,7 @@ PyDoc_STRVAR(information_recursion_doc,
 static int allocate(Recursion *r) {
     const Py_ssize_t q = r->q, p = r->p, entries = p * (p + 1) / 2 + p, B = PITCH;
     const Py_ssize_t rows = r->rows = (entries + SUM_GROUP - 1) / SUM_GROUP * SUM_GROUP;
-    double *work = calloc((size_t)((rows + p) * B + p * p + 3 * rows), sizeof(double)); /* padding rows stay 0 */
+    double *work = calloc((size_t)((rows + p) * B + 4 * (p * p + entries) + 3 * rows), sizeof(double)); /* padding rows stay 0 */
     Py_ssize_t *index = malloc(sizeof(Py_ssize_t) * 2 * entries + (size_t)(entries * q + q * (p + 1)));
     if (work == NULL || index == NULL) {
         free(work);
@@ -398,8 +412,9 @@ static int allocate(Recursion *r) {
     r->A = work; /* rows x B: the packed S_n then b_n (rhs) of the block, then padding */
     r->rhs = work + (entries - p) * B;
     r->inverse_pivot = work + rows * B;
-    r->V = r->inverse_pivot + p * B;
-    r->carry = r->V + p * p;
+    r->V = (four_samples *)(r->inverse_pivot + p * B);
+    r->gathered = r->V + p * p;
+    r->carry = (double *)(r->gathered + entries);
     r->base = r->carry + rows;
     r->running = r->base + rows;
     r->left = index;
