@@ -22,7 +22,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#define BLOCK_SAMPLES 1024 /* samples per block: the (p (p + 1) / 2, BLOCK_SAMPLES) work array stays in cache */
+#define BLOCK_SAMPLES 512 /* samples per block: the work arrays and the block of H stay in a 512 KB L2 cache (for p = 9) */
 #define PITCH (BLOCK_SAMPLES + 8) /* doubles between rows of a work array: rows a power of two apart would share cache sets */
 #define NO_FAILURE (-1)
 #define INLINE static inline __attribute__((always_inline)) /* into both compilations of run() (see there) */

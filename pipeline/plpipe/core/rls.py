@@ -330,8 +330,9 @@ def _solve_block(
             else:  # a programming error: settings are parsed into their enums where they enter
                 raise TypeError(f"engine must be an RlsEngine, got {engine!r}")
             bad = np.zeros(H.shape[0], dtype=bool)
-            bad[probes] = ~np.isfinite(variance).all(axis=1)
-            bad |= ~np.isfinite(theta).all(axis=1)
+            if not (np.isfinite(np.sum(theta)) and np.isfinite(np.sum(variance))):  # else every value is finite
+                bad[probes] = ~np.isfinite(variance).all(axis=1)
+                bad |= ~np.isfinite(theta).all(axis=1)
             if np.any(bad):
                 raise NumericalError(
                     "the RLS estimate is not finite (regressors too large?)", where=f"sample {state.samples + int(np.argmax(bad))}"
