@@ -26,13 +26,14 @@
 #define PITCH (BLOCK_SAMPLES + 8) /* doubles between rows of a work array: rows a power of two apart would share cache sets */
 #define NO_FAILURE (-1)
 #define INLINE static inline __attribute__((always_inline)) /* into both compilations of run() (see there) */
-#define SUM_GROUP 8 /* rows of the work array whose scaled sums run interleaved (rows padded to a multiple of it) */
+#define SUM_GROUP 8 /* rows of the work array whose scaled sums run interleaved (rows padded to a multiple of it, even) */
 #define MAX_UNKNOWNS 64 /* p at most (information_recursion checks it) */
 #define REDUCE_TERMS 4 /* products subtracted from a row of the factorisation in one pass, in a register */
 #define PRODUCT_ROWS 4 /* rows of H whose products are summed in a register (more are added in memory, in order) */
 
 typedef double four_samples __attribute__((vector_size(4 * sizeof(double)), aligned(sizeof(double)))); /* 4 doubles, unaligned */
-typedef long long four_lanes __attribute__((vector_size(4 * sizeof(long long)))); /* lane indices of a shuffle */
+typedef double two_samples __attribute__((vector_size(2 * sizeof(double)), aligned(sizeof(double)))); /* 2 doubles, unaligned */
+typedef long long two_lanes __attribute__((vector_size(2 * sizeof(long long)))); /* lane indices of a shuffle */
 
 /* Position of entry (i, j), j <= i, in the packed lower triangle (row-major). */
 static inline Py_ssize_t packed_index(Py_ssize_t i, Py_ssize_t j) { return i * (i + 1) / 2 + j; }
@@ -132,47 +133,37 @@ INLINE void first_products(const double *const *left, const double *const *right
 }
 
 
-/* The 4 x 4 block v[g][s] -> v[s][g] in registers (its own inverse). */
-INLINE void transpose(four_samples v[4]) {
-    const four_samples low01 = __builtin_shuffle(v[0], v[1], (four_lanes){0, 4, 2, 6}), high01 = __builtin_shuffle(v[0], v[1], (four_lanes){1, 5, 3, 7});
-    const four_samples low23 = __builtin_shuffle(v[2], v[3], (four_lanes){0, 4, 2, 6}), high23 = __builtin_shuffle(v[2], v[3], (four_lanes){1, 5, 3, 7});
-    v[0] = __builtin_shuffle(low01, low23, (four_lanes){0, 1, 4, 5});
-    v[1] = __builtin_shuffle(high01, high23, (four_lanes){0, 1, 4, 5});
-    v[2] = __builtin_shuffle(low01, low23, (four_lanes){2, 3, 6, 7});
-    v[3] = __builtin_shuffle(high01, high23, (four_lanes){2, 3, 6, 7});
-}
-
 /* y_n = power_n (base + running_n), running_n = running_{n-1} + x_n inverse_power_n over the samples [0, to) of
- * SUM_GROUP rows of the work array from x (x_n replaced by y_n). The rows' sums are independent: four rows' sums share a
- * vector register (their 4 x 4 blocks of samples transposed in and out) and the row groups are interleaved, so
- * they overlap in the CPU instead of each waiting on its own previous sample. Every sum sees the same
- * operations in the same order as one computed alone. */
+ * SUM_GROUP rows of the work array from x (x_n replaced by y_n). The rows' sums are independent: two rows' sums share
+ * a vector register (their 2 x 2 blocks of samples transposed in and out; 128 bits, native in both compilations of
+ * run()) and the pairs are interleaved, so they overlap in the CPU instead of each waiting on its own previous
+ * sample. Every sum sees the same operations in the same order as one computed alone. */
 INLINE void scaled_sums(double *restrict x, const double *restrict power, const double *restrict inverse_power,
                         const double *restrict base, double *restrict running, Py_ssize_t to) {
-    four_samples sum[SUM_GROUP / 4], offset[SUM_GROUP / 4];
-    for (int h = 0; h < SUM_GROUP / 4; h++) sum[h] = *(const four_samples *)(running + 4 * h), offset[h] = *(const four_samples *)(base + 4 * h);
+    two_samples sum[SUM_GROUP / 2], offset[SUM_GROUP / 2];
+    for (int h = 0; h < SUM_GROUP / 2; h++) sum[h] = *(const two_samples *)(running + 2 * h), offset[h] = *(const two_samples *)(base + 2 * h);
     Py_ssize_t n = 0;
-    for (; n + 4 <= to; n += 4)
-        for (int h = 0; h < SUM_GROUP / 4; h++) {
-            four_samples v[4];
-            for (int g = 0; g < 4; g++) v[g] = *(const four_samples *)(x + (4 * h + g) * PITCH + n);
-            transpose(v); /* v[s]: sample n + s of the four rows */
-            for (int t = 0; t < 4; t++) {
-                sum[h] += v[t] * inverse_power[n + t];
-                v[t] = power[n + t] * (offset[h] + sum[h]); /* S_n or b_n */
-            }
-            transpose(v);
-            for (int g = 0; g < 4; g++) *(four_samples *)(x + (4 * h + g) * PITCH + n) = v[g];
+    for (; n + 2 <= to; n += 2)
+        for (int h = 0; h < SUM_GROUP / 2; h++) {
+            double *restrict first = x + 2 * h * PITCH + n, *restrict second = first + PITCH; /* the pair's rows */
+            const two_samples a = *(const two_samples *)first, b = *(const two_samples *)second;
+            two_samples now = __builtin_shuffle(a, b, (two_lanes){0, 2}), next = __builtin_shuffle(a, b, (two_lanes){1, 3}); /* by sample */
+            sum[h] += now * inverse_power[n];
+            now = power[n] * (offset[h] + sum[h]); /* S_n or b_n */
+            sum[h] += next * inverse_power[n + 1];
+            next = power[n + 1] * (offset[h] + sum[h]);
+            *(two_samples *)first = __builtin_shuffle(now, next, (two_lanes){0, 2});
+            *(two_samples *)second = __builtin_shuffle(now, next, (two_lanes){1, 3});
         }
-    for (; n < to; n++) /* the last samples one by one */
-        for (int h = 0; h < SUM_GROUP / 4; h++) {
-            four_samples v;
-            for (int g = 0; g < 4; g++) v[g] = x[(4 * h + g) * PITCH + n];
-            sum[h] += v * inverse_power[n];
-            v = power[n] * (offset[h] + sum[h]);
-            for (int g = 0; g < 4; g++) x[(4 * h + g) * PITCH + n] = v[g];
+    if (n < to) /* an odd last sample */
+        for (int h = 0; h < SUM_GROUP / 2; h++) {
+            double *restrict first = x + 2 * h * PITCH + n, *restrict second = first + PITCH;
+            two_samples now = {*first, *second};
+            sum[h] += now * inverse_power[n];
+            now = power[n] * (offset[h] + sum[h]);
+            *first = now[0], *second = now[1];
         }
-    for (int h = 0; h < SUM_GROUP / 4; h++) *(four_samples *)(running + 4 * h) = sum[h];
+    for (int h = 0; h < SUM_GROUP / 2; h++) *(two_samples *)(running + 2 * h) = sum[h];
 }
 
 /* Running sums of samples [start, start + count): A[c][n] = S_n[i][j] (packed), rhs[i][n] = b_n[i].
