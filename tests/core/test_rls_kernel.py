@@ -73,8 +73,8 @@ def _inputs(rng, forgetting_factor):
 def _run(kernel, H, z, forgetting_factor, prior_information, weights, S0, b0, probes):
     """(failed, S, b, theta, variance) of one kernel call; S0 and b0 are left as they were."""
     S, b = S0.copy(), b0.copy()
-    theta = np.empty((H.shape[0], UNKNOWNS))
-    variance = np.empty((probes.size, UNKNOWNS))
+    theta = np.empty((H.shape[0], H.shape[2]))
+    variance = np.empty((probes.size, H.shape[2]))
     failed = kernel(H, z, forgetting_factor, prior_information, weights, S, b, probes, theta, variance)
     return failed, S, b, theta, variance
 
@@ -88,6 +88,28 @@ def test_recursion_matches_the_literal_loop(kernel, forgetting_factor):
     S_ref, b_ref, theta_ref, variance_ref = _literal(H, z, forgetting_factor, prior_information, weights, S0, b0)
     assert failed == NO_FAILURE
     np.testing.assert_allclose(S, S_ref, rtol=1e-12, atol=1e-9)  # sums of O(1e3) terms of O(1)
+    np.testing.assert_allclose(b, b_ref, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(theta, theta_ref, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(variance, variance_ref[probes], rtol=1e-9, atol=1e-15)
+
+
+@pytest.mark.parametrize("forgetting_factor", [1.0, 0.999, 0.5])
+def test_many_rows_and_unknowns_match_the_literal_loop(kernel, forgetting_factor):
+    """More rows than are summed in a register, more unknowns than one pass of subtractions, an odd number of
+    samples and probes that do not fill the vector lanes."""
+    rng = np.random.default_rng(8)
+    samples, rows, unknowns = 2 * BLOCK_SAMPLES + 37, 7, 11
+    H, z = rng.normal(size=(samples, rows, unknowns)), rng.normal(size=(samples, rows))
+    H[:, 5] = 0.0  # a row that is zero throughout
+    prior_information = rng.uniform(0.5, 2.0, size=unknowns)
+    weights = np.maximum(forgetting_factor ** np.arange(1.0, samples + 1.0), 1e-3)
+    S0 = rng.normal(size=(unknowns, unknowns))
+    S0, b0 = S0 @ S0.T, rng.normal(size=unknowns)
+    probes = np.array([0, 1, 2, 3, 4, BLOCK_SAMPLES + 1, samples - 1], dtype=np.int64)
+    failed, S, b, theta, variance = _run(kernel, H, z, forgetting_factor, prior_information, weights, S0, b0, probes)
+    S_ref, b_ref, theta_ref, variance_ref = _literal(H, z, forgetting_factor, prior_information, weights, S0, b0)
+    assert failed == NO_FAILURE
+    np.testing.assert_allclose(S, S_ref, rtol=1e-12, atol=1e-9)
     np.testing.assert_allclose(b, b_ref, rtol=1e-12, atol=1e-9)
     np.testing.assert_allclose(theta, theta_ref, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(variance, variance_ref[probes], rtol=1e-9, atol=1e-15)
@@ -164,6 +186,17 @@ def test_the_powers_table_covers_a_stretch_or_the_samples(forgetting_factor, sam
     table = _powers(forgetting_factor, 5)
     np.testing.assert_array_equal(table[0], [forgetting_factor**s for s in range(5)])
     np.testing.assert_array_equal(table[1], [1.0 / forgetting_factor**s for s in range(5)])
+
+
+def test_the_powers_table_has_two_rows():
+    with pytest.raises(ValueError, match="^table: expected 2 rows"):
+        _rls_kernel.stretch_powers(0.99, np.empty(3))
+
+
+def test_compiled_kernel_refuses_more_unknowns_than_it_holds():
+    unknowns = 65  # MAX_UNKNOWNS + 1
+    with pytest.raises(ValueError, match="1 <= p <= 64 unknowns"):
+        _compiled_call(np.zeros((1, unknowns, 3)), np.zeros((1, 3)), np.zeros((unknowns, 3)))
 
 
 def test_compiled_kernel_refuses_a_short_powers_table():

@@ -132,7 +132,6 @@ INLINE void first_products(const double *const *left, const double *const *right
     }
 }
 
-
 /* y_n = power_n (base + running_n), running_n = running_{n-1} + x_n inverse_power_n over the samples [0, to) of
  * SUM_GROUP rows of the work array from x (x_n replaced by y_n). The rows' sums are independent: two rows' sums share
  * a vector register (their 2 x 2 blocks of samples transposed in and out; 128 bits, native in both compilations of
@@ -169,7 +168,7 @@ INLINE void scaled_sums(double *restrict x, const double *restrict power, const 
 /* Running sums of samples [start, start + count): A[c][n] = S_n[i][j] (packed), rhs[i][n] = b_n[i].
  *
  * First the products (H_n^T H_n)_ij = sum_k H_ki H_kj (summed over the rows k that are not zero
- * throughout, see shared_rows) for every sample, vectorised over the samples; then per entry
+ * throughout, see rows_used) for every sample, vectorised over the samples and summed in a register; then per entry
  * y_n = lambda y_{n-1} + x_n as a scaled cumulative sum: within a stretch of samples s = 0, 1, ...
  * starting from y_prev, y_s = lambda^s (lambda y_prev + sum_{t<=s} x_t lambda^-t), the stretch short
  * enough that lambda^-s <= 2. The accumulator is only added to, never rescaled per sample, which
