@@ -219,14 +219,14 @@ def bias_regressors(
 
 
 @functools.lru_cache(maxsize=4)
-def _powers(forgetting_factor: float, samples: int) -> np.ndarray:
+def _decay(forgetting_factor: float, samples: int) -> np.ndarray:
     """``lambda^j`` for j = 1 ... samples (read-only), computed once for the equal blocks of a log [1]."""
     return frozen(forgetting_factor ** np.arange(1.0, samples + 1.0))
 
 
 def _prior_weights(prior_weight: float, forgetting_factor: float, samples: int) -> tuple[np.ndarray, np.ndarray]:
     """w_n for the next ``samples`` samples, ``max(lambda w_{n-1}, 1 / COVARIANCE_CAP)``, and where the floor holds it."""
-    decayed = prior_weight * _powers(float(forgetting_factor), samples)  # lambda^j w_0
+    decayed = prior_weight * _decay(float(forgetting_factor), samples)  # lambda^j w_0
     floored = decayed < 1.0 / COVARIANCE_CAP
     return np.where(floored, 1.0 / COVARIANCE_CAP, decayed), floored
 
@@ -330,7 +330,7 @@ def _solve_block(
             else:  # a programming error: settings are parsed into their enums where they enter
                 raise TypeError(f"engine must be an RlsEngine, got {engine!r}")
             bad = np.zeros(H.shape[0], dtype=bool)
-            if not (np.isfinite(np.sum(theta)) and np.isfinite(np.sum(variance))):  # else every value is finite
+            if not (np.isfinite(np.sum(theta)) and np.isfinite(np.sum(variance))):  # finite sums: every value is finite
                 bad[probes] = ~np.isfinite(variance).all(axis=1)
                 bad |= ~np.isfinite(theta).all(axis=1)
             if np.any(bad):
