@@ -1,19 +1,31 @@
-"""The compiled extension of plpipe; everything else is in pyproject.toml.
+"""The compiled extensions of plpipe; everything else is in pyproject.toml.
 
-It is declared here rather than in pyproject's ``[tool.setuptools] ext-modules``
+They are declared here rather than in pyproject's ``[tool.setuptools] ext-modules``
 table, which setuptools still calls experimental and warns about on every
-build. The FAST RLS engine's per-sample recursion in C (Python C API only, no
-numpy headers) is optional: without a C compiler the build warns and goes on,
-and plpipe runs the numpy kernel instead (plpipe/core/rls_kernel.py).
+build. Both are C with the Python C API only (no numpy headers), and both are
+optional: without a C compiler the build warns and goes on, and plpipe runs
+their numpy code instead. The FAST RLS engine's per-sample recursion
+(plpipe/core/rls_kernel.py) and the forward kinematics with the resolution
+covariance (plpipe/core/kinematics_kernel.py), which must give numpy's bits:
+hence -ffp-contract=off (no fused multiply-add) and no -ffast-math.
 """
 
 from setuptools import Extension, setup
 
+COMPILE_ARGS = ["-O3", "-funroll-loops", "-fno-math-errno", "-ffp-contract=off"]
+
 RLS_KERNEL = Extension(
     "plpipe.core._rls_kernel",
     sources=["pipeline/plpipe/core/_rls_kernel.c"],
-    extra_compile_args=["-O3", "-funroll-loops", "-fno-math-errno", "-ffp-contract=off"],
+    extra_compile_args=COMPILE_ARGS,
     optional=True,
 )
 
-setup(ext_modules=[RLS_KERNEL])
+KINEMATICS_KERNEL = Extension(
+    "plpipe.core._kinematics_kernel",
+    sources=["pipeline/plpipe/core/_kinematics_kernel.c"],
+    extra_compile_args=COMPILE_ARGS,
+    optional=True,
+)
+
+setup(ext_modules=[RLS_KERNEL, KINEMATICS_KERNEL])

@@ -12,6 +12,10 @@ column over the samples per joint (whole-column operations, no strided
 writes); the Jacobian is returned as a samples-first view of that buffer.
 Rows are written as ``out[j, ...]``, which stays an array view even for a
 single pose (theta of shape (k,)).
+
+The per-sample work of the Jacobian and of the pose with its covariance runs
+in the compiled kernel when it is installed, else in the numpy code here,
+which it reproduces bit for bit (:mod:`plpipe.core.kinematics_kernel`).
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from plpipe.core.kinematics_kernel import compiled_kernel
 from plpipe.core.tiles import TILE_SAMPLES, tiles
 from plpipe.errors import ConfigError
 
@@ -167,17 +172,29 @@ def _fill_jacobian_rows(theta: np.ndarray, link_lengths: np.ndarray, base_angle:
         np.add(dy[j + 1], dy[j], out=dy[j, ...])  # dy/dtheta_j = sum_{m>=j} l_m cos a_m
 
 
+def _kernel_arguments(flat: np.ndarray, link_lengths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """theta (n, k) joint-major (k, n) and the link lengths (k,), C-contiguous float64 as the compiled kernel reads them.
+
+    No copy for the angles of :func:`plpipe.io.columns.theta_matrix`, whose joints are already contiguous columns.
+    """
+    return np.ascontiguousarray(flat.T), np.ascontiguousarray(link_lengths, dtype=float)
+
+
 def _jacobian_rows(theta: np.ndarray, link_lengths: np.ndarray, base_angle: float) -> tuple[np.ndarray, np.ndarray]:
     """Posture angle phi (...) and the joint-major Jacobian (2, k, ...) in new arrays (see :func:`_fill_jacobian_rows`).
 
-    Filled a cache-sized tile of samples at a time (:mod:`plpipe.core.tiles`).
+    By the compiled kernel, or filled a cache-sized tile of samples at a time (:mod:`plpipe.core.tiles`).
     """
     theta = np.asarray(theta, dtype=float)
     flat = theta.reshape(-1, theta.shape[-1])  # (n, k), samples of any leading shape in a row
     rows = np.empty((2, flat.shape[1], flat.shape[0]))
     phi = np.empty(flat.shape[0])
-    for tile in tiles(flat.shape[0]):  # a cache-sized tile at a time
-        _fill_jacobian_rows(flat[tile], link_lengths, base_angle, rows[:, :, tile], phi[tile])
+    kernel = compiled_kernel()
+    if kernel is not None:
+        kernel.jacobian(*_kernel_arguments(flat, link_lengths), float(base_angle), rows, phi, *flat.shape)
+    else:
+        for tile in tiles(flat.shape[0]):  # a cache-sized tile at a time
+            _fill_jacobian_rows(flat[tile], link_lengths, base_angle, rows[:, :, tile], phi[tile])
     # phi[()]: a scalar for a single pose, as indexing gives
     return phi.reshape(theta.shape[:-1])[()], rows.reshape(rows.shape[:2] + theta.shape[:-1])
 
@@ -370,16 +387,31 @@ def pose_and_covariance(
     theta = np.asarray(theta, dtype=float)
     flat = theta.reshape(-1, theta.shape[-1])  # (n, k), samples of any leading shape in a row
     r2 = np.square(joint_resolutions(resolution, flat.shape[1]))
-    results = [np.empty(flat.shape[0]) for _ in range(6)]  # x, y, phi, sxx, sxy, syy
+    results = np.empty((6, flat.shape[0]))  # x, y, phi, sxx, sxy, syy
+    kernel = compiled_kernel()
+    if kernel is not None:
+        base = np.array(base_xy, dtype=float)
+        kernel.pose_and_covariance(*_kernel_arguments(flat, link_lengths), float(base_angle), base, r2 / r2[0], float(r2[0]), results, *flat.shape)
+    else:
+        _numpy_pose_and_covariance(flat, link_lengths, r2, base_xy, base_angle, results)
+    x, y, phi, sxx, sxy, syy = (result.reshape(theta.shape[:-1]) for result in results)
+    return x, y, phi, sxx, sxy, syy
+
+
+def _numpy_pose_and_covariance(
+    flat: np.ndarray, link_lengths: np.ndarray, r2: np.ndarray, base_xy: tuple[float, float], base_angle: float, results: np.ndarray
+) -> None:
+    """:func:`pose_and_covariance` of theta (n, k) into ``results`` (6, n) in numpy, a cache-sized tile at a time.
+
+    The specification of the compiled kernel: only a tile's Jacobian ever exists.
+    """
     scratch = np.empty((2, flat.shape[1], TILE_SAMPLES))  # one tile's Jacobian, reused
     for tile in tiles(flat.shape[0]):
-        x, y, phi, sxx, sxy, syy = (result[tile] for result in results)
+        x, y, phi, sxx, sxy, syy = results[:, tile]
         rows = scratch[:, :, : x.size]
         _fill_jacobian_rows(flat[tile], link_lengths, base_angle, rows, phi)
         _pose(phi, rows, base_xy, out=(x, y))
         _fill_covariance_rows(rows[0], rows[1], r2, (sxx, sxy, syy))
-    x, y, phi, sxx, sxy, syy = (result.reshape(theta.shape[:-1]) for result in results)
-    return x, y, phi, sxx, sxy, syy
 
 
 @dataclass(frozen=True)
