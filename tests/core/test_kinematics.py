@@ -16,6 +16,8 @@ from plpipe.core.kinematics import (
 )
 from plpipe.errors import ConfigError, InputError, OutOfReachError
 
+pytestmark = pytest.mark.usefixtures("each_kinematics_kernel")  # every test with the compiled kernel and with numpy
+
 POSITION_TOL = 1e-12  # [m] FK/IK round trip and exact positions
 ANGLE_TOL = 1e-12  # [rad]
 FD_STEP = 1e-6  # [rad] central-difference step

@@ -16,6 +16,8 @@ from plpipe.core.kinematics import (
 )
 from plpipe.core.tiles import TILE_SAMPLES
 
+pytestmark = pytest.mark.usefixtures("each_kinematics_kernel")  # every test with the compiled kernel and with numpy
+
 ANGLE_TOL = 1e-15  # [rad] a running sum of a few angles below pi: exact up to the order of the additions
 POSITION_TOL = 1e-15  # [m] sums of a few link terms below 1 m
 COVARIANCE_RTOL = 1e-14  # [1] relative to the largest entry of Sigma (sxy may cancel to near zero)

@@ -13,6 +13,8 @@ from plpipe.errors import ConfigError
 
 from tests.helpers.builders import two_link_by_hand
 
+pytestmark = pytest.mark.usefixtures("each_kinematics_kernel")  # every test with the compiled kernel and with numpy
+
 LINKS = (0.4, 0.3)  # [m]
 R1 = encoder_resolution(1000, 4, 100)  # [rad] 9.0e-4 deg on joint 1
 R2 = encoder_resolution(300_000, 4, 1)  # [rad] 3.0e-4 deg on joint 2
