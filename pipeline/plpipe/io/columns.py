@@ -29,12 +29,18 @@ def bias_columns(config: ExperimentConfig) -> tuple[str, ...]:
 def theta_matrix(system: SystemConfig, block: dict[str, np.ndarray], offsets: np.ndarray | None = None) -> np.ndarray:
     """Joint angles (m, k) of one system from an ingest block, plus ``offsets`` (m, k) when given.
 
-    Column-major (a transposed (k, m) stack): each joint's column stays
-    contiguous, as the kinematics reads it.
+    Column-major (a transposed (k, m) array): each joint's column stays
+    contiguous, as the kinematics reads it. Each sum is written straight into
+    its column, one pass over the samples.
     """
-    if offsets is None:
-        return np.stack([block[c] for c in system.theta_columns()]).T
-    return np.stack([block[c] + offsets[:, j] for j, c in enumerate(system.theta_columns())]).T
+    names = system.theta_columns()
+    rows = np.empty((len(names), block[names[0]].size))
+    for j, name in enumerate(names):
+        if offsets is None:
+            rows[j] = block[name]
+        else:
+            np.add(block[name], offsets[:, j], out=rows[j])
+    return rows.T
 
 
 def pose_columns(system: SystemConfig, theta: np.ndarray, suffix: str = "") -> dict[str, np.ndarray]:
