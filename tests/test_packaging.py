@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+KERNELS = ("_rls_kernel", "_kinematics_kernel")  # the compiled extensions, both optional
 
 
 @pytest.fixture(scope="module")
@@ -50,6 +51,12 @@ RLS_PROGRAM = (  # prints where the kernel comes from, which kernel runs and The
 )
 # 50 unit measurements of each bias against the prior 1e-2 rad^2: Theta = 50 z / (50 + 100)
 RLS_THETA = [1e-3 / 3, -2e-3 / 3]
+KINEMATICS_PROGRAM = (  # then whether the compiled kinematics runs, and the tip of a two-link arm bent 90 degrees
+    ";from plpipe.core.kinematics import forward_kinematics; from plpipe.core.kinematics_kernel import compiled_kernel;"
+    "x, y, _ = forward_kinematics(np.array([[0.0, np.pi / 2]]), (1.0, 0.5)); print(compiled_kernel() is not None);"
+    "print(json.dumps([x[0], y[0]]))"
+)
+TIP = [1.0, 0.5]  # [m] link 1 along x, link 2 straight up from its end
 
 
 def _run_installed(wheel, tmp_path):
@@ -57,16 +64,19 @@ def _run_installed(wheel, tmp_path):
     target = tmp_path / "site"
     subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--target", str(target), str(wheel)], check=True, timeout=300)
     env = {"PYTHONPATH": str(target), "PATH": "/usr/bin:/bin"}
-    lines = subprocess.run([sys.executable, "-c", RLS_PROGRAM], capture_output=True, text=True, env=env, cwd=tmp_path, check=True).stdout.splitlines()
+    lines = subprocess.run([sys.executable, "-c", RLS_PROGRAM + KINEMATICS_PROGRAM], capture_output=True, text=True, env=env, cwd=tmp_path, check=True).stdout.splitlines()
     assert lines[0].startswith(str(target))
     return lines
 
 
 def test_installed_wheel_runs_the_compiled_rls_engine(wheel, tmp_path):
-    assert any("/_rls_kernel." in name and name.endswith(".so") for name in zipfile.ZipFile(wheel).namelist())
+    names = zipfile.ZipFile(wheel).namelist()
+    assert all(any(f"/{kernel}." in name and name.endswith(".so") for name in names) for kernel in KERNELS)
     lines = _run_installed(wheel, tmp_path)
     assert lines[1] == "compiled"
     np.testing.assert_allclose(json.loads(lines[2]), RLS_THETA, rtol=1e-12)
+    assert lines[3] == "True"
+    np.testing.assert_allclose(json.loads(lines[4]), TIP, rtol=0, atol=1e-15)
 
 
 def _fresh_source(folder):
@@ -89,9 +99,12 @@ def test_without_a_compiler_the_wheel_builds_and_runs_the_numpy_kernel(tmp_path)
         capture_output=True, text=True, timeout=300, env=env,
     )
     assert build.returncode == 0, build.stderr[-2000:]
-    assert 'building extension "plpipe.core._rls_kernel" failed' in build.stdout + build.stderr  # the optional extension
+    for kernel in KERNELS:  # the optional extensions
+        assert f'building extension "plpipe.core.{kernel}" failed' in build.stdout + build.stderr
     (wheel,) = out.glob("plpipe-*.whl")
-    assert not any("/_rls_kernel." in name and name.endswith(".so") for name in zipfile.ZipFile(wheel).namelist())
+    assert not any(name.endswith(".so") for name in zipfile.ZipFile(wheel).namelist())
     lines = _run_installed(wheel, tmp_path)
     assert lines[1] == "numpy"
     np.testing.assert_allclose(json.loads(lines[2]), RLS_THETA, rtol=1e-12)
+    assert lines[3] == "False"
+    np.testing.assert_allclose(json.loads(lines[4]), TIP, rtol=0, atol=1e-15)
