@@ -117,7 +117,8 @@ class IntervalSums:
             self.samples + int(y.size),
             self.sum_y + float(np.sum(y)),
             self.inside + int(np.count_nonzero(distance == 0.0)),
-            self.sum_squared_distance + float(np.dot(distance, distance)),
+            # einsum, not np.dot: a long dot product wakes OpenBLAS's threads, which then spin on the other core
+            self.sum_squared_distance + float(np.einsum("i,i->", distance, distance)),
         )
 
     def statistics(self, true_range_m: tuple[float, float]) -> IntervalStatistics:
