@@ -34,7 +34,8 @@ WRITE_OPTIONS = {"compression": "lz4", "use_dictionary": False, "use_byte_stream
 
 
 def _schema(names: list[str], units: Mapping[str, str]) -> pa.Schema:
-    return pa.schema([pa.field(name, pa.float64(), metadata={"unit": units.get(name, "")}) for name in names])
+    """Float columns without nulls (missing values are NaN): Parquet then stores no definition levels, decoded 1.5-2x as fast."""
+    return pa.schema([pa.field(name, pa.float64(), nullable=False, metadata={"unit": units.get(name, "")}) for name in names])
 
 
 def _batch(schema: pa.Schema, columns: Mapping[str, np.ndarray]) -> pa.RecordBatch:
