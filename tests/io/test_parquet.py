@@ -29,6 +29,19 @@ def test_chunks_arrive_in_order_with_units_and_metadata(tmp_path):
     assert read_metadata(target) == {"samples": 5 * ROWS}
 
 
+def test_columns_are_required_and_nan_survives(tmp_path):
+    """No column holds nulls (missing values are NaN), so Parquet stores them without definition levels."""
+    target = tmp_path / "fused.parquet"
+    values = np.array([0.5, np.nan, -np.inf, 2.0])
+    write_chunks(target, [{"t": np.arange(4.0), "mle_x": values, "mle_y": values}], "fused", {})
+    schema = pq.read_schema(target)
+    assert not any(schema.field(name).nullable for name in schema.names)
+    column = pq.ParquetFile(target).metadata.row_group(0).column(1)
+    assert column.path_in_schema == "mle_x" and column.statistics.null_count == 0
+    np.testing.assert_array_equal(next(iter_chunks(target, ["mle_x"], 10))["mle_x"], values)
+    assert pq.ParquetFile(target).schema.column(1).max_definition_level == 0
+
+
 @pytest.mark.parametrize("fail_at", [0, 1, 3])
 def test_failing_producer_keeps_the_previous_file(tmp_path, fail_at):
     target = tmp_path / "fused.parquet"
