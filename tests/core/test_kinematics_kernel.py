@@ -115,10 +115,11 @@ def test_the_kernel_refuses_buffers_that_do_not_fit():
         _kinematics_kernel.jacobian(theta, links, 0.0, np.empty((2, 3, 3)), phi, 4, 3)
     with pytest.raises(ValueError, match="lengths: expected 3 float64 items"):
         _kinematics_kernel.jacobian(theta, np.ones(2), 0.0, rows, phi, 4, 3)
+    columns = [np.empty(4) for _ in range(6)]
     with pytest.raises(ValueError, match="k >= 1 joints"):
-        _kinematics_kernel.pose_and_covariance(theta, links, 0.0, np.zeros(2), np.ones(3), 1.0, np.empty((6, 4)), 4, 0)
-    with pytest.raises(ValueError, match="out: expected 24 float64 items"):
-        _kinematics_kernel.pose_and_covariance(theta, links, 0.0, np.zeros(2), np.ones(3), 1.0, np.empty((5, 4)), 4, 3)
+        _kinematics_kernel.pose_and_covariance(theta, links, 0.0, np.zeros(2), np.ones(3), 1.0, *columns, 4, 0)
+    with pytest.raises(ValueError, match="syy: expected 4 float64 items"):
+        _kinematics_kernel.pose_and_covariance(theta, links, 0.0, np.zeros(2), np.ones(3), 1.0, *columns[:5], np.empty(3), 4, 3)
 
 
 @pytest.mark.parametrize(("variable", "compiled"), [(None, True), ("", True), (" compiled ", True), ("numpy", False)])

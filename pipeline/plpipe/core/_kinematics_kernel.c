@@ -99,24 +99,29 @@ static void fill_jacobian(const Chain *c, double *rows, double *phi) {
     }
 }
 
+/* The six output columns of fill_pose_and_covariance, n samples each. */
+typedef struct {
+    double *x, *y, *phi, *sxx, *sxy, *syy; /* [m], [m], [rad], [m^2] x 3 */
+} Pose;
+
 /*
- * Pose and covariance into out (6, n): rows x, y, phi, sxx, sxy, syy. A block's Jacobian lives
- * only in work (2, k, BLOCK_SAMPLES). base is (x_0, y_0) [m]; scale and first_r2 as weighted_sum.
+ * Pose and covariance into the columns of out. A block's Jacobian lives only in work
+ * (2, k, BLOCK_SAMPLES). base is (x_0, y_0) [m]; scale and first_r2 as weighted_sum.
  */
-static void fill_pose_and_covariance(const Chain *c, const double *base, const double *scale, double first_r2, double *work, double *out) {
-    const Py_ssize_t n = c->n, k = c->k, pitch = BLOCK_SAMPLES;
+static void fill_pose_and_covariance(const Chain *c, const double *base, const double *scale, double first_r2, double *work, const Pose *out) {
+    const Py_ssize_t k = c->k, pitch = BLOCK_SAMPLES;
     double *dx = work, *dy = work + k * pitch;
-    for (Py_ssize_t start = 0; start < n; start += BLOCK_SAMPLES) {
-        const Py_ssize_t count = n - start < BLOCK_SAMPLES ? n - start : BLOCK_SAMPLES;
-        double *x = out + start, *y = x + n, *phi = y + n, *sxx = phi + n, *sxy = sxx + n, *syy = sxy + n;
-        block_jacobian(c, start, count, dx, dy, pitch, phi);
+    for (Py_ssize_t start = 0; start < c->n; start += BLOCK_SAMPLES) {
+        const Py_ssize_t count = c->n - start < BLOCK_SAMPLES ? c->n - start : BLOCK_SAMPLES;
+        double *x = out->x + start, *y = out->y + start;
+        block_jacobian(c, start, count, dx, dy, pitch, out->phi + start);
         for (Py_ssize_t i = 0; i < count; i++) {
             x[i] = base[0] + dy[i]; /* x = x_0 + sum_j l_j cos a_j */
             y[i] = base[1] - dx[i]; /* y = y_0 + sum_j l_j sin a_j */
         }
-        weighted_sum(dx, dx, pitch, count, scale, k, first_r2, sxx);
-        weighted_sum(dx, dy, pitch, count, scale, k, first_r2, sxy);
-        weighted_sum(dy, dy, pitch, count, scale, k, first_r2, syy);
+        weighted_sum(dx, dx, pitch, count, scale, k, first_r2, out->sxx + start);
+        weighted_sum(dx, dy, pitch, count, scale, k, first_r2, out->sxy + start);
+        weighted_sum(dy, dy, pitch, count, scale, k, first_r2, out->syy + start);
     }
 }
 
@@ -165,35 +170,41 @@ static PyObject *jacobian(PyObject *self, PyObject *args) {
 }
 
 PyDoc_STRVAR(pose_and_covariance_doc,
-    "pose_and_covariance(theta, lengths, base_angle, base, scale, first_r2, out, n, k) -> None\n\n"
+    "pose_and_covariance(theta, lengths, base_angle, base, scale, first_r2, x, y, phi, sxx, sxy, syy, n, k) -> None\n\n"
     "Eq. 1-5 for n samples of a k-joint chain. C-contiguous float64 buffers: theta (k, n) joint-major\n"
     "[rad], lengths (k,) [m], base (2,) = (x_0, y_0) [m], scale (k,) = (r_j / r_1)^2, first_r2 = r_1^2\n"
-    "[rad^2]; written: out (6, n), rows x, y [m], phi [rad], sxx, sxy, syy [m^2]. The same bits as\n"
+    "[rad^2]; written, (n,) each: x, y [m], phi [rad], sxx, sxy, syy [m^2]. The same bits as\n"
     "kinematics.pose_and_covariance's numpy code.");
 
 static PyObject *pose_and_covariance(PyObject *self, PyObject *args) {
-    Py_buffer theta, lengths, base, scale, out;
+    Py_buffer theta, lengths, base, scale, columns[6];
     double base_angle, first_r2;
     Py_ssize_t n, k;
-    if (!PyArg_ParseTuple(args, "y*y*dy*y*dw*nn", &theta, &lengths, &base_angle, &base, &scale, &first_r2, &out, &n, &k)) return NULL;
+    if (!PyArg_ParseTuple(args, "y*y*dy*y*dw*w*w*w*w*w*nn", &theta, &lengths, &base_angle, &base, &scale, &first_r2, &columns[0],
+                          &columns[1], &columns[2], &columns[3], &columns[4], &columns[5], &n, &k))
+        return NULL;
+    static const char *names[6] = {"x", "y", "phi", "sxx", "sxy", "syy"};
     Chain c;
     PyObject *result = NULL;
-    if (chain_of(&c, &theta, &lengths, base_angle, n, k) && check_size(&base, 2, "base") && check_size(&scale, k, "scale") &&
-        check_size(&out, 6 * n, "out")) {
+    int fits = chain_of(&c, &theta, &lengths, base_angle, n, k) && check_size(&base, 2, "base") && check_size(&scale, k, "scale");
+    for (int i = 0; i < 6 && fits; i++) fits = check_size(&columns[i], n, names[i]);
+    if (fits) {
+        const Pose out = {columns[0].buf, columns[1].buf, columns[2].buf, columns[3].buf, columns[4].buf, columns[5].buf};
         double *work = malloc(sizeof(double) * 2 * k * BLOCK_SAMPLES);
         if (work == NULL) {
             PyErr_NoMemory();
         } else {
             Py_BEGIN_ALLOW_THREADS
-            fill_pose_and_covariance(&c, base.buf, scale.buf, first_r2, work, out.buf);
+            fill_pose_and_covariance(&c, base.buf, scale.buf, first_r2, work, &out);
             Py_END_ALLOW_THREADS
             free(work);
             result = Py_None;
             Py_INCREF(result);
         }
     }
-    Py_buffer *all[] = {&theta, &lengths, &base, &scale, &out};
+    Py_buffer *all[] = {&theta, &lengths, &base, &scale};
     for (size_t i = 0; i < sizeof(all) / sizeof(all[0]); i++) PyBuffer_Release(all[i]);
+    for (int i = 0; i < 6; i++) PyBuffer_Release(&columns[i]);
     return result;
 }
 

@@ -387,11 +387,11 @@ def pose_and_covariance(
     theta = np.asarray(theta, dtype=float)
     flat = theta.reshape(-1, theta.shape[-1])  # (n, k), samples of any leading shape in a row
     r2 = np.square(joint_resolutions(resolution, flat.shape[1]))
-    results = np.empty((6, flat.shape[0]))  # x, y, phi, sxx, sxy, syy
+    results = [np.empty(flat.shape[0]) for _ in range(6)]  # x, y, phi, sxx, sxy, syy
     kernel = compiled_kernel()
     if kernel is not None:
         base = np.array(base_xy, dtype=float)
-        kernel.pose_and_covariance(*_kernel_arguments(flat, link_lengths), float(base_angle), base, r2 / r2[0], float(r2[0]), results, *flat.shape)
+        kernel.pose_and_covariance(*_kernel_arguments(flat, link_lengths), float(base_angle), base, r2 / r2[0], float(r2[0]), *results, *flat.shape)
     else:
         _numpy_pose_and_covariance(flat, link_lengths, r2, base_xy, base_angle, results)
     x, y, phi, sxx, sxy, syy = (result.reshape(theta.shape[:-1]) for result in results)
@@ -399,15 +399,15 @@ def pose_and_covariance(
 
 
 def _numpy_pose_and_covariance(
-    flat: np.ndarray, link_lengths: np.ndarray, r2: np.ndarray, base_xy: tuple[float, float], base_angle: float, results: np.ndarray
+    flat: np.ndarray, link_lengths: np.ndarray, r2: np.ndarray, base_xy: tuple[float, float], base_angle: float, results: list[np.ndarray]
 ) -> None:
-    """:func:`pose_and_covariance` of theta (n, k) into ``results`` (6, n) in numpy, a cache-sized tile at a time.
+    """:func:`pose_and_covariance` of theta (n, k) into ``results`` (six arrays (n,)) in numpy, a cache-sized tile at a time.
 
     The specification of the compiled kernel: only a tile's Jacobian ever exists.
     """
     scratch = np.empty((2, flat.shape[1], TILE_SAMPLES))  # one tile's Jacobian, reused
     for tile in tiles(flat.shape[0]):
-        x, y, phi, sxx, sxy, syy = results[:, tile]
+        x, y, phi, sxx, sxy, syy = (result[tile] for result in results)
         rows = scratch[:, :, : x.size]
         _fill_jacobian_rows(flat[tile], link_lengths, base_angle, rows, phi)
         _pose(phi, rows, base_xy, out=(x, y))
