@@ -11,7 +11,8 @@ one signature (:data:`Recursion`):
 - ``COMPILED``: ``_rls_kernel.c``, built at install time when a C compiler
   is there (the extension is optional), imported on first use;
 - ``NUMPY``: :func:`numpy_recursion` below, whole-array numpy with no loop
-  over samples, about 2.5 times as slow; the same numbers to 1e-12.
+  over samples, about seven times as slow (bench_rls at 1M samples, 2026-12-18:
+  1.2 s against 0.17 s of CPU); the same numbers to 1e-12.
 
 Which one runs is decided once per process: the environment variable
 ``PLPIPE_RLS_KERNEL`` = ``compiled`` (required: an error if it is not
@@ -33,7 +34,7 @@ from plpipe.errors import ConfigError
 
 KERNEL_VARIABLE = "PLPIPE_RLS_KERNEL"  # environment variable choosing the kernel (see the module docstring)
 NO_FAILURE = -1  # returned by a kernel when every A_n was positive definite (as _rls_kernel.NO_FAILURE)
-POWER_TABLES = 4  # [1] forgetting factors whose tables of powers the compiled kernel keeps (2 doubles per sample of a stretch)
+POWER_TABLES = 4  # [1] forgetting factors whose tables of powers the compiled kernel keeps (2 doubles per sample, at most a call's)
 
 # (H (q, p, m), z (q, m), forgetting_factor, prior_information (p,), weights (m,), S (p, p) in/out, b (p,) in/out,
 #  probes (k,) int64 ascending, theta (p, m) out, variance (k, p) out) -> NO_FAILURE or the first failing sample;
