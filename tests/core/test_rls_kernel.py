@@ -129,10 +129,11 @@ def test_the_kernels_give_the_same_numbers(forgetting_factor):
         np.testing.assert_allclose(ours, theirs, rtol=AGREEMENT, atol=AGREEMENT * np.abs(theirs).max())
 
 
-def test_numpy_kernel_leaves_the_state_alone_without_samples():
+@pytest.mark.parametrize("kernel_name", list(KERNELS), ids=str)
+def test_kernels_leave_the_state_alone_without_samples(kernel_name):
     S, b = np.eye(3), np.ones(3)
     args = (np.zeros((2, 3, 0)), np.zeros((2, 0)), 0.5, np.ones(3), np.zeros(0), S, b, np.empty(0, dtype=np.int64))
-    assert numpy_recursion(*args, np.empty((3, 0)), np.empty((0, 3))) == NO_FAILURE
+    assert KERNELS[kernel_name](*args, np.empty((3, 0)), np.empty((0, 3))) == NO_FAILURE
     np.testing.assert_array_equal(S, np.eye(3))
     np.testing.assert_array_equal(b, np.ones(3))
 
