@@ -17,7 +17,7 @@ nothing.
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
@@ -65,8 +65,8 @@ class ExperimentRun:
         return [s.name for s in self.stages if s.ran]
 
 
-def _stage(ctx: StageContext, stage: ModuleType, upstream_ran: str | None, following: ModuleType | None = None) -> StageReport:
-    """Decide and, unless it is a dry run, run one stage (and warm up the ``following`` one meanwhile).
+def _stage(ctx: StageContext, stage: ModuleType, upstream_ran: str | None) -> StageReport:
+    """Decide and, unless it is a dry run, run one stage.
 
     The inputs are hashed in a background thread (see plpipe.io.overlap):
     when the decision does not need their hashes (--force, first run, new
@@ -85,34 +85,13 @@ def _stage(ctx: StageContext, stage: ModuleType, upstream_ran: str | None, follo
         if not decision.run and upstream_ran is not None:
             decision = cache.Decision(True, f"upstream stage {upstream_ran} would run")
     elif decision.run:
-        with _warming_up(following):
-            stage.run(ctx)
+        stage.run(ctx)
         outputs = stage.outputs(ctx)  # what it wrote (the report's figures and tables)
         written = cache.write_record(ctx.processed, stage.NAME, stamps.result(), params, outputs)
         replaced = cache.output_hashes(record) != {s.path: s.sha256 for s in written}
         return StageReport(stage.NAME, True, decision.reason, tuple(outputs), replaced)
     stamps.result()  # no thread outlives the stage (a hashing error is raised here too)
     return StageReport(stage.NAME, decision.run, decision.reason, tuple(outputs))
-
-
-@contextlib.contextmanager
-def _warming_up(stage: ModuleType | None) -> Iterator[None]:
-    """Run ``stage.warm_up()`` (its imports: the report's matplotlib) in a thread while the block runs, then wait for it.
-
-    Only while a stage runs, so an up-to-date experiment imports nothing it
-    does not use. Its error is dropped: the stage's own import raises it
-    again, where it belongs. The thread has ended before the next stage
-    starts (the report forks a worker, which must not inherit an import in
-    progress).
-    """
-    warm_up = getattr(stage, "warm_up", None)
-    warming = Background(warm_up) if warm_up is not None else None
-    try:
-        yield
-    finally:
-        if warming is not None:
-            with contextlib.suppress(Exception):
-                warming.result()
 
 
 def _owned(ctx: StageContext, path: Path) -> bool:
@@ -178,9 +157,8 @@ def remove_stale_temporaries(ctx: StageContext) -> None:
 
 def _run_stages(ctx, stages, result, on_stage):
     upstream_ran = None
-    for index, stage in enumerate(stages):
-        following = stages[index + 1] if index + 1 < len(stages) else None
-        report_ = _stage(ctx, stage, upstream_ran, following)
+    for stage in stages:
+        report_ = _stage(ctx, stage, upstream_ran)
         if report_.replaced:
             remove_downstream(ctx, stage)
         if report_.ran and upstream_ran is None:

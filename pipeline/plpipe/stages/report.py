@@ -28,12 +28,11 @@ if TYPE_CHECKING:  # the report's reading code is imported when a report is made
 NAME = "report"
 OUTPUT = "report.html"
 TRUTH = "truth.parquet"
-DRAWING_MODULES = (  # ~0.3-0.4 s of imports: by warm_up while check runs, else while the tables are read; the backends too
+DRAWING_MODULES = (  # imported while the tables are read (~0.4 s); the backends savefig would import at first use
     "plpipe.report.html",
     "matplotlib.backends.backend_svg",
     "matplotlib.backends.backend_pdf",
 )
-READING_MODULES = ("plpipe.report.load", "plpipe.report.inputs", "plpipe.report.digest")  # the tables' digest
 
 
 def truth_file(ctx: StageContext) -> Path:
@@ -76,13 +75,6 @@ def processed_files(folder: Path) -> ProcessedFiles:
 def _import_drawing() -> ModuleType:
     """Import the modules that draw the report (matplotlib, only when a report is drawn); return the page module."""
     return [importlib.import_module(name) for name in DRAWING_MODULES][0]
-
-
-def warm_up() -> None:
-    """Import what the report reads and draws with; the runner calls it while the check stage runs (~0.3 s saved)."""
-    for name in READING_MODULES:
-        importlib.import_module(name)
-    _import_drawing()
 
 
 def _digest(ctx: StageContext) -> ReportDigest:
