@@ -10,7 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from plpipe.core.kinematics import forward_kinematics, pose_and_covariance, pose_and_jacobian, position_jacobian
-from plpipe.core.kinematics_kernel import KERNEL_VARIABLE, KinematicsKernel, compiled_kernel
+from plpipe.core.extensions import Implementation
+from plpipe.core.kinematics_kernel import KERNEL_VARIABLE, compiled_kernel
 from plpipe.core.tiles import TILE_SAMPLES
 from plpipe.errors import ConfigError
 
@@ -31,7 +32,7 @@ def bits(values) -> np.ndarray:
 def both_kernels(function, *args, **kwargs) -> tuple[tuple, tuple]:
     """``function``'s results with the numpy code and with the compiled kernel."""
     results = []
-    for kernel in (KinematicsKernel.NUMPY, KinematicsKernel.COMPILED):
+    for kernel in (Implementation.NUMPY, Implementation.COMPILED):
         with kinematics_kernel(kernel), np.errstate(all="ignore"):  # numpy warns of sin(inf); the kernel returns the same NaN
             results.append(function(*args, **kwargs))
     return tuple(results)

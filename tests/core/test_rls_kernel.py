@@ -1,7 +1,10 @@
 """The information-form recursion of the fast engine: both kernels (plpipe/core/_rls_kernel.c and its numpy
 fallback) against a literal numpy loop and against each other; the choice of kernel."""
 
+import sys
+
 import numpy as np
+import plpipe.core
 import pytest
 from plpipe.core import rls_kernel
 from plpipe.core.rls_kernel import KERNEL_VARIABLE, NO_FAILURE, numpy_recursion, selected_kernel
@@ -15,7 +18,7 @@ BLOCK_SAMPLES = _rls_kernel.BLOCK_SAMPLES  # the C kernel's blocks
 SAMPLES = 2 * BLOCK_SAMPLES + 300  # three blocks, the last one partial
 UNKNOWNS = 5
 ROWS = 4
-KERNELS = {RlsKernel.COMPILED: rls_kernel._compiled(), RlsKernel.NUMPY: numpy_recursion}
+KERNELS = {RlsKernel.COMPILED: rls_kernel._compiled(_rls_kernel), RlsKernel.NUMPY: numpy_recursion}
 AGREEMENT = 1e-12  # [1] relative: the two kernels give the same numbers
 
 
@@ -212,7 +215,7 @@ def test_the_powers_tables_are_kept_for_the_next_blocks(monkeypatch):
     filled = []
     stretch_powers = _rls_kernel.stretch_powers
     monkeypatch.setattr(_rls_kernel, "stretch_powers", lambda factor, table: (filled.append((factor, table.shape[1])), stretch_powers(factor, table)))
-    run = rls_kernel._compiled()
+    run = rls_kernel._compiled(_rls_kernel)
     rng = np.random.default_rng(5)
     calls = [(0.99, 30), (0.99, 20), (0.99, 60), (0.9, 10), (0.99, 60), *((factor, 5) for factor in (0.95, 0.93, 0.92, 0.91)), (0.99, 5)]
     for factor, samples in calls:
@@ -288,12 +291,9 @@ def test_an_unknown_kernel_is_a_config_error():
     assert error.value.where == KERNEL_VARIABLE
 
 
-def _not_built():
-    raise ImportError("No module named 'plpipe.core._rls_kernel'")
-
-
 def test_without_the_compiled_kernel_numpy_runs_unless_compiled_is_required(monkeypatch):
-    monkeypatch.setattr(rls_kernel, "_compiled", _not_built)
+    monkeypatch.setitem(sys.modules, "plpipe.core._rls_kernel", None)  # its import fails, as when it was not built
+    monkeypatch.delattr(plpipe.core, "_rls_kernel")
     with forced_kernel(None):
         choice = selected_kernel()
     assert choice.kernel is RlsKernel.NUMPY and "not installed" in choice.reason

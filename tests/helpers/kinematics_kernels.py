@@ -6,13 +6,14 @@ import os
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-from plpipe.core.kinematics_kernel import KERNEL_VARIABLE, KinematicsKernel, compiled_kernel
+from plpipe.core.extensions import Implementation
+from plpipe.core.kinematics_kernel import KERNEL_VARIABLE, compiled_kernel
 
-KERNELS = tuple(KinematicsKernel)  # every implementation, for pytest.mark.parametrize
+KERNELS = tuple(Implementation)  # every implementation, for pytest.mark.parametrize
 
 
 @contextmanager
-def kinematics_kernel(kernel: KinematicsKernel | str | None) -> Iterator[None]:
+def kinematics_kernel(kernel: Implementation | str | None) -> Iterator[None]:
     """Within the block the process runs ``kernel`` (None: as without the variable); the choice is restored afterwards."""
     saved = os.environ.pop(KERNEL_VARIABLE, None)
     if kernel is not None:

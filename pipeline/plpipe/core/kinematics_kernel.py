@@ -19,20 +19,11 @@ installed, else numpy (:func:`compiled_kernel`).
 from __future__ import annotations
 
 import functools
-import os
-from enum import StrEnum
 from types import ModuleType
 
-from plpipe.errors import ConfigError
+from plpipe.core.extensions import load_extension
 
 KERNEL_VARIABLE = "PLPIPE_KINEMATICS_KERNEL"  # environment variable choosing the kernel (see the module docstring)
-
-
-class KinematicsKernel(StrEnum):
-    """Which implementation of the kinematics runs."""
-
-    COMPILED = "compiled"  # plpipe/core/_kinematics_kernel.c, built at install time when a C compiler is there
-    NUMPY = "numpy"  # plpipe/core/kinematics.py, whole columns a tile at a time: slower, the same bits
 
 
 @functools.cache
@@ -50,17 +41,5 @@ def compiled_kernel() -> ModuleType | None:
     ConfigError
         The variable names no kernel, or asks for the compiled one and it is not installed.
     """
-    wanted = os.environ.get(KERNEL_VARIABLE, "").strip()
-    if wanted not in ("", *KinematicsKernel):
-        choices = ", ".join(KinematicsKernel)
-        raise ConfigError(f"must be one of {choices} (or unset), got {wanted!r}", where=KERNEL_VARIABLE)
-    if wanted == KinematicsKernel.NUMPY:
-        return None
-    try:
-        from plpipe.core import _kinematics_kernel
-    except ImportError as error:
-        if wanted == KinematicsKernel.COMPILED:
-            raise ConfigError(f"the compiled kernel is not installed ({error})", where=KERNEL_VARIABLE) from None
-        return None
-    return _kinematics_kernel
+    return load_extension("_kinematics_kernel", KERNEL_VARIABLE).module
 

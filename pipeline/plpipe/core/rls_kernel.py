@@ -24,13 +24,13 @@ from __future__ import annotations
 
 import functools
 import math
-import os
 from collections.abc import Callable
 from dataclasses import dataclass
+from types import ModuleType
 
 import numpy as np
+from plpipe.core.extensions import load_extension
 from plpipe.core.rls_settings import RlsKernel
-from plpipe.errors import ConfigError
 
 KERNEL_VARIABLE = "PLPIPE_RLS_KERNEL"  # environment variable choosing the kernel (see the module docstring)
 NO_FAILURE = -1  # returned by a kernel when every A_n was positive definite (as _rls_kernel.NO_FAILURE)
@@ -208,8 +208,7 @@ def numpy_recursion(
     int
         NO_FAILURE, or the first sample whose A_n is not positive definite.
     """
-    unknowns, samples = H.shape[1], H.shape[2]
-    if samples == 0:
+    if H.shape[2] == 0:  # no sample
         return NO_FAILURE
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # a failed pivot is reported, not warned about
         return _recursion(H, z, forgetting_factor, prior_information, weights, S, b, probes, theta, variance)
@@ -242,15 +241,13 @@ def _samples_adjacent(array: np.ndarray) -> np.ndarray:
     return array if array.shape[-1] <= 1 or array.strides[-1] == array.itemsize else np.ascontiguousarray(array)
 
 
-def _compiled() -> Recursion:
-    """The C kernel behind the :data:`Recursion` signature (ImportError when it was not built).
+def _compiled(_rls_kernel: ModuleType) -> Recursion:
+    """The C kernel (the extension module ``_rls_kernel``) behind the :data:`Recursion` signature.
 
     The kernel's table of lambda^s and lambda^-s (s within a stretch) is kept per forgetting factor,
     for the last POWER_TABLES of them, and lengthened when a call needs more: the blocks of a log
     share it instead of each computing its powers again.
     """
-    from plpipe.core import _rls_kernel
-
     tables: dict[float, np.ndarray] = {}
 
     def powers(forgetting_factor: float, samples: int) -> np.ndarray:
@@ -280,15 +277,7 @@ def selected_kernel() -> KernelChoice:
     ConfigError
         The variable names no kernel, or asks for the compiled one and it is not installed.
     """
-    wanted = os.environ.get(KERNEL_VARIABLE, "").strip()
-    if wanted not in ("", *RlsKernel):
-        choices = ", ".join(RlsKernel)
-        raise ConfigError(f"must be one of {choices} (or unset), got {wanted!r}", where=KERNEL_VARIABLE)
-    if wanted == RlsKernel.NUMPY:
-        return KernelChoice(RlsKernel.NUMPY, numpy_recursion, f"{KERNEL_VARIABLE}=numpy")
-    try:
-        return KernelChoice(RlsKernel.COMPILED, _compiled(), "installed")
-    except ImportError as error:
-        if wanted == RlsKernel.COMPILED:
-            raise ConfigError(f"the compiled kernel is not installed ({error})", where=KERNEL_VARIABLE) from None
-        return KernelChoice(RlsKernel.NUMPY, numpy_recursion, "the compiled kernel is not installed; no C compiler at install time?")
+    extension = load_extension("_rls_kernel", KERNEL_VARIABLE)
+    if extension.module is None:
+        return KernelChoice(RlsKernel.NUMPY, numpy_recursion, extension.reason)
+    return KernelChoice(RlsKernel.COMPILED, _compiled(extension.module), extension.reason)
