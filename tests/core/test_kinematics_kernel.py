@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import sys
 
 import numpy as np
-import plpipe.core
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -15,6 +13,7 @@ from plpipe.core.kinematics_kernel import KERNEL_VARIABLE, compiled_kernel
 from plpipe.core.tiles import TILE_SAMPLES
 from plpipe.errors import ConfigError
 
+from tests.helpers.extensions import not_installed
 from tests.helpers.kinematics_kernels import kinematics_kernel
 
 _kinematics_kernel = pytest.importorskip("plpipe.core._kinematics_kernel", reason="the compiled kinematics kernel is not built")
@@ -137,8 +136,7 @@ def test_an_unknown_kernel_is_a_config_error():
 
 
 def test_without_the_compiled_kernel_numpy_runs_unless_compiled_is_required(monkeypatch):
-    monkeypatch.setitem(sys.modules, "plpipe.core._kinematics_kernel", None)  # its import fails, as when it was not built
-    monkeypatch.delattr(plpipe.core, "_kinematics_kernel")
+    not_installed(monkeypatch, "_kinematics_kernel")
     with kinematics_kernel(None):
         assert compiled_kernel() is None
         x, y, phi = forward_kinematics(np.array([[0.0, np.pi / 2]]), (1.0, 0.5))  # the numpy code

@@ -1,16 +1,14 @@
 """The information-form recursion of the fast engine: both kernels (plpipe/core/_rls_kernel.c and its numpy
 fallback) against a literal numpy loop and against each other; the choice of kernel."""
 
-import sys
-
 import numpy as np
-import plpipe.core
 import pytest
 from plpipe.core import rls_kernel
 from plpipe.core.rls_kernel import KERNEL_VARIABLE, NO_FAILURE, numpy_recursion, selected_kernel
 from plpipe.core.rls_settings import RlsKernel
 from plpipe.errors import ConfigError
 
+from tests.helpers.extensions import not_installed
 from tests.helpers.rls_kernels import forced_kernel
 
 _rls_kernel = pytest.importorskip("plpipe.core._rls_kernel", reason="the compiled kernel is not installed")
@@ -292,8 +290,7 @@ def test_an_unknown_kernel_is_a_config_error():
 
 
 def test_without_the_compiled_kernel_numpy_runs_unless_compiled_is_required(monkeypatch):
-    monkeypatch.setitem(sys.modules, "plpipe.core._rls_kernel", None)  # its import fails, as when it was not built
-    monkeypatch.delattr(plpipe.core, "_rls_kernel")
+    not_installed(monkeypatch, "_rls_kernel")
     with forced_kernel(None):
         choice = selected_kernel()
     assert choice.kernel is RlsKernel.NUMPY and "not installed" in choice.reason
