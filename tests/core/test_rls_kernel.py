@@ -223,6 +223,26 @@ def test_the_powers_tables_are_kept_for_the_next_blocks(monkeypatch):
     assert filled == [(0.99, 30), (0.99, 60), (0.9, 6), (0.95, 5), (0.93, 5), (0.92, 5), (0.91, 5), (0.99, 5)]  # 0.99 dropped by the fourth new one
 
 
+def test_one_wrapper_serves_threads_with_other_forgetting_factors():
+    """Threads sharing the wrapper (and its tables of powers) get what each gets alone."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    run = rls_kernel._compiled(_rls_kernel)
+    rng = np.random.default_rng(6)
+    jobs = []
+    for index in range(24):
+        factor, samples = (0.99, 0.95, 0.9, 0.8, 0.7, 0.6)[index % 6], 200 + 37 * index
+        H, z = rng.normal(size=(samples, ROWS, UNKNOWNS)), rng.normal(size=(samples, ROWS))
+        prior_information, _, S, b, _ = _inputs(rng, factor)
+        jobs.append((H, z, factor, prior_information, np.ones(samples), S, b, np.empty(0, dtype=np.int64)))
+    alone = [_run(samples_last(rls_kernel._compiled(_rls_kernel)), *job) for job in jobs]
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        shared = list(pool.map(lambda job: _run(samples_last(run), *job), jobs))
+    for one, other in zip(alone, shared):
+        for a, b in zip(one, other):
+            np.testing.assert_array_equal(a, b)
+
+
 @pytest.mark.parametrize(("shapes", "name"), [
     (((2, 3, 4), (2, 4), (3, 3)), "theta"),
     (((2, 3, 4), (2, 5), (3, 4)), "z"),

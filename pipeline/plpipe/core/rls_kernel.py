@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import functools
 import math
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from types import ModuleType
@@ -249,16 +250,18 @@ def _compiled(_rls_kernel: ModuleType) -> Recursion:
     share it instead of each computing its powers again.
     """
     tables: dict[float, np.ndarray] = {}
+    lock = threading.Lock()  # a process may run recursions in several threads (a Dask worker's)
 
     def powers(forgetting_factor: float, samples: int) -> np.ndarray:
         needed = _rls_kernel.stretch_samples(forgetting_factor, samples)
-        table = tables.pop(forgetting_factor, None)
-        if table is None or table.shape[1] < needed:
-            table = np.empty((2, needed))
-            _rls_kernel.stretch_powers(forgetting_factor, table)
-        tables[forgetting_factor] = table  # the most recently used last
-        while len(tables) > POWER_TABLES:
-            del tables[next(iter(tables))]
+        with lock:
+            table = tables.pop(forgetting_factor, None)
+            if table is None or table.shape[1] < needed:
+                table = np.empty((2, needed))
+                _rls_kernel.stretch_powers(forgetting_factor, table)
+            tables[forgetting_factor] = table  # the most recently used last
+            while len(tables) > POWER_TABLES:
+                del tables[next(iter(tables))]
         return table
 
     def run(H: np.ndarray, z: np.ndarray, forgetting_factor: float, *buffers: np.ndarray) -> int:
