@@ -10,7 +10,9 @@ buffer that numpy and Arrow can share.
 from __future__ import annotations
 
 import numpy as np
-import pyarrow as pa
+from plpipe.io.lazy import lazy_module
+
+pa = lazy_module("pyarrow")
 
 BITS_PER_BYTE = 8
 

@@ -27,12 +27,14 @@ from pathlib import Path
 from typing import TYPE_CHECKING, BinaryIO
 
 import numpy as np
-import pyarrow as pa
-import pyarrow.csv as pa_csv
-import pyarrow.parquet as pq
 from plpipe.errors import InputError, plain
 from plpipe.io.arrow_numpy import column_values
 from plpipe.io.files import regular_file
+from plpipe.io.lazy import lazy_module
+
+pa = lazy_module("pyarrow")
+pa_csv = lazy_module("pyarrow.csv")
+pq = lazy_module("pyarrow.parquet")
 
 if TYPE_CHECKING:
     import pandas as pd

@@ -15,14 +15,16 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pyarrow as pa
-import pyarrow.parquet as pq
 from plpipe.errors import InputError
 from plpipe.io.arrow_numpy import column_values, float_array
 from plpipe.io.atomic import atomic_path
 from plpipe.io.contract import table_units
+from plpipe.io.lazy import lazy_module
 from plpipe.io.overlap import WriteBehind
 from plpipe.io.provenance import remember_sha256
+
+pa = lazy_module("pyarrow")
+pq = lazy_module("pyarrow.parquet")
 
 if TYPE_CHECKING:
     import pandas as pd
