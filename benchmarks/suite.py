@@ -176,6 +176,18 @@ def bias_rerun(folder: Path, work: Path, forgetting_factor: float) -> dict[str, 
     return {**_outcome(measurement), "lambda": forgetting_factor}
 
 
+def restore_run(folder: Path, work: Path) -> None:
+    """The outputs of the timed ``plpipe run`` back after the bias reruns (untimed).
+
+    A bias rerun replaces bias.parquet, so the runner removes check.json and
+    the report after it: bias is recomputed with the experiment's own lambda
+    and the stages after it run again, as a user's next ``plpipe run`` does.
+    """
+    bias_rerun(folder, work, load_config(folder).rls.forgetting_factor)
+    _checked(run_measured(peak_command("plpipe", "run", str(folder), "--processed", str(work / "processed"),
+                                       "--reports", str(work / "reports"), "-q")))
+
+
 def rerun_lambdas() -> Iterator[float]:
     """Forgetting factors of successive bias reruns: each new, none the experiment's own."""
     return (1.0 - (k + 1) * RERUN_LAMBDA_STEP for k in itertools.count())
@@ -298,7 +310,7 @@ def _measure_size(samples: int, label: str, fmt: str, work: Path, options: Suite
     _say(f"{label} {fmt}: bias rerun with a new --lambda")  # first: the run's cache records still hold
     lambdas = rerun_lambdas()
     run["bias_rerun"] = _fastest(lambda: bias_rerun(folder, work, next(lambdas)), repeats, lambda m: m["seconds"])
-    bias_rerun(folder, work, load_config(folder).rls.forgetting_factor)  # bias.parquet as the run wrote it, for the baseline
+    restore_run(folder, work)  # bias.parquet, check.json and the report as the run wrote them, for the baseline
     if options.stages:
         _say(f"{label} {fmt}: stages")
         run["stages"] = _fastest_stages(folder, work, repeats)

@@ -35,6 +35,19 @@ def test_bias_rerun_recomputes_and_refuses_a_no_op(tmp_path):
         suite.bias_rerun(folder, work, 0.99999)  # the same value again: nothing to do
 
 
+def test_after_the_reruns_the_outputs_of_the_run_are_back(tmp_path):
+    """A bias rerun removes check.json (and the report's record); the suite brings them back for the baseline's comparison."""
+    folder = tiny_parquet_experiment(tmp_path)
+    work = tmp_path / "work"
+    processed, reports = processed_run(folder, work)
+    drawn = (reports / "report.html").stat().st_mtime_ns
+    suite.bias_rerun(folder, work, 0.99999)
+    assert not (processed / "check.json").exists()
+    suite.restore_run(folder, work)
+    assert (processed / "check.json").is_file() and (reports / "report.html").stat().st_mtime_ns > drawn
+    assert suite.read_metadata(processed / "bias.parquet")["rls"]["lambda"] == EXPERIMENT_LAMBDA
+
+
 def test_startup_stops_at_the_first_stage(tmp_path):
     folder = tiny_parquet_experiment(tmp_path)
     arguments = ["run", str(folder), "--processed", str(tmp_path / "processed"), "--reports", str(tmp_path / "reports"), "--force"]
