@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from enum import StrEnum
 
+from plpipe.core.extensions import Implementation
+
 
 class RlsMode(StrEnum):
     """Which bias corrects sample n (Eq. 35)."""
@@ -23,8 +25,7 @@ class RlsEngine(StrEnum):
     FILTERPY = "filterpy"  # filterpy KalmanFilter loop, the reference
 
 
-class RlsKernel(StrEnum):
-    """Which implementation of the FAST engine's information-form recursion runs."""
-
-    COMPILED = "compiled"  # plpipe/core/_rls_kernel.c, built at install time when a C compiler is there
-    NUMPY = "numpy"  # plpipe/core/rls_kernel.py, vectorised numpy: slower, the same numbers to 1e-12
+# Which implementation of the FAST engine's recursion runs: COMPILED (plpipe/core/_rls_kernel.c, built at install time
+# when a C compiler is there) or NUMPY (plpipe/core/rls_kernel.py, slower, the same numbers to 1e-12); the values of
+# PLPIPE_RLS_KERNEL and of the recorded rls.kernel, the same choice as every compiled extension's
+RlsKernel = Implementation
