@@ -19,6 +19,7 @@ from plpipe.errors import InputError
 from plpipe.io.arrow_numpy import column_values, float_array
 from plpipe.io.atomic import atomic_path
 from plpipe.io.contract import table_units
+from plpipe.io.held import Collector, held_chunks
 from plpipe.io.lazy import lazy_module
 from plpipe.io.overlap import WriteBehind
 from plpipe.io.provenance import remember_sha256
@@ -75,6 +76,7 @@ def write_chunks(
     one write in flight; a failed write is raised here, and a failing
     producer leaves no file behind.
     """
+    held = Collector(path)  # the blocks as written, for the later stages of this run (plpipe.io.held)
     with atomic_path(path) as tmp, open(tmp, "wb", buffering=0) as sink:
         hashing = _HashingSink(sink)
         flush = os.open(tmp, os.O_RDONLY)  # any descriptor of the file: fdatasync on it flushes the file's pages
@@ -85,7 +87,9 @@ def write_chunks(
                     if writer is None:
                         schema = _schema(list(chunk), table_units(table, chunk))
                         writer = pq.ParquetWriter(hashing, schema, **WRITE_OPTIONS)
-                    behind.submit(_write_and_flush, writer, _batch(schema, chunk), flush)
+                    batch = _batch(schema, chunk)
+                    held.add({name: column_values(column) for name, column in zip(schema.names, batch.columns)})
+                    behind.submit(_write_and_flush, writer, batch, flush)
                 if writer is None:
                     raise ValueError("write_chunks needs at least one chunk")
             document = metadata() if callable(metadata) else metadata
@@ -95,6 +99,7 @@ def write_chunks(
                 writer.close()
             os.close(flush)
     remember_sha256(path, hashing.digest.hexdigest())  # the stage record stamps it without reading it back
+    held.keep(path)
 
 
 class _HashingSink:
@@ -158,8 +163,13 @@ def iter_chunks(path: str | Path, columns: list[str], rows: int) -> Iterator[dic
     """Read the named columns of a processed table in blocks of exactly ``rows`` rows (the last shorter).
 
     Tables of one experiment have the same rows in the same order, so their
-    chunks line up and can be zipped.
+    chunks line up and can be zipped. A table this process has just written
+    is served from memory when it is held (:mod:`plpipe.io.held`).
     """
+    held = held_chunks(path, columns, rows)
+    if held is not None:
+        yield from held
+        return
     try:
         handle = pq.ParquetFile(path)
         _check_columns(path, handle.schema_arrow.names, columns)

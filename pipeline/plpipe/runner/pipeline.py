@@ -26,6 +26,7 @@ from plpipe.errors import PlpipeError
 from plpipe.io.atomic import TEMP_PATTERN
 from plpipe.io.config import load_config
 from plpipe.io.experiment import RunOptions, StageContext
+from plpipe.io.held import holding
 from plpipe.io.overlap import Background
 from plpipe.report.layout import FIGURES_DIR, TABLES_DIR
 from plpipe.runner import cache
@@ -130,7 +131,7 @@ def run_experiment(
     try:
         if options.dry_run:
             return _run_stages(ctx, STAGES[: last + 1], result, on_stage)
-        with experiment_lock(ctx.processed, wait=wait, on_wait=on_wait):
+        with experiment_lock(ctx.processed, wait=wait, on_wait=on_wait), holding():  # tables read from memory within the run
             remove_stale_temporaries(ctx)
             return _run_stages(ctx, STAGES[: last + 1], result, on_stage)
     except PlpipeError as error:  # an error of the core names no file: it is about this experiment
