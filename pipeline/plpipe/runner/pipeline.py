@@ -17,6 +17,7 @@ nothing.
 from __future__ import annotations
 
 import contextlib
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -66,7 +67,7 @@ class ExperimentRun:
         return [s.name for s in self.stages if s.ran]
 
 
-def _stage(ctx: StageContext, stage: ModuleType, upstream_ran: str | None) -> StageReport:
+def _stage(ctx: StageContext, stage: ModuleType, upstream_ran: str | None, before_run: Callable[[], None]) -> StageReport:
     """Decide and, unless it is a dry run, run one stage.
 
     The inputs are hashed in a background thread (see plpipe.io.overlap):
@@ -86,6 +87,7 @@ def _stage(ctx: StageContext, stage: ModuleType, upstream_ran: str | None) -> St
         if not decision.run and upstream_ran is not None:
             decision = cache.Decision(True, f"upstream stage {upstream_ran} would run")
     elif decision.run:
+        before_run()
         stage.run(ctx)
         outputs = stage.outputs(ctx)  # what it wrote (the report's figures and tables)
         written = cache.write_record(ctx.processed, stage.NAME, stamps.result(), params, outputs)
@@ -158,13 +160,22 @@ def remove_stale_temporaries(ctx: StageContext) -> None:
 
 def _run_stages(ctx, stages, result, on_stage):
     upstream_ran = None
-    for stage in stages:
-        report_ = _stage(ctx, stage, upstream_ran)
-        if report_.replaced:
-            remove_downstream(ctx, stage)
-        if report_.ran and upstream_ran is None:
-            upstream_ran = stage.NAME
-        result.stages.append(report_)
-        if on_stage is not None:
-            on_stage(report_)
+    # a run that ends with the report forks its drawing child when its first stage starts (plpipe.report.drawer)
+    before_run = functools.partial(report.draw_ahead, ctx) if report in stages else _nothing
+    try:
+        for stage in stages:
+            report_ = _stage(ctx, stage, upstream_ran, before_run)
+            if report_.replaced:
+                remove_downstream(ctx, stage)
+            if report_.ran and upstream_ran is None:
+                upstream_ran = stage.NAME
+            result.stages.append(report_)
+            if on_stage is not None:
+                on_stage(report_)
+    finally:
+        report.cancel_ahead(ctx)  # the child of a run that did not reach its report
     return result
+
+
+def _nothing() -> None:
+    """What runs before a stage when nothing has to."""

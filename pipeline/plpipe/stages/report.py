@@ -8,16 +8,15 @@ against the truth.
 from __future__ import annotations
 
 import hashlib
-import importlib
 from importlib import resources
 from pathlib import Path
-from types import ModuleType
 from typing import TYPE_CHECKING, Any
 
 from plpipe.io.columns import bias_columns
 from plpipe.io.experiment import StageContext
 from plpipe.io.overlap import Background
 from plpipe.io.parquet import read_metadata
+from plpipe.report import drawer
 from plpipe.report.layout import written_files
 from plpipe.stages import bias, check, fuse, ingest, positions
 
@@ -28,11 +27,7 @@ if TYPE_CHECKING:  # the report's reading code is imported when a report is made
 NAME = "report"
 OUTPUT = "report.html"
 TRUTH = "truth.parquet"
-DRAWING_MODULES = (  # imported while the tables are read (~0.4 s); the backends savefig would import at first use
-    "plpipe.report.html",
-    "matplotlib.backends.backend_svg",
-    "matplotlib.backends.backend_pdf",
-)
+_ahead: dict[Path, drawer.Drawer] = {}  # reports folder -> its drawing child, from draw_ahead() until run() or cancel_ahead()
 
 
 def truth_file(ctx: StageContext) -> Path:
@@ -72,9 +67,22 @@ def processed_files(folder: Path) -> ProcessedFiles:
     return ProcessedFiles(*(folder / stage.OUTPUT for stage in (ingest, positions, fuse, bias, check)))
 
 
-def _import_drawing() -> ModuleType:
-    """Import the modules that draw the report (matplotlib, only when a report is drawn); return the page module."""
-    return [importlib.import_module(name) for name in DRAWING_MODULES][0]
+def draw_ahead(ctx: StageContext) -> None:
+    """Fork the child that will draw this report (:mod:`plpipe.report.drawer`), to import meanwhile.
+
+    The runner calls this when the first stage of a run that ends with the
+    report starts, unless the run's processes already fill the cores
+    (``RunOptions.report_worker`` off: a batch of several processes).
+    """
+    if ctx.options.report_worker and ctx.reports not in _ahead:
+        started = drawer.start()
+        if started is not None:
+            _ahead[ctx.reports] = started
+
+
+def cancel_ahead(ctx: StageContext) -> None:
+    """Stop the drawing child of this report if :func:`run` has not taken it (the run ended before the report)."""
+    drawer.stop(_ahead.pop(ctx.reports, None))
 
 
 def _digest(ctx: StageContext) -> ReportDigest:
@@ -96,10 +104,22 @@ def _digest(ctx: StageContext) -> ReportDigest:
 
 
 def run(ctx: StageContext) -> Path:
-    """Render the report; return the path of report.html."""
-    # Importing holds the interpreter, reading Parquet mostly does not: a thread imports while this one reads.
-    # It is joined before drawing starts (the drawing forks a worker process, see plpipe.report.worker).
-    drawing = Background(_import_drawing)
-    digest = _digest(ctx)
-    page = drawing.result()  # an import error is raised here
-    return page.render_report(digest, ctx.reports, parallel=ctx.options.report_worker)
+    """Render the report; return the path of report.html.
+
+    The drawing child of :func:`draw_ahead`, when the runner started one,
+    has imported the drawing code meanwhile and renders the digest read
+    here; otherwise a thread imports it while this one reads (importing
+    holds the interpreter, reading Parquet mostly does not), joined before
+    drawing starts (the drawing forks a worker process, see
+    :mod:`plpipe.report.worker`).
+    """
+    ahead = _ahead.pop(ctx.reports, None)
+    importing = None if ahead is not None else Background(drawer.import_drawing)
+    try:
+        digest = _digest(ctx)
+    except BaseException:
+        drawer.stop(ahead)
+        raise
+    if importing is not None:
+        importing.result()  # an import error is raised here
+    return drawer.render(ahead, digest, ctx.reports, parallel=ctx.options.report_worker)
