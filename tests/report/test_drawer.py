@@ -102,7 +102,7 @@ if failing == "bias":
     bias.run = lambda ctx: (_ for _ in ()).throw(RuntimeError("bias failed"))
 if failing == "digest":
     report._digest = lambda ctx: (_ for _ in ()).throw(RuntimeError("digest failed"))
-options = RunOptions(processed_root=root / "processed", reports_root=root / "reports")
+options = RunOptions(processed_root=root / "processed", reports_root=root / "reports", report_worker=failing != "no worker")
 try:
     ran, error = run_experiment(folder, options).ran, None
 except RuntimeError as exc:
@@ -132,10 +132,12 @@ def _run(simulated, root, failing=""):
     return json.loads(completed.stdout.splitlines()[-1])
 
 
-def test_a_run_draws_its_report_in_the_child_and_never_imports_matplotlib(simulated, tmp_path):
-    outcome = _run(simulated, tmp_path)
+@pytest.mark.parametrize("worker_on", [True, False])
+def test_a_run_draws_its_report_in_the_child_and_never_imports_matplotlib(simulated, tmp_path, worker_on):
+    """Unless its processes fill the cores (a batch: report_worker off): then it draws the report itself."""
+    outcome = _run(simulated, tmp_path, "" if worker_on else "no worker")
     assert outcome["ran"][-1] == "report" and outcome["error"] is None
-    assert not outcome["matplotlib"]  # the child drew every figure
+    assert outcome["matplotlib"] is not worker_on  # with the worker on, the child drew every figure
     assert not outcome["children"] and outcome["pending"] == 0
     assert (tmp_path / "reports" / "exp" / "figures" / "fig9_y_before.pdf").is_file()
 

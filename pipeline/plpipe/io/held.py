@@ -9,9 +9,12 @@ and :func:`plpipe.io.parquet.iter_chunks` serves them instead of decoding the
 file: the same values, bit for bit.
 
 Memory stays bounded whatever the log's length: at most :data:`HELD_BYTES`
-are held (the oldest table is let go first), and a table larger than that is
-never held; long logs are simply read from disk as before. A held table is
-only served while its file is the one written (same device, inode, size and
+are held (the oldest table is let go first), and only tables known in
+advance to fit are held at all (the writer is told how many rows at most
+they will have), so a long log costs no memory here and is read from disk
+as before. Only what a later stage of the run reads is held
+(:func:`keeping_writes`: not the last stage's output). A held table is only
+served while its file is the one written (same device, inode, size and
 modification time), so a file replaced or removed since is read from disk.
 """
 
@@ -54,6 +57,7 @@ class HeldTable:
 _lock = threading.Lock()
 _active = 0  # experiments running in this process (nested or in threads) that hold their tables
 _held: OrderedDict[str, HeldTable] = OrderedDict()
+_thread = threading.local()  # keep: whether the tables this thread writes are held (a stage runs in one thread)
 
 
 def _key(path: str | Path) -> str:
@@ -70,17 +74,29 @@ def _identity(path: str | Path) -> Identity | None:
 
 @contextlib.contextmanager
 def holding() -> Iterator[None]:
-    """Hold the tables written inside this block for the reads inside it; let them all go at its end."""
+    """Hold the tables this thread writes inside this block, for the reads inside it; let them all go at its end."""
     global _active
     with _lock:
         _active += 1
     try:
-        yield
+        with keeping_writes(True):
+            yield
     finally:
         with _lock:
             _active -= 1
             if not _active:
                 _held.clear()
+
+
+@contextlib.contextmanager
+def keeping_writes(keep: bool) -> Iterator[None]:
+    """Whether the tables this thread writes inside this block are held (False: no later stage reads them)."""
+    before = getattr(_thread, "keep", False)
+    _thread.keep = keep
+    try:
+        yield
+    finally:
+        _thread.keep = before
 
 
 class Collector:
@@ -91,13 +107,16 @@ class Collector:
     path : str or Path
         The table's final path. A table held for it before is let go now: it
         is being replaced.
+    rows : int or None
+        Most rows the table will have, known before it is written; None if
+        unknown (then it is not held: only a table known to fit is).
     """
 
-    def __init__(self, path: str | Path) -> None:
-        self.key = _key(path)
+    def __init__(self, path: str | Path, rows: int | None) -> None:
+        self.key, self.rows = _key(path), rows
         with _lock:
             _held.pop(self.key, None)
-            self.enabled = _active > 0
+            self.enabled = _active > 0 and getattr(_thread, "keep", False) and rows is not None
         self.blocks: list[dict[str, np.ndarray]] = []
         self.nbytes = 0
 
@@ -105,8 +124,11 @@ class Collector:
         """Note one written block (its arrays must never be written to again); give up past :data:`HELD_BYTES`."""
         if not self.enabled:
             return
+        if not self.blocks and self.rows * sum(values.itemsize for values in block.values()) > HELD_BYTES:
+            self.enabled = False  # known now: it will not fit
+            return
         self.nbytes += sum(values.nbytes for values in block.values())
-        if self.nbytes > HELD_BYTES:
+        if self.nbytes > HELD_BYTES:  # more rows than announced
             self.enabled, self.blocks = False, []
             return
         self.blocks.append(block)

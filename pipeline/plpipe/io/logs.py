@@ -467,6 +467,19 @@ def open_log(path: str | Path, columns: list[str], warnings: list[str] | None = 
     return _with_rows(path, blocks)
 
 
+def row_bound(path: str | Path) -> int | None:
+    """Rows a log holds, when known without reading it (a Parquet log's footer); None for a CSV log or an unreadable one.
+
+    A bound, not a promise: an unreadable file is reported by :func:`open_log`.
+    """
+    if Path(path).suffix.lower() not in PARQUET_SUFFIXES:
+        return None
+    try:
+        return pq.ParquetFile(path).metadata.num_rows
+    except (pa.ArrowException, OSError):
+        return None
+
+
 def read_columns(path: str | Path, columns: list[str], warnings: list[str] | None = None) -> dict[str, np.ndarray]:
     """Read the named numeric columns of a CSV or Parquet log whole: :func:`open_log`'s blocks joined.
 

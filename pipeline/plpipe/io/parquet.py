@@ -51,6 +51,7 @@ def write_chunks(
     chunks: Iterable[Mapping[str, np.ndarray]],
     table: str,
     metadata: Mapping[str, Any] | Callable[[], Mapping[str, Any]],
+    rows: int | None = None,
 ) -> None:
     """Write float columns to Parquet atomically, one row group per chunk.
 
@@ -60,7 +61,9 @@ def write_chunks(
         Target file; written to a temporary file, then renamed into place.
     chunks : iterable of mappings of str to ndarray, shape (m,)
         Consecutive row blocks, each mapping column name to values; the first
-        chunk fixes the column order.
+        chunk fixes the column order. A chunk's arrays are never written to
+        once yielded: they are encoded in the background, and held for the
+        later stages of the run (:mod:`plpipe.io.held`).
     table : str
         Name of the table contract in ``schemas/`` (``"positions"``); it
         gives every column's unit and refuses columns it does not know.
@@ -68,6 +71,9 @@ def write_chunks(
         JSON-serialisable document stored under the file metadata key
         ``plpipe``; a callable is called after the last chunk, so a stage can
         store what it learnt while streaming (diagnostics, sample counts).
+    rows : int, optional
+        Most rows the chunks will hold, when known in advance: a table known
+        to fit is held for the later stages of a run (:mod:`plpipe.io.held`).
 
     Notes
     -----
@@ -76,7 +82,7 @@ def write_chunks(
     one write in flight; a failed write is raised here, and a failing
     producer leaves no file behind.
     """
-    held = Collector(path)  # the blocks as written, for the later stages of this run (plpipe.io.held)
+    held = Collector(path, rows)  # the blocks as written, for the later stages of this run (plpipe.io.held)
     with atomic_path(path) as tmp, open(tmp, "wb", buffering=0) as sink:
         hashing = _HashingSink(sink)
         flush = os.open(tmp, os.O_RDONLY)  # any descriptor of the file: fdatasync on it flushes the file's pages
@@ -213,10 +219,7 @@ def read_table_columns(
         A column is missing, the file is unreadable, or ``rows`` does not match.
     """
     if rows is None:
-        try:
-            rows = pq.read_metadata(path).num_rows
-        except (pa.ArrowException, OSError) as exc:
-            raise unreadable(path, exc) from None
+        rows = row_count(path)
     out = {name: np.empty(rows, np.float32 if name in single_precision else np.float64) for name in columns}
     filled = 0
     for chunk in iter_chunks(path, columns, READ_CHUNK_ROWS):
@@ -241,6 +244,14 @@ def read_table(path: str | Path, columns: list[str] | None = None, single_precis
         except (pa.ArrowException, OSError) as exc:
             raise unreadable(path, exc) from None
     return pd.DataFrame(read_table_columns(path, columns, single_precision=single_precision), copy=False)
+
+
+def row_count(path: str | Path) -> int:
+    """Number of rows of a processed table (from its footer)."""
+    try:
+        return pq.read_metadata(path).num_rows
+    except (pa.ArrowException, OSError) as exc:
+        raise unreadable(path, exc) from None
 
 
 def read_metadata(path: str | Path) -> dict[str, Any]:

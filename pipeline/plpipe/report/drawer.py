@@ -19,6 +19,7 @@ parent.
 
 from __future__ import annotations
 
+import fcntl
 import importlib
 import os
 import pickle
@@ -79,8 +80,6 @@ def start() -> Drawer | None:
         os.close(write_end)
         return None
     try:
-        import fcntl
-
         fcntl.fcntl(write_end, F_SETPIPE_SZ, JOB_PIPE_BYTES)
     except OSError:  # a smaller pipe only means the parent waits until the child reads
         pass

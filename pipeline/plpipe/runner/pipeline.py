@@ -17,7 +17,6 @@ nothing.
 from __future__ import annotations
 
 import contextlib
-import functools
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,7 +26,7 @@ from plpipe.errors import PlpipeError
 from plpipe.io.atomic import TEMP_PATTERN
 from plpipe.io.config import load_config
 from plpipe.io.experiment import RunOptions, StageContext
-from plpipe.io.held import holding
+from plpipe.io.held import holding, keeping_writes
 from plpipe.io.overlap import Background
 from plpipe.report.layout import FIGURES_DIR, TABLES_DIR
 from plpipe.runner import cache
@@ -67,7 +66,7 @@ class ExperimentRun:
         return [s.name for s in self.stages if s.ran]
 
 
-def _stage(ctx: StageContext, stage: ModuleType, upstream_ran: str | None, before_run: Callable[[], None]) -> StageReport:
+def _stage(ctx: StageContext, stage: ModuleType, upstream_ran: str | None, running: Callable[[ModuleType], contextlib.AbstractContextManager]) -> StageReport:
     """Decide and, unless it is a dry run, run one stage.
 
     The inputs are hashed in a background thread (see plpipe.io.overlap):
@@ -87,8 +86,8 @@ def _stage(ctx: StageContext, stage: ModuleType, upstream_ran: str | None, befor
         if not decision.run and upstream_ran is not None:
             decision = cache.Decision(True, f"upstream stage {upstream_ran} would run")
     elif decision.run:
-        before_run()
-        stage.run(ctx)
+        with running(stage):
+            stage.run(ctx)
         outputs = stage.outputs(ctx)  # what it wrote (the report's figures and tables)
         written = cache.write_record(ctx.processed, stage.NAME, stamps.result(), params, outputs)
         replaced = cache.output_hashes(record) != {s.path: s.sha256 for s in written}
@@ -160,11 +159,16 @@ def remove_stale_temporaries(ctx: StageContext) -> None:
 
 def _run_stages(ctx, stages, result, on_stage):
     upstream_ran = None
-    # a run that ends with the report forks its drawing child when its first stage starts (plpipe.report.drawer)
-    before_run = functools.partial(report.draw_ahead, ctx) if report in stages else _nothing
+
+    def running(stage: ModuleType) -> contextlib.AbstractContextManager:
+        """What surrounds a stage that runs."""
+        if report in stages:  # a run that ends with the report forks its drawing child now (plpipe.report.drawer)
+            report.draw_ahead(ctx)
+        return keeping_writes(stage is not stages[-1])  # held in memory when a later stage reads it
+
     try:
         for stage in stages:
-            report_ = _stage(ctx, stage, upstream_ran, before_run)
+            report_ = _stage(ctx, stage, upstream_ran, running)
             if report_.replaced:
                 remove_downstream(ctx, stage)
             if report_.ran and upstream_ran is None:
@@ -175,7 +179,3 @@ def _run_stages(ctx, stages, result, on_stage):
     finally:
         report.cancel_ahead(ctx)  # the child of a run that did not reach its report
     return result
-
-
-def _nothing() -> None:
-    """What runs before a stage when nothing has to."""

@@ -25,7 +25,7 @@ from plpipe.core.tiles import tiles
 from plpipe.io.columns import bias_columns, fuse_block, numbered, pose_columns, theta_matrix, upstream_provenance
 from plpipe.io.experiment import StageContext
 from plpipe.io.overlap import read_ahead
-from plpipe.io.parquet import iter_chunks, read_metadata, write_chunks
+from plpipe.io.parquet import iter_chunks, read_metadata, row_count, write_chunks
 from plpipe.stages import ingest
 
 NAME = "bias"
@@ -133,5 +133,6 @@ def run(ctx: StageContext) -> Path:
     """Estimate the biases, correct every sample and write bias.parquet; return its path."""
     stream = rls_stream(ctx)
     target = ctx.processed / OUTPUT
-    write_chunks(target, corrected_blocks(ctx, stream), TABLE, lambda: _metadata(ctx, stream))  # metadata after the last block: final state
+    rows = row_count(ctx.processed / ingest.OUTPUT)
+    write_chunks(target, corrected_blocks(ctx, stream), TABLE, lambda: _metadata(ctx, stream), rows)  # metadata after the last block
     return target

@@ -11,7 +11,7 @@ from pathlib import Path
 from plpipe.io.columns import CHUNK_ROWS, FUSED_FIELDS, fuse_block, numbered, upstream_provenance
 from plpipe.io.experiment import StageContext
 from plpipe.io.overlap import read_ahead
-from plpipe.io.parquet import iter_chunks, write_chunks
+from plpipe.io.parquet import iter_chunks, row_count, write_chunks
 from plpipe.stages import positions
 
 NAME = "fuse"
@@ -46,5 +46,5 @@ def run(ctx: StageContext) -> Path:
     weights = {s.name: s.weight for s in ctx.config.systems}
     meta = {"provenance": upstream_provenance(source), "weights": weights}
     target = ctx.processed / OUTPUT
-    write_chunks(target, blocks(), TABLE, meta)
+    write_chunks(target, blocks(), TABLE, meta, rows=row_count(source))
     return target

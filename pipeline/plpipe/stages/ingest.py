@@ -35,7 +35,7 @@ from plpipe.io.columns import CHUNK_ROWS
 from plpipe.io.config import LaserConfig, SystemConfig
 from plpipe.io.experiment import StageContext
 from plpipe.io.log_window import TIME, LogWindow
-from plpipe.io.logs import LogBlock, check_increasing, check_integral, open_log
+from plpipe.io.logs import LogBlock, check_increasing, check_integral, open_log, row_bound
 from plpipe.io.overlap import read_ahead
 from plpipe.io.parquet import write_chunks
 from plpipe.io.provenance import input_record, provenance
@@ -342,5 +342,6 @@ def run(ctx: StageContext) -> Path:
             document = {"provenance": provenance(ctx.config.config_hash, records), "samples": sources.kept.samples}
             return {**document, WARNINGS_KEY: sources.warnings, "coverage": _coverage(ctx, sources)}
 
-        write_chunks(target, _chunks(_timeline(ctx, sources), CHUNK_ROWS), NAME, meta)
+        rows = row_bound(ctx.config.reference.file)  # ingest keeps at most the reference's samples
+        write_chunks(target, _chunks(_timeline(ctx, sources), CHUNK_ROWS), NAME, meta, rows)
     return target

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from plpipe.io.columns import CHUNK_ROWS, pose_columns, theta_matrix, upstream_provenance
 from plpipe.io.experiment import StageContext
-from plpipe.io.parquet import iter_chunks, write_chunks
+from plpipe.io.parquet import iter_chunks, row_count, write_chunks
 from plpipe.stages import ingest
 
 NAME = "positions"
@@ -47,5 +47,5 @@ def run(ctx: StageContext) -> Path:
 
     meta = {"provenance": upstream_provenance(source)}
     target = ctx.processed / OUTPUT
-    write_chunks(target, blocks(), NAME, meta)
+    write_chunks(target, blocks(), NAME, meta, rows=row_count(source))
     return target
