@@ -336,9 +336,9 @@ def run(ctx: StageContext) -> Path:
     """Ingest the raw logs and write ingest.parquet; return its path."""
     target = ctx.processed / OUTPUT
     with _sources(ctx) as sources:
-        records = [ctx.config.input_record(), *(input_record(f, ctx.config.folder) for f in inputs(ctx))]  # the config as parsed
-
         def meta() -> dict[str, Any]:  # once every log has streamed past
+            # the inputs' hashes: computed meanwhile by the runner's stamps (plpipe.io.provenance remembers them)
+            records = [ctx.config.input_record(), *(input_record(f, ctx.config.folder) for f in inputs(ctx))]
             document = {"provenance": provenance(ctx.config.config_hash, records), "samples": sources.kept.samples}
             return {**document, WARNINGS_KEY: sources.warnings, "coverage": _coverage(ctx, sources)}
 
