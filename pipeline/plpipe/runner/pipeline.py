@@ -66,7 +66,10 @@ class ExperimentRun:
         return [s.name for s in self.stages if s.ran]
 
 
-def _stage(ctx: StageContext, stage: ModuleType, upstream_ran: str | None, running: Callable[[ModuleType], contextlib.AbstractContextManager]) -> StageReport:
+Running = Callable[[ModuleType], contextlib.AbstractContextManager]  # what surrounds a stage that runs
+
+
+def _stage(ctx: StageContext, stage: ModuleType, upstream_ran: str | None, running: Running) -> StageReport:
     """Decide and, unless it is a dry run, run one stage.
 
     The inputs are hashed in a background thread (see plpipe.io.overlap):

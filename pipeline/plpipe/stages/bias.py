@@ -134,5 +134,5 @@ def run(ctx: StageContext) -> Path:
     stream = rls_stream(ctx)
     target = ctx.processed / OUTPUT
     rows = row_count(ctx.processed / ingest.OUTPUT)
-    write_chunks(target, corrected_blocks(ctx, stream), TABLE, lambda: _metadata(ctx, stream), rows)  # metadata after the last block
+    write_chunks(target, corrected_blocks(ctx, stream), TABLE, lambda: _metadata(ctx, stream), rows)  # metadata: final state
     return target
