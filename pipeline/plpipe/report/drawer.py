@@ -39,11 +39,7 @@ from plpipe.report import worker
 if TYPE_CHECKING:
     from plpipe.report.digest import ReportDigest
 
-DRAWING_MODULES = (  # the page module first; the backends savefig would import at first use
-    "plpipe.report.html",
-    "matplotlib.backends.backend_svg",
-    "matplotlib.backends.backend_pdf",
-)
+DRAWING_MODULE = "plpipe.report.html"  # the page module; it imports matplotlib, its SVG and PDF backends, the figures
 IMPORT_NICENESS = 10  # nice value of the importing thread: it runs on what the stages leave idle [1]
 JOB_PATIENCE_S = worker.MIN_PATIENCE_S  # [s] longest wait for the child to take its job (it may still be importing)
 F_SETPIPE_SZ = 1031  # fcntl command (linux/fcntl.h): the pipe's capacity
@@ -52,7 +48,7 @@ JOB_PIPE_BYTES = 1 << 20  # [B] capacity asked for, so the job is usually writte
 
 def import_drawing() -> ModuleType:
     """Import the modules that draw the report (matplotlib among them); return the page module."""
-    return [importlib.import_module(name) for name in DRAWING_MODULES][0]
+    return importlib.import_module(DRAWING_MODULE)
 
 
 @dataclass(frozen=True)

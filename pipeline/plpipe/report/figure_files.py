@@ -1,4 +1,4 @@
-"""Save a figure once as SVG then PDF (atomically) and keep the SVG for inlining in HTML."""
+"""Save a figure as SVG and PDF from one drawing (atomically) and keep the SVG for inlining in HTML."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ from pathlib import Path
 import matplotlib
 from matplotlib.figure import Figure
 from plpipe.io.atomic import atomic_path, atomic_write_bytes
+from plpipe.report.pair_renderer import save_svg_and_pdf
 
 SVG_METADATA = re.compile(r"<metadata>.*?</metadata>\s*", re.DOTALL)  # RDF block naming external vocabularies
 PDF_COMPRESSION = 1  # zlib level of the PDF streams; matplotlib's 6 takes 20 % longer to save for 12 % smaller files
@@ -51,20 +52,19 @@ def inline_svg(svg_text: str, prefix: str) -> str:
 
 
 def save_figure(figure: Figure, name: str, figures_dir: Path) -> SavedFigure:
-    """Write ``figures_dir/<name>.svg`` then ``.pdf``.
+    """Write ``figures_dir/<name>.pdf`` and ``.svg``, both from one drawing of the figure.
 
     Text stays text in the SVG (smaller, selectable). No creation
-    date is embedded, so unchanged data give unchanged files. The figure's
-    layout is computed once, by the SVG drawing, and frozen for the PDF.
+    date is embedded, so unchanged data give unchanged files. The figure is
+    drawn once for both formats (:mod:`plpipe.report.pair_renderer`), so
+    they share one layout.
     """
     figures_dir = Path(figures_dir)
-    buffer = io.BytesIO()
-    with matplotlib.rc_context({"svg.fonttype": "none", "svg.hashsalt": "plpipe"}):  # salt: stable ids
-        figure.savefig(buffer, format="svg", metadata={"Date": None})
+    svg_text = io.StringIO()
     svg_path = figures_dir / f"{name}.svg"
     pdf_path = figures_dir / f"{name}.pdf"
-    atomic_write_bytes(svg_path, buffer.getvalue())
-    figure.set_layout_engine("none")  # keep the layout the SVG drawing computed: PDF and SVG share it
-    with atomic_path(pdf_path) as tmp, matplotlib.rc_context({"pdf.compression": PDF_COMPRESSION}):
-        figure.savefig(tmp, format="pdf", metadata={"CreationDate": None})
-    return SavedFigure(name, inline_svg(buffer.getvalue().decode("utf-8"), name), svg_path, pdf_path)
+    settings = {"svg.fonttype": "none", "svg.hashsalt": "plpipe", "pdf.compression": PDF_COMPRESSION}  # salt: stable ids
+    with atomic_path(pdf_path) as tmp, matplotlib.rc_context(settings):
+        save_svg_and_pdf(figure, svg_text, tmp)
+    atomic_write_bytes(svg_path, svg_text.getvalue().encode("utf-8"))
+    return SavedFigure(name, inline_svg(svg_text.getvalue(), name), svg_path, pdf_path)
