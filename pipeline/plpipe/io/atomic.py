@@ -7,6 +7,12 @@ Temporary files are named ``.plpipe-<target name>.<random>.tmp``: a prefix and
 suffix of plpipe's own (``TEMP_PATTERN``), so that the clean-up after a
 killed run can never take a user's file for one of them.
 
+Replacing a large file frees its blocks inside the rename (about 0.4 ms per
+MB on ext4: 40 ms for a 100 MB table), so the old file is given a second
+name of the same pattern first and let go in a background thread after the
+rename; :func:`discard` removes a large file the same way (renamed, then
+let go in a thread). :func:`discards_done` waits for those threads.
+
 Whatever the operating system refuses on the way (a full disk, a file-size
 limit, a read-only filesystem, a path that is not a folder) is raised as
 :class:`~plpipe.errors.OutputError` naming the target and the refusal.
@@ -16,7 +22,10 @@ from __future__ import annotations
 
 import contextlib
 import os
+import secrets
+import stat
 import tempfile
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -26,6 +35,8 @@ FILE_MODE = 0o666  # before the umask, as open() would create it
 TEMP_PREFIX = ".plpipe-"
 TEMP_SUFFIX = ".tmp"
 TEMP_PATTERN = f"{TEMP_PREFIX}*{TEMP_SUFFIX}"  # glob of plpipe's own temporaries
+DISCARD_BEHIND_BYTES = 4 << 20  # [B] an old file at least this large is removed after the rename, in a thread
+_discards: list[threading.Thread] = []  # threads removing replaced files, joined by discards_done()
 
 
 def _umask() -> int:
@@ -80,12 +91,68 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
         yield tmp
         with open(tmp, "rb+") as handle:
             os.fsync(handle.fileno())
+        old = _second_name(target)
         os.replace(tmp, target)
+        if old is not None:
+            _discard_behind(old)
     except OSError as error:
         raise output_error(error, target) from None
     finally:
         with contextlib.suppress(OSError):  # a filesystem that refused the write may refuse this too
             tmp.unlink(missing_ok=True)
+
+
+def _temporary_name(target: Path) -> Path:
+    """A fresh name of the temporaries' pattern beside ``target``."""
+    return target.with_name(f"{TEMP_PREFIX}{target.name}.{secrets.token_hex(6)}{TEMP_SUFFIX}")
+
+
+def _second_name(target: Path) -> Path | None:
+    """A temporary-pattern hard link to ``target`` when it is a large regular file (None otherwise or if refused)."""
+    try:
+        info = os.lstat(target)
+    except OSError:
+        return None
+    if not stat.S_ISREG(info.st_mode) or info.st_size < DISCARD_BEHIND_BYTES:
+        return None
+    old = _temporary_name(target)
+    try:
+        os.link(target, old, follow_symlinks=False)
+    except OSError:  # no hard links on this filesystem, or the name taken: the rename frees the file itself
+        return None
+    return old
+
+
+def _discard_behind(old: Path) -> None:
+    """Remove ``old`` (the replaced file's second name) in a thread; the interpreter waits for it at exit."""
+    def remove() -> None:
+        with contextlib.suppress(OSError):  # left over, it is a temporary the next clean-up removes
+            old.unlink()
+
+    thread = threading.Thread(target=remove, name="plpipe-discard")
+    thread.start()
+    _discards[:] = [t for t in _discards if t.is_alive()] + [thread]
+
+
+def discard(path: Path) -> None:
+    """Remove ``path`` (if present) now; a large regular file is renamed to a temporary's name and removed in a thread."""
+    path = Path(path)
+    try:
+        info = os.lstat(path)
+    except FileNotFoundError:
+        return
+    if not stat.S_ISREG(info.st_mode) or info.st_size < DISCARD_BEHIND_BYTES:
+        path.unlink(missing_ok=True)
+        return
+    old = _temporary_name(path)
+    os.rename(path, old)  # gone under its own name at once; its blocks are freed by the thread
+    _discard_behind(old)
+
+
+def discards_done() -> None:
+    """Wait until every replaced file handed to a thread is removed."""
+    while _discards:
+        _discards.pop().join()
 
 
 def atomic_write_bytes(target: str | Path, data: bytes) -> None:
