@@ -17,6 +17,7 @@ report uses none: no tight bounding box, no colour overrides).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import IO, Any
 
 from matplotlib.backends.backend_mixed import MixedModeRenderer
@@ -25,6 +26,20 @@ from matplotlib.backends.backend_svg import RendererSVG
 from matplotlib.figure import Figure
 
 POINTS_PER_INCH = 72.0  # [pt/in] the unit of both vector formats; the figure is drawn at this dpi
+DRAWN_BY_BOTH = (  # renderer calls passed on unchanged to the SVG, then to the PDF renderer
+    "open_group", "close_group", "draw_path", "draw_markers", "draw_path_collection", "draw_quad_mesh",
+    "draw_gouraud_triangles", "draw_image", "start_rasterizing", "stop_rasterizing", "start_filter", "stop_filter",
+)
+
+
+def _to_both(name: str) -> Callable[..., None]:
+    """A renderer method that makes the same call on the SVG renderer, then on the PDF one."""
+    def method(self: PairRenderer, *args: Any, **kwargs: Any) -> None:
+        getattr(self._svg, name)(*args, **kwargs)
+        getattr(self._pdf, name)(*args, **kwargs)
+
+    method.__name__ = name
+    return method
 
 
 class PairRenderer:
@@ -55,46 +70,6 @@ class PairRenderer:
     def new_gc(self) -> Any:
         return self._pdf.new_gc()
 
-    def _both(self, method: str, *args: Any, **kwargs: Any) -> None:
-        getattr(self._svg, method)(*args, **kwargs)
-        getattr(self._pdf, method)(*args, **kwargs)
-
-    def open_group(self, *args: Any, **kwargs: Any) -> None:
-        self._both("open_group", *args, **kwargs)
-
-    def close_group(self, *args: Any, **kwargs: Any) -> None:
-        self._both("close_group", *args, **kwargs)
-
-    def draw_path(self, *args: Any, **kwargs: Any) -> None:
-        self._both("draw_path", *args, **kwargs)
-
-    def draw_markers(self, *args: Any, **kwargs: Any) -> None:
-        self._both("draw_markers", *args, **kwargs)
-
-    def draw_path_collection(self, *args: Any, **kwargs: Any) -> None:
-        self._both("draw_path_collection", *args, **kwargs)
-
-    def draw_quad_mesh(self, *args: Any, **kwargs: Any) -> None:
-        self._both("draw_quad_mesh", *args, **kwargs)
-
-    def draw_gouraud_triangles(self, *args: Any, **kwargs: Any) -> None:
-        self._both("draw_gouraud_triangles", *args, **kwargs)
-
-    def draw_image(self, *args: Any, **kwargs: Any) -> None:
-        self._both("draw_image", *args, **kwargs)
-
-    def start_rasterizing(self) -> None:
-        self._both("start_rasterizing")
-
-    def stop_rasterizing(self) -> None:
-        self._both("stop_rasterizing")
-
-    def start_filter(self) -> None:
-        self._both("start_filter")
-
-    def stop_filter(self, filter_func: Any) -> None:
-        self._both("stop_filter", filter_func)
-
     def _pdf_y(self, y: float) -> float:
         """The PDF renderer's y of a point the SVG renderer places at ``y`` (the same while both rasterise)."""
         if self._svg.flipy() == self._pdf.flipy():
@@ -109,6 +84,10 @@ class PairRenderer:
     def draw_tex(self, gc: Any, x: float, y: float, s: str, prop: Any, angle: float, *, mtext: Any = None) -> None:
         self._svg.draw_tex(gc, x, y, s, prop, angle, mtext=mtext)
         self._pdf.draw_tex(gc, x, self._pdf_y(y), s, prop, angle, mtext=mtext)
+
+
+for _name in DRAWN_BY_BOTH:
+    setattr(PairRenderer, _name, _to_both(_name))
 
 
 def save_svg_and_pdf(figure: Figure, svg_stream: IO[str], pdf_target: Any) -> None:
