@@ -36,7 +36,7 @@ def test_a_large_old_file_is_removed_by_a_thread_after_the_rename(tmp_path, monk
     real_unlink = type(target).unlink
 
     def held_unlink(path, *args, **kwargs):
-        if threading.current_thread().name == "plpipe-discard":
+        if threading.current_thread().name == "background-_unlink_quietly":
             release.wait(5)  # the replaced file's second name: removed only once the test lets it
         return real_unlink(path, *args, **kwargs)
 
@@ -92,6 +92,6 @@ def test_a_run_waits_for_its_discards(tmp_path, monkeypatch):
     options = RunOptions(processed_root=tmp_path / "processed", reports_root=tmp_path / "reports", force=True)
     for _ in range(2):  # the second run replaces every output
         run_experiment(DEMO, options)
-        assert not any(t.is_alive() for t in atomic._discards)
+        assert not atomic._discards
         assert not [p for p in tmp_path.rglob(TEMP_PATTERN)]
     assert len(handed) >= 5  # the five tables at least

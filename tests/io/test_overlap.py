@@ -141,3 +141,17 @@ def test_background_error_is_raised_by_result():
     pending = Background(call)
     with pytest.raises(OSError, match="no such file"):
         pending.result()
+
+
+@pytest.mark.parametrize("finish_at_exit", [True, False])
+def test_the_interpreter_waits_at_exit_only_for_a_call_that_must_finish(tmp_path, finish_at_exit):
+    import subprocess
+    import sys
+
+    marker = tmp_path / "done"
+    script = (
+        "import time\nfrom pathlib import Path\nfrom plpipe.io.overlap import Background\n"
+        f"Background(lambda: (time.sleep(0.5), Path({str(marker)!r}).write_text('x')), finish_at_exit={finish_at_exit})\n"
+    )
+    subprocess.run([sys.executable, "-c", script], check=True, timeout=60)
+    assert marker.exists() is finish_at_exit

@@ -25,18 +25,18 @@ import os
 import secrets
 import stat
 import tempfile
-import threading
 from collections.abc import Iterator
 from pathlib import Path
 
 from plpipe.errors import OutputError
+from plpipe.io.overlap import Background
 
 FILE_MODE = 0o666  # before the umask, as open() would create it
 TEMP_PREFIX = ".plpipe-"
 TEMP_SUFFIX = ".tmp"
 TEMP_PATTERN = f"{TEMP_PREFIX}*{TEMP_SUFFIX}"  # glob of plpipe's own temporaries
 DISCARD_BEHIND_BYTES = 4 << 20  # [B] an old file at least this large is removed after the rename, in a thread
-_discards: list[threading.Thread] = []  # threads removing replaced files, joined by discards_done()
+_discards: list[Background] = []  # removals of replaced files under way, awaited by discards_done()
 
 
 def _umask() -> int:
@@ -123,15 +123,14 @@ def _second_name(target: Path) -> Path | None:
     return old
 
 
+def _unlink_quietly(path: Path) -> None:
+    with contextlib.suppress(OSError):  # left over, it is a temporary the next clean-up removes
+        path.unlink()
+
+
 def _discard_behind(old: Path) -> None:
     """Remove ``old`` (the replaced file's second name) in a thread; the interpreter waits for it at exit."""
-    def remove() -> None:
-        with contextlib.suppress(OSError):  # left over, it is a temporary the next clean-up removes
-            old.unlink()
-
-    thread = threading.Thread(target=remove, name="plpipe-discard")
-    thread.start()
-    _discards[:] = [t for t in _discards if t.is_alive()] + [thread]
+    _discards.append(Background(_unlink_quietly, old, finish_at_exit=True))
 
 
 def discard(path: Path) -> None:
@@ -152,7 +151,7 @@ def discard(path: Path) -> None:
 def discards_done() -> None:
     """Wait until every replaced file handed to a thread is removed."""
     while _discards:
-        _discards.pop().join()
+        _discards.pop().result()
 
 
 def atomic_write_bytes(target: str | Path, data: bytes) -> None:

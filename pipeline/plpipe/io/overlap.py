@@ -80,13 +80,15 @@ class Background:
     """One call running in a background thread from the moment it is made.
 
     :meth:`result` waits for it and returns its value, or raises its error;
-    it may be called any number of times.
+    it may be called any number of times. The interpreter does not wait for
+    the call at exit unless ``finish_at_exit`` is set.
     """
 
-    def __init__(self, call: Callable[..., Item], *args: Any) -> None:
+    def __init__(self, call: Callable[..., Item], *args: Any, finish_at_exit: bool = False) -> None:
         self._value: Any = None
         self._error: BaseException | None = None
-        self._thread = threading.Thread(target=self._run, args=(call, args), name=f"background-{getattr(call, '__name__', 'call')}", daemon=True)
+        name = f"background-{getattr(call, '__name__', 'call')}"
+        self._thread = threading.Thread(target=self._run, args=(call, args), name=name, daemon=not finish_at_exit)
         self._thread.start()
 
     def _run(self, call: Callable[..., Any], args: tuple[Any, ...]) -> None:
