@@ -107,13 +107,18 @@ def _temporary_name(target: Path) -> Path:
     return target.with_name(f"{TEMP_PREFIX}{target.name}.{secrets.token_hex(6)}{TEMP_SUFFIX}")
 
 
+def _freed_behind(info: os.stat_result) -> bool:
+    """Whether a file with this ``lstat`` is worth freeing in a thread: a regular file of DISCARD_BEHIND_BYTES or more."""
+    return stat.S_ISREG(info.st_mode) and info.st_size >= DISCARD_BEHIND_BYTES
+
+
 def _second_name(target: Path) -> Path | None:
     """A temporary-pattern hard link to ``target`` when it is a large regular file (None otherwise or if refused)."""
     try:
         info = os.lstat(target)
     except OSError:
         return None
-    if not stat.S_ISREG(info.st_mode) or info.st_size < DISCARD_BEHIND_BYTES:
+    if not _freed_behind(info):
         return None
     old = _temporary_name(target)
     try:
@@ -140,7 +145,7 @@ def discard(path: Path) -> None:
         info = os.lstat(path)
     except FileNotFoundError:
         return
-    if not stat.S_ISREG(info.st_mode) or info.st_size < DISCARD_BEHIND_BYTES:
+    if not _freed_behind(info):
         path.unlink(missing_ok=True)
         return
     old = _temporary_name(path)

@@ -94,7 +94,8 @@ def write_chunks(
                         schema = _schema(list(chunk), table_units(table, chunk))
                         writer = pq.ParquetWriter(hashing, schema, **WRITE_OPTIONS)
                     batch = _batch(schema, chunk)
-                    held.add({name: column_values(column) for name, column in zip(schema.names, batch.columns)})
+                    if held.enabled:  # a table that is not held (a long log's) costs nothing here
+                        held.add({name: column_values(column) for name, column in zip(schema.names, batch.columns)})
                     behind.submit(_write_and_flush, writer, batch, flush)
                 if writer is None:
                     raise ValueError("write_chunks needs at least one chunk")
