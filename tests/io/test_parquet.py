@@ -1,10 +1,14 @@
 """Parquet writer: chunks written in the background, atomically, errors surfacing."""
 
+import os
+
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
 from plpipe.errors import OutputError
+from plpipe.io import atomic
 from plpipe.io.parquet import iter_chunks, read_metadata, write_chunks
+from plpipe.io.provenance import file_sha256
 
 ROWS = 1000
 
@@ -27,6 +31,22 @@ def test_chunks_arrive_in_order_with_units_and_metadata(tmp_path):
     assert pq.ParquetFile(target).metadata.num_row_groups == 5
     assert pq.read_schema(target).field("mle_x").metadata[b"unit"] == b"m"
     assert read_metadata(target) == {"samples": 5 * ROWS}
+
+
+@pytest.mark.parametrize("old_chunks", [2, 60])
+def test_a_table_written_over_its_discarded_version_reads_back_whole(tmp_path, monkeypatch, old_chunks):
+    monkeypatch.setattr(atomic, "DISCARD_BEHIND_BYTES", 1)  # set aside whatever its size
+    target = tmp_path / "fused.parquet"
+    write_chunks(target, _chunks(old_chunks), "fused", {"samples": old_chunks * ROWS})
+    old_inode = os.stat(target).st_ino
+    atomic.discard([target])
+    write_chunks(target, _chunks(5), "fused", {"samples": 5 * ROWS})  # shorter or longer than the old version
+    assert os.stat(target).st_ino == old_inode
+    got = next(iter_chunks(target, ["t", "mle_x"], 100 * ROWS))
+    np.testing.assert_array_equal(got["mle_x"], np.concatenate([c["mle_x"] for c in _chunks(5)]))
+    assert read_metadata(target) == {"samples": 5 * ROWS}
+    assert file_sha256(target, fresh=True) == file_sha256(target)  # the hash remembered as written is the file's
+    atomic.discards_done()
 
 
 def test_columns_are_required_and_nan_survives(tmp_path):

@@ -83,7 +83,7 @@ def write_chunks(
     producer leaves no file behind.
     """
     held = Collector(path, rows)  # the blocks as written, for the later stages of this run (plpipe.io.held)
-    with atomic_path(path) as tmp, open(tmp, "wb", buffering=0) as sink:
+    with atomic_path(path, overwrite=True) as tmp, open(tmp, "r+b", buffering=0) as sink:  # maybe over an old version
         hashing = _HashingSink(sink)
         flush = os.open(tmp, os.O_RDONLY)  # any descriptor of the file: fdatasync on it flushes the file's pages
         writer = None
@@ -105,6 +105,7 @@ def write_chunks(
             if writer is not None:
                 writer.close()
             os.close(flush)
+        sink.truncate(hashing.position)  # the end of what an old version held beyond
     remember_sha256(path, hashing.digest.hexdigest())  # the stage record stamps it without reading it back
     held.keep(path)
 

@@ -107,13 +107,15 @@ def _owned(ctx: StageContext, path: Path) -> bool:
 def remove_downstream(ctx: StageContext, stage: ModuleType) -> None:
     """Remove the records, then the outputs, of every stage after ``stage`` (they describe what it replaced).
 
-    Large outputs are renamed away at once and their blocks freed in a
-    thread (:func:`plpipe.io.atomic.discard`): about 0.1 s at 1M samples.
+    Large outputs are renamed away at once and set aside: the later
+    stages of this run write their new tables over the old blocks
+    (:func:`plpipe.io.atomic.discard`), and what no stage writes again is
+    let go when the run ends.
     """
-    for later in STAGES[STAGES.index(stage) + 1 :]:
-        cache.remove_record(ctx.processed, later.NAME)
-        for path in later.outputs(ctx):
-            discard(path)
+    later = STAGES[STAGES.index(stage) + 1 :]
+    for each in later:
+        cache.remove_record(ctx.processed, each.NAME)
+    discard(path for each in later for path in each.outputs(ctx))
 
 
 def run_experiment(
