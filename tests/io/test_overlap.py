@@ -3,7 +3,7 @@
 import threading
 
 import pytest
-from plpipe.io.overlap import Background, WriteBehind, read_ahead
+from plpipe.io.overlap import Background, InOrder, WriteBehind, read_ahead
 
 
 def test_items_arrive_in_order_each_computed_once():
@@ -115,6 +115,54 @@ def test_the_callers_error_wins_and_the_write_in_flight_finishes():
         behind.submit(write, 0)
         raise KeyError("producer failed")
     assert finished.is_set()
+
+
+def test_in_order_runs_every_call_in_order_in_one_other_thread_and_the_block_waits_for_them():
+    seen, threads, release = [], set(), threading.Event()
+
+    def work(item):
+        release.wait(5)
+        seen.append(item)
+        threads.add(threading.get_ident())
+
+    with InOrder("test", waiting=100) as line:
+        for item in range(50):
+            line.call(work, item)  # returns at once: nothing has run yet
+        assert seen == []
+        release.set()
+    assert seen == list(range(50))  # all of them, in order, once the block is left
+    assert threads and threading.get_ident() not in threads and len(threads) == 1
+
+
+def test_in_order_holds_at_most_its_waiting_calls():
+    release, calls = threading.Event(), []
+    line = InOrder("test", waiting=2)
+    queued = Background(lambda: [line.call(lambda i: (release.wait(5), calls.append(i)), i) for i in range(6)])
+    assert not release.wait(0.2)
+    assert calls == [] and queued._thread.is_alive()  # the caller waits: one call running, two in line
+    release.set()
+    queued.result()
+    line.__exit__(None, None, None)
+    assert calls == list(range(6))
+
+
+def test_in_order_raises_an_error_at_the_next_call_or_when_the_block_ends_and_drops_the_rest():
+    ran = []
+
+    def fail():
+        raise ValueError("hash failed")
+
+    with pytest.raises(ValueError, match="hash failed"):
+        with InOrder("test") as line:
+            line.call(fail)
+            line.call(ran.append, 1)  # dropped once an earlier call failed
+    assert ran == []
+    line = InOrder("test")
+    line.call(fail)
+    with pytest.raises(ValueError, match="hash failed"):
+        for _ in range(1000):  # the failure is seen at a later call
+            line.call(ran.append, 2)
+    line.__exit__(ValueError, None, None)  # the caller's own error: nothing more raised
 
 
 def test_background_runs_at_once_in_another_thread_and_returns_its_value():

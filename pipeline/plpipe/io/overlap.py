@@ -1,4 +1,4 @@
-"""Read-ahead, write-behind and one call in the background: every thread plpipe starts.
+"""Read-ahead, write-behind, calls in order and one call in the background: every thread plpipe starts.
 
 numpy's whole-column operations, the compiled RLS recursion, Arrow's readers
 and its encoders release the GIL, so one background thread genuinely runs
@@ -10,6 +10,7 @@ Where each is used, and what it saves, is listed in docs/performance.md.
 
 from __future__ import annotations
 
+import queue
 import threading
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -74,6 +75,50 @@ class WriteBehind:
                 self._pending.exception()  # let the write in flight finish; the caller's error is the one raised
         finally:
             self._pool.shutdown(wait=True)
+
+
+class InOrder:
+    """Calls run one after the other, in the order given, in a background thread; the caller goes on at once.
+
+    For work on data the caller hands over and never changes (the bytes of a
+    file to hash). Use as a context manager: leaving the block waits until
+    every call has run, and :meth:`call` raises the error of an earlier one.
+    At most ``waiting`` calls wait in line (beyond, :meth:`call` waits too),
+    so what they hold stays bounded. After a call has failed the later ones
+    are dropped.
+    """
+
+    def __init__(self, name: str, waiting: int = 64) -> None:
+        self._line: queue.Queue[tuple[Callable[..., Any], tuple[Any, ...]] | None] = queue.Queue(maxsize=waiting)
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._serve, name=name, daemon=True)
+        self._thread.start()
+
+    def call(self, work: Callable[..., Any], *args: Any) -> None:
+        """Queue ``work(*args)``."""
+        self._raise()
+        self._line.put((work, args))
+
+    def _serve(self) -> None:
+        while (item := self._line.get()) is not None:
+            if self._error is None:
+                try:
+                    item[0](*item[1])
+                except BaseException as error:  # raised in the caller's thread
+                    self._error = error
+
+    def _raise(self) -> None:
+        if self._error is not None:
+            raise self._error
+
+    def __enter__(self) -> InOrder:
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, error: BaseException | None, trace: TracebackType | None) -> None:
+        self._line.put(None)
+        self._thread.join()
+        if kind is None:
+            self._raise()
 
 
 class Background:

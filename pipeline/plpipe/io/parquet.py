@@ -21,7 +21,7 @@ from plpipe.io.atomic import atomic_path
 from plpipe.io.contract import table_units
 from plpipe.io.held import Collector, held_chunks
 from plpipe.io.lazy import lazy_module
-from plpipe.io.overlap import WriteBehind
+from plpipe.io.overlap import InOrder, WriteBehind
 from plpipe.io.provenance import remember_sha256
 
 pa = lazy_module("pyarrow")
@@ -83,8 +83,12 @@ def write_chunks(
     producer leaves no file behind.
     """
     held = Collector(path, rows)  # the blocks as written, for the later stages of this run (plpipe.io.held)
-    with atomic_path(path, overwrite=True) as tmp, open(tmp, "r+b", buffering=0) as sink:  # maybe over an old version
-        hashing = _HashingSink(sink)
+    with (
+        atomic_path(path, overwrite=True) as tmp,
+        open(tmp, "r+b", buffering=0) as sink,  # maybe over an old version
+        InOrder("sha256") as hasher,
+    ):
+        hashing = _HashingSink(sink, hasher)
         flush = os.open(tmp, os.O_RDONLY)  # any descriptor of the file: fdatasync on it flushes the file's pages
         writer = None
         try:
@@ -106,18 +110,23 @@ def write_chunks(
                 writer.close()
             os.close(flush)
         sink.truncate(hashing.position)  # the end of what an old version held beyond
-    remember_sha256(path, hashing.digest.hexdigest())  # the stage record stamps it without reading it back
+    remember_sha256(path, hashing.digest.hexdigest())  # (every byte hashed: the hasher's block is left) the record stamps it unread
     held.keep(path)
 
 
 class _HashingSink:
-    """A binary file that hashes (SHA-256) every byte written through it; Parquet writes its files front to back."""
+    """A binary file that hashes (SHA-256) every byte written through it; Parquet writes its files front to back.
 
-    def __init__(self, file: Any) -> None:
+    The hashing runs in a thread of its own (``hasher``), off the writer's:
+    Arrow hands each piece over as ``bytes``, which nothing changes later.
+    """
+
+    def __init__(self, file: Any, hasher: InOrder) -> None:
         self.file, self.digest, self.position, self.closed = file, hashlib.sha256(), 0, False
+        self.hasher = hasher
 
     def write(self, data: bytes) -> int:
-        self.digest.update(data)
+        self.hasher.call(self.digest.update, bytes(data))  # a copy only if Arrow ever hands over a view
         self.position += len(data)
         return self.file.write(data)
 
