@@ -69,8 +69,9 @@ def write_chunks(
         gives every column's unit and refuses columns it does not know.
     metadata : mapping, or callable returning one
         JSON-serialisable document stored under the file metadata key
-        ``plpipe``; a callable is called after the last chunk, so a stage can
-        store what it learnt while streaming (diagnostics, sample counts).
+        ``plpipe``; a callable is called after the last chunk (while that
+        chunk is written), so a stage can store what it learnt while
+        streaming (diagnostics, sample counts, coverage).
     rows : int, optional
         Most rows the chunks will hold, when known in advance: a table known
         to fit is held for the later stages of a run (:mod:`plpipe.io.held`).
@@ -103,7 +104,7 @@ def write_chunks(
                     behind.submit(_write_and_flush, writer, batch, flush)
                 if writer is None:
                     raise ValueError("write_chunks needs at least one chunk")
-            document = metadata() if callable(metadata) else metadata
+                document = metadata() if callable(metadata) else metadata  # while the last row group is written
             writer.add_key_value_metadata({METADATA_KEY: json.dumps(document, sort_keys=True, allow_nan=False)})
         finally:
             if writer is not None:
