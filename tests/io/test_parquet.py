@@ -98,3 +98,29 @@ def test_a_failing_background_write_is_raised(tmp_path, monkeypatch):
         write_chunks(target, _chunks(4), "fused", {})
     assert calls and len(calls) <= 2  # stopped at the first failed write (at most one more in flight)
     assert not target.exists()
+
+
+def test_every_row_group_is_flushed_by_its_own_thread_before_the_rename(tmp_path, monkeypatch):
+    import threading
+
+    target = tmp_path / "fused.parquet"
+    events, real_fdatasync, real_fsync, real_replace = [], os.fdatasync, os.fsync, os.replace
+    monkeypatch.setattr(os, "fdatasync", lambda fd: (events.append(("fdatasync", threading.current_thread().name)), real_fdatasync(fd))[1])
+    monkeypatch.setattr(os, "fsync", lambda fd: (events.append(("fsync", threading.current_thread().name)), real_fsync(fd))[1])
+    monkeypatch.setattr(os, "replace", lambda *a, **k: (events.append(("replace", "")), real_replace(*a, **k))[1])
+    write_chunks(target, _chunks(5), "fused", {})
+    kinds = [kind for kind, _ in events]
+    assert kinds == ["fdatasync"] * 5 + ["fsync", "replace"]  # one per row group, all before the final fsync and the rename
+    assert {name for kind, name in events if kind == "fdatasync"} == {"fdatasync"}  # not the writer's thread
+
+
+def test_a_failing_flush_is_raised_and_leaves_no_file(tmp_path, monkeypatch):
+    target = tmp_path / "fused.parquet"
+
+    def refuse(fd):
+        raise OSError(5, "Input/output error")
+
+    monkeypatch.setattr(os, "fdatasync", refuse)
+    with pytest.raises(OutputError, match="fused.parquet: cannot write: Input/output error"):
+        write_chunks(target, _chunks(4), "fused", {})
+    assert not target.exists() and list(tmp_path.iterdir()) == []

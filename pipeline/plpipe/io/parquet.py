@@ -11,6 +11,7 @@ import hashlib
 import json
 import os
 from collections.abc import Callable, Collection, Iterable, Iterator, Mapping
+from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -93,7 +94,7 @@ def write_chunks(
         flush = os.open(tmp, os.O_RDONLY)  # any descriptor of the file: fdatasync on it flushes the file's pages
         writer = None
         try:
-            with WriteBehind("parquet-writer") as behind:
+            with InOrder("fdatasync", waiting=2) as syncer, WriteBehind("parquet-writer") as behind:  # left in this order
                 for chunk in chunks:
                     if writer is None:
                         schema = _schema(list(chunk), table_units(table, chunk))
@@ -101,7 +102,7 @@ def write_chunks(
                     batch = _batch(schema, chunk)
                     if held.enabled:  # a table that is not held (a long log's) costs nothing here
                         held.add({name: column_values(column) for name, column in zip(schema.names, batch.columns)})
-                    behind.submit(_write_and_flush, writer, batch, flush)
+                    behind.submit(_write_and_flush, writer, batch, partial(syncer.call, os.fdatasync, flush))
                 if writer is None:
                     raise ValueError("write_chunks needs at least one chunk")
                 document = metadata() if callable(metadata) else metadata  # while the last row group is written
@@ -141,14 +142,15 @@ class _HashingSink:
         self.closed = True
 
 
-def _write_and_flush(writer: pq.ParquetWriter, batch: pa.RecordBatch, flush: int) -> None:
-    """Write one row group, then push the file's pages to disk while the next chunk is computed.
+def _write_and_flush(writer: pq.ParquetWriter, batch: pa.RecordBatch, flush: Callable[[], None]) -> None:
+    """Write one row group, then have the file's pages pushed to disk while the next ones are encoded.
 
-    The rename in :func:`plpipe.io.atomic.atomic_path` is preceded by an
-    fsync; flushing as the file grows leaves that fsync little to wait for.
+    ``flush`` queues an fdatasync in a thread of its own (the writer goes on
+    encoding meanwhile); the fsync before the rename in
+    :func:`plpipe.io.atomic.atomic_path` then has little left to wait for.
     """
     writer.write_batch(batch)
-    os.fdatasync(flush)
+    flush()
 
 
 def write_table(path: str | Path, columns: Mapping[str, np.ndarray], table: str, metadata: Mapping[str, Any]) -> None:
