@@ -125,6 +125,21 @@ def test_regressors_three_systems_by_hand():
         np.testing.assert_array_equal(z[n], np.r_[x[1][n] - x[0][n], x[2][n] - x[0][n]])
 
 
+def test_regressors_written_into_used_memory_are_the_fresh_ones_exactly():
+    rng = np.random.default_rng(0)
+    J = [rng.normal(size=(5, 2, k)) for k in (3, 2, 1)]
+    x = [rng.normal(size=(5, 2)) for _ in range(3)]
+    fresh, z = rls.bias_regressors(J, x)
+    used = np.full((4, 6, 5), np.nan)  # what an earlier part left: nothing of it may remain, the zero blocks included
+    H, z_out = rls.bias_regressors(J, x, out=used)
+    assert np.shares_memory(H, used)
+    np.testing.assert_array_equal(H, fresh)
+    np.testing.assert_array_equal(z_out, z)
+    for wrong in (np.zeros((4, 6, 4)), np.zeros((4, 6, 5), dtype=np.float32), np.zeros((4, 5, 6)).transpose(0, 2, 1)):
+        with pytest.raises(NumericalError, match="out must be C-contiguous float64"):
+            rls.bias_regressors(J, x, out=wrong)
+
+
 def test_regressors_linearise_the_position_differences():
     # z(theta + d) - z(theta) = -H d to first order: H is the derivative of -z w.r.t. the biases
     angles, H, z = synthetic(5)

@@ -171,7 +171,7 @@ def _check_finite(array: np.ndarray, name: str, first_sample: int = 0) -> None:
 
 
 def bias_regressors(
-    jacobians: Sequence[np.ndarray], positions: Sequence[np.ndarray]
+    jacobians: Sequence[np.ndarray], positions: Sequence[np.ndarray], out: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """Stack Eq. 32 for N systems: ``H_n Theta = z_n`` (Eq. 33).
 
@@ -185,12 +185,18 @@ def bias_regressors(
         reference first.
     positions : sequence of N ndarray, shapes (n, 2)
         End-effector (x, y) of each system at its measured angles [m].
+    out : ndarray, shape (2 (N - 1), p, n), optional
+        C-contiguous memory to write H into, every element of it (the
+        previous call's ``H.transpose(1, 2, 0)`` when n is the same: 19 MB
+        for 65536 samples of three 3-joint chains, freshly allocated and
+        zeroed otherwise).
 
     Returns
     -------
     H : ndarray, shape (n, 2 (N - 1), p)
         Regressors, p = sum k_i, columns in config order [m/rad]; a view
-        of memory laid out samples last, as the FAST engine reads it.
+        of memory laid out samples last, as the FAST engine reads it
+        (of ``out`` when given).
     z : ndarray, shape (n, 2 (N - 1))
         Position differences x_i - x_0 [m], likewise.
     """
@@ -205,7 +211,14 @@ def bias_regressors(
         _check_finite(jac, f"system {i} Jacobian")
         _check_finite(pos, f"system {i} position")
     offsets = np.cumsum([0] + [jac.shape[2] for jac in jacobians])
-    H = np.zeros((2 * (len(jacobians) - 1), offsets[-1], n))  # samples last in memory (the RLS engine's layout)
+    shape = (2 * (len(jacobians) - 1), int(offsets[-1]), n)
+    if out is None:
+        H = np.zeros(shape)  # samples last in memory (the RLS engine's layout)
+    elif out.shape != shape or out.dtype != np.float64 or not out.flags.c_contiguous:
+        raise NumericalError(f"out must be C-contiguous float64 of shape {shape}, got {out.dtype} {out.shape}")
+    else:
+        H = out
+        H[...] = 0.0
     z = np.empty((2 * (len(jacobians) - 1), n))
     for i in range(1, len(jacobians)):
         rows = slice(2 * (i - 1), 2 * i)

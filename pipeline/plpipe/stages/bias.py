@@ -72,16 +72,31 @@ def _blocks(ctx: StageContext) -> Iterator[Block]:
     return numbered(iter_chunks(ctx.processed / ingest.OUTPUT, _wanted(ctx), BLOCK_ROWS))
 
 
-def _regressors(ctx: StageContext, block: Block) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-    """H and z of Eq. 32 at the measured angles, REGRESSOR_ROWS samples at a time (never a whole block's H)."""
-    _, columns = block
-    jacobians, points = [], []
-    for system in ctx.config.systems:
-        x, y, _, jacobian = pose_and_jacobian(theta_matrix(system, columns), system.links_m, system.base_m, system.base_angle_rad)
-        jacobians.append(jacobian)
-        points.append(np.stack([x, y], axis=1))
-    for part in tiles(columns["t"].size, REGRESSOR_ROWS):
-        yield bias_regressors([j[part] for j in jacobians], [x[part] for x in points])
+class _Regressors:
+    """H and z of Eq. 32 at the measured angles, REGRESSOR_ROWS samples at a time (never a whole block's H).
+
+    One H is written over part after part: the recursion is done with a
+    part before it asks for the next, and a fresh H of 65536 samples costs
+    its page faults and zeroing every time.
+    """
+
+    def __init__(self, ctx: StageContext) -> None:
+        self.ctx = ctx
+        self.memory: np.ndarray | None = None  # the last part's H, samples last
+
+    def __call__(self, block: Block) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        _, columns = block
+        jacobians, points = [], []
+        for system in self.ctx.config.systems:
+            x, y, _, jacobian = pose_and_jacobian(theta_matrix(system, columns), system.links_m, system.base_m, system.base_angle_rad)
+            jacobians.append(jacobian)
+            points.append(np.stack([x, y], axis=1))
+        for part in tiles(columns["t"].size, REGRESSOR_ROWS):
+            samples = jacobians[0][part].shape[0]
+            reuse = self.memory if self.memory is not None and self.memory.shape[-1] == samples else None
+            H, z = bias_regressors([j[part] for j in jacobians], [x[part] for x in points], out=reuse)
+            self.memory = H.transpose(1, 2, 0)
+            yield H, z
 
 
 def _corrected(ctx: StageContext, block: Block, theta_bias: np.ndarray) -> dict[str, np.ndarray]:
@@ -114,7 +129,7 @@ def rls_stream(ctx: StageContext) -> RlsStream[Block]:
     rls = ctx.rls
     samples = int(read_metadata(ctx.processed / ingest.OUTPUT).get("samples", 0))
     return RlsStream(
-        lambda: _blocks(ctx), lambda block: _regressors(ctx, block),
+        lambda: _blocks(ctx), _Regressors(ctx),
         rls.forgetting_factor, prior_variance(ctx), rls.mode, rls.engine, samples,
     )
 
