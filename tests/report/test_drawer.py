@@ -84,6 +84,23 @@ def test_a_child_without_a_job_is_killed_and_reaped():
     drawer.stop(None)
 
 
+@pytest.mark.parametrize("arrived", [False, True])
+def test_the_child_rehearses_only_while_its_job_has_not_arrived(monkeypatch, arrived):
+    import threading
+    import types
+
+    rehearsals = []
+    page = types.SimpleNamespace(rehearse=lambda: rehearsals.append(threading.current_thread().name))
+    monkeypatch.setattr(drawer, "import_drawing", lambda: page)
+    event = threading.Event()
+    if arrived:
+        event.set()
+    from plpipe.io.overlap import Background
+
+    assert Background(drawer._import_meekly, event).result() is page  # in a thread: it lowers its own priority
+    assert rehearsals == ([] if arrived else ["background-_import_meekly"])
+
+
 def test_without_fork_the_report_is_rendered_here(inputs, tmp_path, monkeypatch):
     monkeypatch.setattr(worker, "FORK_AVAILABLE", False)
     assert drawer.start() is None

@@ -5,8 +5,11 @@ from __future__ import annotations
 import dataclasses
 import os
 import re
+import subprocess
+import sys
 import xml.etree.ElementTree as ET
 from collections import Counter
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -265,3 +268,27 @@ def test_a_failed_report_leaves_no_worker_behind(make_inputs, tmp_path, monkeypa
         render_report(make_inputs(samples=3000), tmp_path)
     with pytest.raises(ChildProcessError):  # no child process at all, not even a zombie
         os.waitpid(-1, os.WNOHANG)
+
+
+REHEARSED = """
+import sys
+from pathlib import Path
+from plpipe.report import html
+from tests.helpers.report_fixtures import build_inputs
+inputs = build_inputs(samples=3000)
+if sys.argv[2] == "rehearsed":
+    html.rehearse()
+html.render_report(inputs, Path(sys.argv[1]), parallel=False)
+"""
+
+
+def test_a_rehearsal_changes_no_byte_of_the_first_report(tmp_path):
+    """The drawing child rehearses (plpipe.report.drawer): each report drawn as the first of a fresh process, with and without."""
+    root = Path(__file__).resolve().parents[2]
+    files = {}
+    for how in ("plain", "rehearsed"):
+        out_dir = tmp_path / how
+        subprocess.run([sys.executable, "-c", REHEARSED, str(out_dir), how], cwd=root, check=True, timeout=120)
+        files[how] = {p.relative_to(out_dir): p.read_bytes() for p in sorted(out_dir.rglob("*")) if p.is_file()}
+    assert len(files["plain"]) == 1 + 2 * len(FIGURE_NAMES) + 3 * 3
+    assert files["plain"] == files["rehearsed"]

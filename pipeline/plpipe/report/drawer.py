@@ -85,23 +85,31 @@ def start() -> Drawer | None:
 def _serve(jobs: int, parents_end: int) -> Path:
     """In the child: import (in a thread of low priority) while waiting for the job, then render the report."""
     os.close(parents_end)  # only the parent writes: the end of the job is the end of the pipe
-    importing = Background(_import_meekly)
+    arrived = threading.Event()
+    importing = Background(_import_meekly, arrived)
     with os.fdopen(jobs, "rb") as stream:
         digest, out_dir, parallel = pickle.loads(stream.read())  # sent by our own parent
+    arrived.set()
     return importing.result().render_report(digest, out_dir, parallel=parallel)
 
 
-def _import_meekly() -> ModuleType:
+def _import_meekly(arrived: threading.Event) -> ModuleType:
     """:func:`import_drawing` with this thread's priority lowered, so the stages running meanwhile keep their cores.
 
     On Linux a thread has its own nice value: the thread that renders the
     report afterwards (and the worker it forks) keeps the normal priority.
+    Unless the job has ``arrived`` already, the drawing is then rehearsed
+    (:func:`plpipe.report.html.rehearse`, about 0.1 s), so the report pays
+    no first-use costs.
     """
     try:
         os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), IMPORT_NICENESS)
     except OSError:  # never for a higher nice value; the import is merely not yielding then
         pass
-    return import_drawing()
+    page = import_drawing()
+    if not arrived.is_set():  # a short run's job may be here already: drawn at once instead
+        page.rehearse()
+    return page
 
 
 def _send(pipe: int, payload: bytes, patience_s: float) -> bool:

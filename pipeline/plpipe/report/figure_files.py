@@ -14,6 +14,7 @@ from plpipe.report.pair_renderer import save_svg_and_pdf
 
 SVG_METADATA = re.compile(r"<metadata>.*?</metadata>\s*", re.DOTALL)  # RDF block naming external vocabularies
 PDF_COMPRESSION = 1  # zlib level of the PDF streams; matplotlib's 6 takes 20 % longer to save for 12 % smaller files
+SAVE_SETTINGS = {"svg.fonttype": "none", "svg.hashsalt": "plpipe", "pdf.compression": PDF_COMPRESSION}  # salt: stable ids
 SVG_ID_TOKENS = (' id="', "url(#", 'href="#')  # an id attribute and the two ways SVG refers to one
 
 
@@ -63,8 +64,13 @@ def save_figure(figure: Figure, name: str, figures_dir: Path) -> SavedFigure:
     svg_text = io.StringIO()
     svg_path = figures_dir / f"{name}.svg"
     pdf_path = figures_dir / f"{name}.pdf"
-    settings = {"svg.fonttype": "none", "svg.hashsalt": "plpipe", "pdf.compression": PDF_COMPRESSION}  # salt: stable ids
-    with atomic_path(pdf_path) as tmp, matplotlib.rc_context(settings):
+    with atomic_path(pdf_path) as tmp, matplotlib.rc_context(SAVE_SETTINGS):
         save_svg_and_pdf(figure, svg_text, tmp)
     atomic_write_bytes(svg_path, svg_text.getvalue().encode("utf-8"))
     return SavedFigure(name, inline_svg(svg_text.getvalue(), name), svg_path, pdf_path)
+
+
+def draw_in_memory(figure: Figure) -> None:
+    """Draw ``figure`` as :func:`save_figure` does, into memory: nothing is written (a rehearsal)."""
+    with matplotlib.rc_context(SAVE_SETTINGS):
+        save_svg_and_pdf(figure, io.StringIO(), io.BytesIO())
