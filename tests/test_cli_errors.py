@@ -102,3 +102,31 @@ def test_error_line_with_a_form_feed_in_a_header_stays_one_line(tmp_path):
     result = invoke("ingest", folder, "--processed", tmp_path / "p")
     assert result.exit_code == 2
     assert len(result.stderr.splitlines()) == 1 and "L\\x0c1" in result.stderr
+
+
+@pytest.mark.parametrize(("code", "status", "stderr"), [(None, 0, ""), (0, 0, ""), (2, 2, ""), ("bad news", 1, "bad news\n")])
+def test_the_command_leaves_with_the_status_the_interpreter_would_give(code, status, stderr):
+    """plpipe.cli.entry skips the interpreter's teardown (os._exit): output flushed, status as SystemExit(code) gives."""
+    script = (
+        "import sys, plpipe.cli as cli\n"
+        f"cli.main = lambda: (print('x' * 100000, end=''), sys.exit({code!r}))\n"  # more than a pipe's buffer, unflushed
+        "cli.entry()\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert (done.returncode, done.stdout, done.stderr) == (status, "x" * 100000, stderr)
+
+
+def test_the_command_waits_for_the_removal_of_what_it_replaced(tmp_path):
+    """A large file replaced outside a run is removed by a thread: the command waits for it before it leaves."""
+    target = tmp_path / "table.bin"
+    target.write_bytes(b"o" * (8 << 20))
+    script = (
+        "import sys, time, plpipe.cli as cli\n"
+        "from plpipe.io import atomic\n"
+        "slow, atomic._unlink_quietly = atomic._unlink_quietly, lambda path: (time.sleep(0.5), slow(path))\n"
+        f"cli.main = lambda: atomic.atomic_write_bytes({str(target)!r}, b'new')\n"
+        "cli.entry()\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0 and sorted(p.name for p in tmp_path.iterdir()) == ["table.bin"]
+    assert target.read_bytes() == b"new"

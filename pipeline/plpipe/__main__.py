@@ -1,5 +1,5 @@
 """``python -m plpipe`` runs the command line."""
 
-from plpipe.cli import main
+from plpipe.cli import entry
 
-main()
+entry()

@@ -15,15 +15,17 @@ from __future__ import annotations
 import functools
 import json
 import math
+import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import click
 from plpipe import __version__
 from plpipe.core.rls_settings import RlsEngine, RlsKernel, RlsMode
 from plpipe.errors import PlpipeError
+from plpipe.io.atomic import discards_done
 from plpipe.simulate import defaults as simulation
 
 EXIT_OK = 0
@@ -675,3 +677,39 @@ def design(config_path: Path | None, out_dir: Path | None, as_json: bool) -> Non
         emit_json(result)
     else:
         click.echo(format_design_summary(result))
+
+
+FLUSH_FAILED = 120  # exit status when the output streams cannot be flushed at the end, as Python's own
+
+
+def _status(code: object) -> int:
+    """The exit status of ``SystemExit(code)``, as the interpreter computes it (a message goes to stderr, status 1)."""
+    if code is None:
+        return 0
+    if isinstance(code, int):
+        return code
+    print(code, file=sys.stderr)
+    return 1
+
+
+def entry() -> NoReturn:
+    """The ``plpipe`` command: :func:`main`, then leave without the interpreter's teardown.
+
+    The teardown frees every object one by one (about 0.06 s after a run of
+    1M samples, whose tables were held in memory); the kernel releases the
+    process's memory at once. The files replaced in the background are
+    removed (:func:`plpipe.io.atomic.discards_done`) and the output streams
+    flushed first.
+    """
+    try:
+        main()
+        code = 0
+    except SystemExit as leaving:
+        code = _status(leaving.code)
+    discards_done()
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except OSError:  # a closed pipe (plpipe ... | head)
+        code = code or FLUSH_FAILED
+    os._exit(code)

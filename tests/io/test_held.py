@@ -69,6 +69,17 @@ def test_nothing_is_held_outside_a_run_and_everything_goes_at_its_end(tmp_path):
     assert held.held_chunks(target, COLUMNS, 10) is None
 
 
+def test_a_table_let_go_is_read_from_disk_and_the_others_stay(tmp_path):
+    first, second = tmp_path / "fused.parquet", tmp_path / "other.parquet"
+    with holding():
+        _write(first, [100])
+        _write(second, [100], seed=1)
+        held.let_go([first, tmp_path / "never-held.parquet"])
+        assert held.held_chunks(first, COLUMNS, 10) is None
+        assert held.held_chunks(second, COLUMNS, 10) is not None
+        _assert_same_chunks(_read_all(first, COLUMNS, 10), _from_disk(first, COLUMNS, 10))
+
+
 def test_a_file_changed_since_it_was_written_is_read_from_disk(tmp_path):
     target = tmp_path / "fused.parquet"
     other = tmp_path / "other.parquet"

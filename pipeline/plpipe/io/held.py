@@ -147,6 +147,13 @@ class Collector:
             _held[self.key] = table
 
 
+def let_go(paths: Iterator[str | Path] | list[Path]) -> None:
+    """Let the tables held for ``paths`` go now: the run's last reader of them is done (the report, once digested)."""
+    with _lock:
+        for path in paths:
+            _held.pop(_key(path), None)
+
+
 def held_chunks(path: str | Path, columns: list[str], rows: int) -> Iterator[dict[str, np.ndarray]] | None:
     """The named columns of a held table in blocks of exactly ``rows`` rows (the last shorter), or None.
 

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from plpipe.io.columns import bias_columns
+from plpipe.io import held
 from plpipe.io.experiment import StageContext
 from plpipe.io.overlap import Background
 from plpipe.io.parquet import read_metadata
@@ -120,6 +121,7 @@ def run(ctx: StageContext) -> Path:
     except BaseException:
         drawer.stop(ahead)
         raise
+    held.let_go(inputs(ctx))  # no later reader: their memory is freed while the figures are drawn, not at exit
     if importing is not None:
         importing.result()  # an import error is raised here
     return drawer.render(ahead, digest, ctx.reports, parallel=ctx.options.report_worker)
