@@ -44,15 +44,27 @@ def write_peak(path: str | Path) -> None:
     Path(path).write_text(json.dumps({"self_mb": peak_rss_mb(), "children_mb": children_peak_rss_mb()}))
 
 
+def _record() -> None:
+    if os.environ.get(PEAK_FILE_ENV):
+        write_peak(os.environ[PEAK_FILE_ENV])
+
+
 def main() -> None:
-    """Run ``sys.argv[1]`` as the main module with the remaining arguments; record the peak on exit."""
+    """Run ``sys.argv[1]`` as the main module with the remaining arguments; record the peak on exit.
+
+    Also when the module leaves through ``os._exit`` (``plpipe`` does, see
+    :func:`plpipe.cli.entry`): the peak is written just before (by this
+    process only, not by the children it forks, which leave that way too).
+    """
     module = sys.argv[1]
     sys.argv = sys.argv[1:]
+    leave, me = os._exit, os.getpid()
+    os._exit = lambda status: (os.getpid() == me and _record(), leave(status))  # type: ignore[assignment]  # not a forked child
     try:
         runpy.run_module(module, run_name="__main__", alter_sys=True)
     finally:
-        if os.environ.get(PEAK_FILE_ENV):
-            write_peak(os.environ[PEAK_FILE_ENV])
+        os._exit = leave
+        _record()
 
 
 if __name__ == "__main__":
