@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-HELD_BYTES = 384 * 2**20  # [B] most decoded bytes held at once, all tables together (none of 10M samples fits)
+HELD_BYTES = 448 * 2**20  # [B] most decoded bytes held at once, all tables together: the four of 1M samples (443 MiB), none of 10M
 
 Identity = tuple[int, int, int, int]  # st_dev, st_ino, st_size, st_mtime_ns of a file
 
