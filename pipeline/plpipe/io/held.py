@@ -24,7 +24,7 @@ import contextlib
 import os
 import threading
 from collections import OrderedDict
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -147,7 +147,7 @@ class Collector:
             _held[self.key] = table
 
 
-def let_go(paths: Iterator[str | Path] | list[Path]) -> None:
+def let_go(paths: Iterable[str | Path]) -> None:
     """Let the tables held for ``paths`` go now: the run's last reader of them is done (the report, once digested)."""
     with _lock:
         for path in paths:

@@ -26,9 +26,9 @@ from plpipe.io.atomic import atomic_write_text
 from plpipe.report import views, worker
 from plpipe.report.assemble import FigureBuilder, TableSpec, figure_builders, report_tables
 from plpipe.report.digest import ReportDigest, as_digest
-from plpipe.report import figures
 from plpipe.report.figure_files import draw_in_memory, save_figure
 from plpipe.report.figure_style import REPORT_STYLE
+from plpipe.report.figures import Y_PANEL, new_figure
 from plpipe.report.formatting import TableFormat, format_table
 from plpipe.report.inputs import ReportInputs
 from plpipe.report.layout import (
@@ -115,7 +115,7 @@ def rehearse() -> None:
     that its report does not pay them. Nothing is written, and nothing of
     the rehearsal changes a later figure.
     """
-    figure, axes = figures.new_figure(REPORT_STYLE, figures.Y_PANEL, legend=["rehearsal"])
+    figure, axes = new_figure(REPORT_STYLE, Y_PANEL, legend=["rehearsal"])
     ax = axes[0, 0]
     ax.plot([1.0, 2.0], [1.0, 10.0], label="rehearsal")
     ax.set_yscale("log")
