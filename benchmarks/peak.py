@@ -59,7 +59,13 @@ def main() -> None:
     module = sys.argv[1]
     sys.argv = sys.argv[1:]
     leave, me = os._exit, os.getpid()
-    os._exit = lambda status: (os.getpid() == me and _record(), leave(status))  # type: ignore[assignment]  # not a forked child
+
+    def record_and_leave(status: int) -> None:
+        if os.getpid() == me:  # not a forked child
+            _record()
+        leave(status)
+
+    os._exit = record_and_leave  # type: ignore[assignment]
     try:
         runpy.run_module(module, run_name="__main__", alter_sys=True)
     finally:

@@ -151,7 +151,7 @@ def _unlink_quietly(path: Path) -> None:
 
 
 def _discard_behind(old: Path) -> None:
-    """Remove ``old`` (the replaced file's second name) in a thread; the interpreter waits for it at exit."""
+    """Remove ``old`` (a replaced or discarded file's temporary name) in a thread; :func:`discards_done` waits for it."""
     _discards.append(Background(_unlink_quietly, old, finish_at_exit=True))
 
 

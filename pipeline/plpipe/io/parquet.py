@@ -112,7 +112,7 @@ def write_chunks(
                 writer.close()
             os.close(flush)
         sink.truncate(hashing.position)  # the end of what an old version held beyond
-    remember_sha256(path, hashing.digest.hexdigest())  # (every byte hashed: the hasher's block is left) the record stamps it unread
+    remember_sha256(path, hashing.digest.hexdigest())  # complete once the hasher's block is left; the record stamps it unread
     held.keep(path)
 
 
