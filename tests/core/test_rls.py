@@ -319,6 +319,8 @@ def test_the_driver_hands_back_each_block_with_its_bias(excited):
         expected = [whole.bias[block] if mode is RlsMode.ONLINE else whole.state.theta for block in blocks]
         for (_, bias), wanted in zip(handed, expected):
             np.testing.assert_allclose(bias, wanted, rtol=0, atol=1e-13)
+            if mode is RlsMode.ONLINE:  # each unknown's column contiguous, as Eq. 35 and the table read it
+                assert bias.flags.f_contiguous and bias.shape == (wanted.shape[0], 9)
         assert stream.state.samples == H.shape[0]
         diagnostics = stream.diagnostics()
         assert diagnostics.trace_samples == whole.diagnostics.trace_samples

@@ -499,12 +499,17 @@ class RlsStream(Generic[Block]):
             yield block, self.state.theta
 
     def _estimate(self, block: Block) -> np.ndarray:
-        """Advance the state over the block's samples; Theta after each of them, shape (m, p) [rad]."""
-        history = [np.empty((0, self.state.unknowns))]
+        """Advance the state over the block's samples; Theta after each of them, shape (m, p) [rad].
+
+        The array is column-major: each unknown's m values are contiguous, as
+        the columns of a table hold them and as Eq. 35 adds them to the angles.
+        """
+        history = []
         for H, z in self._regressors(block):
             self.state, theta = rls_update(self.state, H, z, self.forgetting_factor, self.engine)
             history.append(theta)
-        return np.concatenate(history)
+        columns = np.empty((self.state.unknowns, sum(theta.shape[0] for theta in history)))  # (p, m)
+        return np.concatenate(history, out=columns.T) if history else columns.T
 
     @property
     def kernel(self) -> RlsKernel | None:
