@@ -23,7 +23,6 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)
-	$(BIN)/python -m compileall -q pipeline/plpipe  # as an installed wheel has them: start-up is measured with bytecode
 	$(BIN)/python -m benchmarks
 
 clean:

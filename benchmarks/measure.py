@@ -10,6 +10,7 @@ JSON line.
 
 from __future__ import annotations
 
+import compileall
 import json
 import os
 import subprocess
@@ -22,6 +23,23 @@ from pathlib import Path
 from benchmarks.peak import PEAK_FILE_ENV
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
+PACKAGE_DIR = REPO_ROOT / "pipeline" / "plpipe"
+
+
+def compile_bytecode(package_dir: Path = PACKAGE_DIR) -> None:
+    """Write the bytecode (.pyc) of every module of the package, afresh.
+
+    pip does this when it installs a wheel, so a user's ``plpipe`` loads
+    bytecode. The checkout is an editable install: a module edited since its
+    last .pyc, or run under PYTHONDONTWRITEBYTECODE (set on this project's
+    machine), would be compiled again in every timed process, and the
+    start-up would measure the compiler. The suite calls this first.
+    Forced: compileall's own test of freshness compares the modification
+    second only, and misses an edit within the second its .pyc was written
+    (which the import system, comparing the size too, does not miss).
+    """
+    if not compileall.compile_dir(str(package_dir), quiet=1, force=True):
+        raise RuntimeError(f"could not compile the modules under {package_dir}")
 
 
 @dataclass(frozen=True)

@@ -2,6 +2,8 @@
 
 Order of work:
 
+0. plpipe's modules compiled to bytecode, as an installed wheel has them
+   (:func:`benchmarks.measure.compile_bytecode`);
 1. verify: on a small simulated experiment (CSV and Parquet), plpipe runs and
    the baseline, with its RLS over the whole log, must compute the same
    numbers (see :mod:`benchmarks.compare`); the suite stops otherwise;
@@ -38,7 +40,7 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks import bench_dask, data, floor, startup
-from benchmarks.measure import Measurement, environment, peak_command, python_command, run_measured
+from benchmarks.measure import Measurement, compile_bytecode, environment, peak_command, python_command, run_measured
 from benchmarks.output import (
     TARGET_COLUMNS,
     all_rows,
@@ -400,6 +402,7 @@ def _sizes_and_formats(options: SuiteOptions) -> list[tuple[int, str]]:
 def run_suite(options: SuiteOptions, say_table: Callable[[str], None] = print) -> dict[str, Any]:
     """Run everything; print the tables; write the JSON; return the results document."""
     stamp = datetime.now().astimezone()
+    compile_bytecode()
     results: dict[str, Any] = {"date": stamp.isoformat(timespec="seconds"), "machine": machine(), "options": asdict(options)}
     largest = max(options.sizes)
     if largest > STAGES_LIMIT:

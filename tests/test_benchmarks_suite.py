@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+from pathlib import Path
 from collections import namedtuple
 
 import pytest
@@ -142,3 +143,26 @@ def test_a_size_above_the_stages_limit_runs_plpipe_and_the_table3_check_only(tmp
     assert run["table3"]["ok"] is True and run["table3"]["samples"] > 0
     assert "stages" not in run and "bias_rerun" not in run and run["baseline"] is None  # no shorter run to scale
     assert not (tmp_path / "work" / "2k-parquet").exists()  # outputs deleted
+
+
+def test_the_suite_times_bytecode_even_where_python_writes_none(tmp_path, monkeypatch):
+    # PYTHONDONTWRITEBYTECODE on this machine: without the step every timed process compiled the edited modules again
+    import importlib.util
+    import sys
+
+    from benchmarks.measure import compile_bytecode
+
+    package = tmp_path / "package"
+    package.mkdir()
+    module = package / "module.py"
+    module.write_text("VALUE = 1\n")
+    cached = Path(importlib.util.cache_from_source(str(module)))
+    monkeypatch.setattr(sys, "dont_write_bytecode", True)
+    compile_bytecode(package)
+    first = cached.read_bytes()
+    module.write_text("VALUE = 22\n")  # edited: the old .pyc no longer matches its size
+    compile_bytecode(package)
+    assert cached.read_bytes() != first
+    module.write_text("VALUE = (\n")
+    with pytest.raises(RuntimeError, match="could not compile"):
+        compile_bytecode(package)
