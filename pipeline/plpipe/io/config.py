@@ -17,6 +17,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import operator
 import os
 import sys
 import tomllib
@@ -25,7 +26,6 @@ from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
-import jsonschema
 import numpy as np
 from plpipe.core.kinematics import TWO_PI, Chain, encoder_resolution
 from plpipe.core.rls_settings import RlsEngine, RlsMode
@@ -344,6 +344,25 @@ def _check(entry: dict[str, Any], file: Path) -> CheckConfig:
     return check
 
 
+RANGE_KEYWORDS = {"minimum": operator.ge, "maximum": operator.le, "exclusiveMinimum": operator.gt, "exclusiveMaximum": operator.lt}
+ANNOTATION_KEYWORDS = frozenset({"type", "default", "description"})  # keywords of a number rule that accept every number
+
+
+def plainly_in_range(value: Any, rule: dict[str, Any]) -> bool:
+    """Whether ``value`` is a finite number that a JSON Schema rule of a number's range only accepts.
+
+    True only when the rule says nothing but ``"type": "number"``, its
+    bounds and annotations, and the value meets every bound: then the
+    schema accepts it. False means: ask the schema (a value out of range,
+    not a number, or a rule this does not read); its message is the error.
+    """
+    if rule.get("type") != "number" or set(rule) - RANGE_KEYWORDS.keys() - ANNOTATION_KEYWORDS:
+        return False
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        return False
+    return all(meets(value, rule[keyword]) for keyword, meets in RANGE_KEYWORDS.items() if keyword in rule)
+
+
 def check_forgetting_factor(value: float, file: str | Path | None, where: str) -> float:
     """The forgetting factor lambda as a float, checked by the schema's rule for ``[rls] lambda`` (Eq. 34).
 
@@ -355,6 +374,10 @@ def check_forgetting_factor(value: float, file: str | Path | None, where: str) -
     ConfigError
         At ``file`` and ``where``, when the value is not a finite number in (0, 1].
     """
+    if plainly_in_range(value, RLS_RULES["lambda"]):  # what the rule accepts, without importing jsonschema
+        return float(value)
+    import jsonschema
+
     rule = jsonschema.Draft202012Validator(RLS_RULES["lambda"])
     error = jsonschema.exceptions.best_match(rule.iter_errors(value))
     if error is None and not math.isfinite(value):  # NaN satisfies any range of a JSON Schema

@@ -6,17 +6,25 @@ import json
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import jsonschema
 from plpipe.errors import ConfigError
+from plpipe.io.validated import known_valid, marker_name, remember_valid
+
+if TYPE_CHECKING:  # imported where a document is validated, and not at all when the memo knows it
+    import jsonschema
+
+
+@lru_cache(maxsize=None)
+def schema_text(name: str) -> str:
+    """The text of the shipped schema ``schemas/<name>.schema.json``."""
+    return resources.files("plpipe.schemas").joinpath(f"{name}.schema.json").read_text(encoding="utf-8")
 
 
 @lru_cache(maxsize=None)
 def load_schema(name: str) -> dict[str, Any]:
     """Return the parsed schema ``schemas/<name>.schema.json``."""
-    text = resources.files("plpipe.schemas").joinpath(f"{name}.schema.json").read_text(encoding="utf-8")
-    return json.loads(text)
+    return json.loads(schema_text(name))
 
 
 def key_path(parts: Any) -> str:
@@ -53,10 +61,17 @@ def validate(document: Any, schema_name: str, file: str | Path) -> None:
     """Validate ``document`` against a shipped schema; raise ConfigError on the first violation.
 
     The violation reported first is the one deepest in the document, so the
-    message names the most specific key.
+    message names the most specific key. A document that passed the same schema before is not validated again
+    (:mod:`plpipe.io.validated`).
     """
+    memo = marker_name(document, schema_name, schema_text(schema_name))
+    if known_valid(memo):
+        return
+    import jsonschema
+
     validator = jsonschema.Draft202012Validator(load_schema(schema_name))
     errors = sorted(validator.iter_errors(document), key=lambda e: (-len(e.absolute_path), str(e.absolute_path)))
     if errors:
         where, message = _describe(errors[0])
         raise ConfigError(message, file=file, where=where or None)
+    remember_valid(memo)
