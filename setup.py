@@ -2,12 +2,14 @@
 
 They are declared here rather than in pyproject's ``[tool.setuptools] ext-modules``
 table, which setuptools still calls experimental and warns about on every
-build. Both are C with the Python C API only (no numpy headers), and both are
+build. All are C with the Python C API only (no numpy headers), and all are
 optional: without a C compiler the build warns and goes on, and plpipe runs
 their numpy code instead. The FAST RLS engine's per-sample recursion
 (plpipe/core/rls_kernel.py) and the forward kinematics with the resolution
 covariance (plpipe/core/kinematics_kernel.py), which must give numpy's bits:
-hence -ffp-contract=off (no fused multiply-add) and no -ffast-math.
+hence -ffp-contract=off (no fused multiply-add) and no -ffast-math; and the
+first extremes of the report's envelope buckets (plpipe/report/decimate.py),
+comparisons only.
 """
 
 from setuptools import Extension, setup
@@ -28,4 +30,11 @@ KINEMATICS_KERNEL = Extension(
     optional=True,
 )
 
-setup(ext_modules=[RLS_KERNEL, KINEMATICS_KERNEL])
+EXTREMES_KERNEL = Extension(
+    "plpipe.core._extremes_kernel",
+    sources=["pipeline/plpipe/core/_extremes_kernel.c"],
+    extra_compile_args=COMPILE_ARGS,
+    optional=True,
+)
+
+setup(ext_modules=[RLS_KERNEL, KINEMATICS_KERNEL, EXTREMES_KERNEL])

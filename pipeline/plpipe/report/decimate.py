@@ -16,13 +16,17 @@ number of buckets.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from types import ModuleType
 
 import numpy as np
+from plpipe.core.extensions import load_extension
 from plpipe.errors import InputError
 
 DISPLAY_BUCKETS = 1000  # time buckets per plotted series (about the plot width in pixels)
+KERNEL_VARIABLE = "PLPIPE_EXTREMES_KERNEL"  # environment variable choosing the bucket extremes' kernel (compiled, numpy)
 
 
 @dataclass(frozen=True)
@@ -107,6 +111,39 @@ def _first_extreme_index(y: np.ndarray, starts: np.ndarray, extreme: np.ufunc) -
     return np.where(first < ends, first, n)  # a hit beyond the bucket means the bucket is all NaN
 
 
+@functools.cache
+def compiled_kernel() -> ModuleType | None:
+    """``plpipe.core._extremes_kernel`` if this process runs it, else None (numpy); chosen on first use from KERNEL_VARIABLE."""
+    return load_extension("_extremes_kernel", KERNEL_VARIABLE).module
+
+
+def first_extremes(y: np.ndarray, starts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Index of the first sample equal to each bucket's minimum and to its maximum (NaN ignored; n if all NaN).
+
+    Parameters
+    ----------
+    y : ndarray of float, shape (n,)
+        Values (any unit).
+    starts : ndarray of int, shape (m,)
+        First index of every bucket, strictly increasing from 0; the last
+        bucket runs to the end.
+
+    Returns
+    -------
+    lowest, highest : ndarray of int, shape (m,) each
+        :func:`_first_extreme_index` with numpy.fmin and numpy.fmax, the
+        specification; the compiled kernel finds both in one pass.
+    """
+    kernel = compiled_kernel()
+    if kernel is None or y.size == 0:
+        return _first_extreme_index(y, starts, np.fmin), _first_extreme_index(y, starts, np.fmax)
+    values = np.ascontiguousarray(y, dtype=np.float64)
+    first = np.ascontiguousarray(starts, dtype=np.int64)
+    lowest, highest = np.empty(first.size, dtype=np.int64), np.empty(first.size, dtype=np.int64)
+    kernel.first_extremes(values, first, lowest, highest, values.size, first.size)
+    return lowest, highest
+
+
 def envelope_indices(axis: TimeBuckets, y: np.ndarray) -> np.ndarray:
     """Indices of the min and max sample of every time bucket, in time order.
 
@@ -125,8 +162,7 @@ def envelope_indices(axis: TimeBuckets, y: np.ndarray) -> np.ndarray:
     y = _values(axis, y)
     if axis.starts is None:
         return np.arange(y.size)
-    lowest = _first_extreme_index(y, axis.starts, np.fmin)
-    highest = _first_extreme_index(y, axis.starts, np.fmax)
+    lowest, highest = first_extremes(y, axis.starts)
     kept = np.unique(np.concatenate([lowest, highest]))  # sorted: time order
     return kept[kept < y.size]  # drop the marker of all-NaN buckets
 
@@ -292,8 +328,8 @@ class _Extreme:
         self.t = np.zeros(buckets)
         self.extra = {name: np.zeros(buckets) for name in extra}
 
-    def add(self, block: BlockBuckets, values: np.ndarray, extra: Mapping[str, np.ndarray]) -> None:
-        local = _first_extreme_index(values, block.starts, self.ufunc)
+    def add(self, block: BlockBuckets, values: np.ndarray, extra: Mapping[str, np.ndarray], local: np.ndarray) -> None:
+        """Take in a block's samples; ``local``: the first index of each of its buckets' extremes (see :func:`first_extremes`)."""
         found = local < values.size  # not an all-NaN bucket
         ids, local = block.ids[found], local[found]
         new = values[local]
@@ -331,8 +367,9 @@ class EnvelopeBuilder:
         if self.kept is not None:
             self.kept.append((block.offset, block.t, values, extra))
             return
-        self.low.add(block, values, extra)
-        self.high.add(block, values, extra)
+        lowest, highest = first_extremes(values, block.starts)
+        self.low.add(block, values, extra, lowest)
+        self.high.add(block, values, extra, highest)
 
     def result(self) -> Envelope:
         """The envelope of everything added, in time order."""
