@@ -23,9 +23,8 @@ static Py_ssize_t first_equal(const double *y, Py_ssize_t start, Py_ssize_t end,
 
 /*
  * low[b], high[b]: first indices of the bucket's minimum and maximum (n if it holds NaN only). First the
- * bucket's extremes, where a comparison with NaN is false, so NaN never replaces one (a loop the compiler
- * vectorises: (v < lowest) ? v : lowest is the processor's own minimum), then the first sample equal to
- * each. A bucket of NaN only keeps +inf and -inf, which no NaN equals; a bucket whose smallest value is
+ * bucket's extremes, where a comparison with NaN is false, so NaN never replaces one (without branches:
+ * (v < lowest) ? v : lowest is exactly the x86 minsd instruction), then the first sample equal to each. A bucket of NaN only keeps +inf and -inf, which no NaN equals; a bucket whose smallest value is
  * +inf finds its first +inf.
  */
 static void fill_first_extremes(const double *y, Py_ssize_t n, const int64_t *starts, Py_ssize_t m, int64_t *low, int64_t *high) {
