@@ -161,3 +161,15 @@ def test_a_run_writes_over_what_it_discarded_and_waits_for_the_rest(tmp_path, mo
         assert not [p for p in tmp_path.rglob(TEMP_PATTERN)]
     assert len(handed) >= 1  # ingest.parquet at least, replaced in place
     assert len([p for p in over if p is not None]) == 3  # positions, fused and bias written over their old versions
+
+
+@pytest.mark.parametrize("durable", [True, False])
+def test_only_a_durable_write_waits_for_the_disk(tmp_path, monkeypatch, durable):
+    synced = []
+    real_fsync = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: synced.append(fd) or real_fsync(fd))
+    target = tmp_path / "record.json"
+    target.write_text("old")
+    atomic.atomic_write_text(target, "new", durable=durable)
+    assert target.read_text() == "new" and _names(tmp_path) == ["record.json"]  # renamed into place either way
+    assert bool(synced) is durable

@@ -6,6 +6,7 @@ import shutil
 import signal
 import subprocess
 import sys
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -185,3 +186,48 @@ def test_input_hasher_refuses_a_fifo_without_opening_it(tmp_path):
     with pytest.raises(InputError, match="named pipe"):
         stamp(tmp_path / "log.csv", {"size": 0, "mtime_ns": 0, "sha256": "x"})
     assert stamp(tmp_path / "missing.csv") is None
+
+
+def test_a_record_is_not_fsynced_and_an_unreadable_one_reruns_its_stage(experiment, tmp_path, monkeypatch):
+    ran(experiment, tmp_path, until="ingest")
+    record = cache.record_path(tmp_path / "processed" / "exp", "ingest")
+    synced = []
+    real_fsync = os.fsync
+
+    def fsync(fd):
+        synced.append(os.readlink(f"/proc/self/fd/{fd}"))
+        return real_fsync(fd)
+
+    monkeypatch.setattr(os, "fsync", fsync)
+    assert ran(experiment, tmp_path, until="ingest", force=True) == ["ingest"]
+    assert synced and not any(".stages" in path or path.endswith(".json") for path in synced)  # the table is, the record not
+    record.write_text('{"stage": "ingest", "inpu')  # a record cut short by a crash
+    assert ran(experiment, tmp_path, until="ingest") == ["ingest"]
+
+
+def test_a_known_input_hash_is_not_read_again_by_the_provenance(experiment, tmp_path, monkeypatch):
+    from plpipe.io import provenance
+
+    ran(experiment, tmp_path, until="ingest")
+    read = []
+
+    def counting_open(path, *args, **kwargs):
+        read.append(Path(path).name)
+        return open(path, *args, **kwargs)
+
+    monkeypatch.setattr(provenance, "open", counting_open, raising=False)  # file_sha256's reads
+    monkeypatch.setattr(provenance, "_HASHED", {})  # as in a fresh process
+    assert ran(experiment, tmp_path, until="ingest", force=True) == ["ingest"]
+    assert read == []  # every raw log's hash came from ingest's record (size and mtime unchanged)
+    recorded = {entry["path"]: entry["sha256"] for entry in provenance_inputs(tmp_path / "processed" / "exp" / "ingest.parquet")}
+    monkeypatch.setattr(provenance, "_HASHED", {})
+    assert ran(experiment, tmp_path, until="ingest", force=True, rehash=True) == ["ingest"]
+    logs = sorted(Path(name).name for name in recorded if name != "experiment.toml")  # the config is hashed as it is read
+    assert sorted(read) == logs and len(logs) == 3  # --rehash reads each log
+    assert {entry["path"]: entry["sha256"] for entry in provenance_inputs(tmp_path / "processed" / "exp" / "ingest.parquet")} == recorded
+
+
+def provenance_inputs(table):
+    from plpipe.io.parquet import read_metadata
+
+    return read_metadata(table)["provenance"]["inputs"]

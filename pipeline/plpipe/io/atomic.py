@@ -78,7 +78,7 @@ def make_folder(folder: str | Path) -> Path:
 
 
 @contextlib.contextmanager
-def atomic_path(target: str | Path, overwrite: bool = False) -> Iterator[Path]:
+def atomic_path(target: str | Path, overwrite: bool = False, durable: bool = True) -> Iterator[Path]:
     """Yield a temporary path next to ``target``; rename it onto ``target`` on success.
 
     The temporary file is fsync'ed before the rename and removed if the body
@@ -86,6 +86,9 @@ def atomic_path(target: str | Path, overwrite: bool = False) -> Iterator[Path]:
     With ``overwrite``, the temporary may be an earlier version of
     ``target`` that :func:`discard` set aside: the body writes it from its
     start without truncating it first and truncates it where it stopped.
+    ``durable=False`` leaves out the fsync, for files whose loss in a crash
+    costs only work (a stage record: a missing or unreadable one reruns its
+    stage); the rename still never shows a partly written file to a reader.
 
     Raises
     ------
@@ -106,8 +109,9 @@ def atomic_path(target: str | Path, overwrite: bool = False) -> Iterator[Path]:
     try:
         os.chmod(tmp, FILE_MODE & ~_umask())  # mkstemp makes 0600; outputs are as readable as any new file
         yield tmp
-        with open(tmp, "rb+") as handle:
-            os.fsync(handle.fileno())
+        if durable:
+            with open(tmp, "rb+") as handle:
+                os.fsync(handle.fileno())
         old = _second_name(target)
         os.replace(tmp, target)
         if old is not None:
@@ -209,12 +213,12 @@ def discards_done() -> None:
         _discards.pop().result()
 
 
-def atomic_write_bytes(target: str | Path, data: bytes) -> None:
-    """Write ``data`` to ``target`` atomically."""
-    with atomic_path(target) as tmp:
+def atomic_write_bytes(target: str | Path, data: bytes, durable: bool = True) -> None:
+    """Write ``data`` to ``target`` atomically (``durable``: see :func:`atomic_path`)."""
+    with atomic_path(target, durable=durable) as tmp:
         tmp.write_bytes(data)
 
 
-def atomic_write_text(target: str | Path, text: str) -> None:
-    """Write UTF-8 ``text`` to ``target`` atomically."""
-    atomic_write_bytes(target, text.encode("utf-8"))
+def atomic_write_text(target: str | Path, text: str, durable: bool = True) -> None:
+    """Write UTF-8 ``text`` to ``target`` atomically (``durable``: see :func:`atomic_path`)."""
+    atomic_write_bytes(target, text.encode("utf-8"), durable)

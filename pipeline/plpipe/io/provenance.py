@@ -17,8 +17,9 @@ def file_sha256(path: str | Path, fresh: bool = False) -> str:
     """SHA-256 of a file's bytes, read in chunks.
 
     Each version of a file (path, size, modification time) is hashed once per
-    process: the cache and the provenance of a stage read the same inputs.
-    ``fresh`` reads the bytes again even so (a file rewritten with its old
+    process: the cache and the provenance of a stage read the same inputs
+    (and a version whose hash is known, :func:`remember_sha256`, not at
+    all). ``fresh`` reads the bytes again even so (a file rewritten with its old
     size and modification time), and remembers the new hash.
     """
     stat = os.stat(path)
@@ -35,10 +36,18 @@ def file_sha256(path: str | Path, fresh: bool = False) -> str:
 _HASHED: dict[tuple[str, int, int], str] = {}  # (resolved path, size, mtime_ns) -> SHA-256, for this process
 
 
-def remember_sha256(path: str | Path, sha256: str) -> None:
-    """Record the SHA-256 of a file this process has just written (hashed as its bytes went out)."""
-    stat = os.stat(path)
-    _HASHED[str(Path(path).resolve()), stat.st_size, stat.st_mtime_ns] = sha256
+def remember_sha256(path: str | Path, sha256: str, version: tuple[int, int] | None = None) -> None:
+    """Record the SHA-256 of one version of a file, so that :func:`file_sha256` does not read it.
+
+    Either a file this process has just written (hashed as its bytes went
+    out; ``version`` None: its size and modification time now), or one whose
+    hash a stage record holds for the ``version`` (size [B], mtime [ns]) seen
+    unchanged, the cache's rule (``--rehash`` hashes afresh instead).
+    """
+    if version is None:
+        stat = os.stat(path)
+        version = (stat.st_size, stat.st_mtime_ns)
+    _HASHED[(str(Path(path).resolve()), *version)] = sha256
 
 
 def input_record(path: Path, root: Path) -> dict[str, Any]:

@@ -36,7 +36,7 @@ from typing import Any
 from plpipe import __version__
 from plpipe.io.atomic import atomic_write_text
 from plpipe.io.files import regular_file
-from plpipe.io.provenance import file_sha256
+from plpipe.io.provenance import file_sha256, remember_sha256
 
 RECORD_DIR = ".stages"
 VERIFY_BYTES = 1 << 16  # [B] outputs up to this size are verified by content on every run
@@ -75,6 +75,7 @@ def stamp(path: Path, known: dict[str, Any] | None = None, rehash: bool = False)
     status = regular_file(path)
     size, mtime_ns = status.st_size, status.st_mtime_ns
     if not rehash and known is not None and known.get("size") == size and known.get("mtime_ns") == mtime_ns:
+        remember_sha256(path, known["sha256"], (size, mtime_ns))  # the stage's provenance names it too, without reading the file
         return FileStamp(str(path), size, mtime_ns, known["sha256"])
     return FileStamp(str(path), size, mtime_ns, file_sha256(path, fresh=rehash))  # several stages read one table: hashed once
 
@@ -206,5 +207,6 @@ def write_record(processed: Path, stage: str, inputs: list[FileStamp | None], pa
         "inputs": [s.to_dict() for s in inputs if s is not None],
         "outputs": [s.to_dict() for s in written],
     }
-    atomic_write_text(record_path(processed, stage), json.dumps(document, indent=1) + "\n")
+    # not fsync'ed: a record lost in a crash, or left unreadable, only reruns its stage (load_record gives None)
+    atomic_write_text(record_path(processed, stage), json.dumps(document, indent=1) + "\n", durable=False)
     return written
