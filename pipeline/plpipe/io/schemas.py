@@ -61,8 +61,8 @@ def validate(document: Any, schema_name: str, file: str | Path) -> None:
     """Validate ``document`` against a shipped schema; raise ConfigError on the first violation.
 
     The violation reported first is the one deepest in the document, so the
-    message names the most specific key. A document that passed the same schema before is not validated again
-    (:mod:`plpipe.io.validated`).
+    message names the most specific key. A document that passed the same
+    schema before is not validated again (:mod:`plpipe.io.validated`).
     """
     memo = marker_name(document, schema_name, schema_text(schema_name))
     if known_valid(memo):

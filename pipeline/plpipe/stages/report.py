@@ -12,8 +12,8 @@ from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from plpipe.io.columns import bias_columns
 from plpipe.io import held
+from plpipe.io.columns import bias_columns
 from plpipe.io.experiment import StageContext
 from plpipe.io.overlap import Background
 from plpipe.io.parquet import read_metadata
