@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 from dataclasses import replace
 from pathlib import Path
 
@@ -11,13 +12,16 @@ import pyarrow.parquet as pq
 import pytest
 from plpipe.errors import InputError
 from plpipe.io.parquet import read_table_columns, write_chunks
-from plpipe.report.digest import TRUE_X, TRUE_Y, build_digest, digest_of_inputs
+from plpipe.report.digest import TRUE_X, TRUE_Y, build_digest, digest_of_inputs, with_documents
 from plpipe.report.inputs import ReportInputs
 from plpipe.report.load import (
+    Stopped,
     TableSource,
     column_files,
     inputs_from_processed,
     logged_samples,
+    read_digest,
+    read_tables,
     truth_file,
 )
 from plpipe.report.truth import truth_on_samples
@@ -49,6 +53,30 @@ def test_the_digest_of_the_files_is_that_of_their_whole_columns(demo_processed):
     assert source.truth.aligned
     streamed = build_digest(source, inputs, inputs.bias_columns(), truth=True)
     assert_same(streamed, digest_of_inputs(inputs, block_rows=samples))
+
+
+def test_the_tables_read_before_the_documents_make_the_same_digest(demo_processed):
+    """What the report stage reads while check.json is computed, joined with the documents afterwards."""
+    files = processed_files(demo_processed)
+    inputs = whole_columns(demo_processed)
+    truth = truth_file(DEMO_TRUTH, logged_samples(files))
+    tables = read_tables(files, inputs.systems, inputs.rls_diagnostics, inputs.bias_columns(), truth)
+    assert_same(with_documents(inputs, tables), read_digest(files, inputs, inputs.bias_columns(), truth))
+    other = read_tables(files, inputs.systems[:-1], inputs.rls_diagnostics, inputs.bias_columns(), truth)
+    with pytest.raises(ValueError, match="other systems"):
+        with_documents(inputs, other)
+
+
+def test_a_source_told_to_stop_raises_at_its_next_block(tmp_path):
+    columns = {"t": np.arange(10.0), "yr_lo": np.zeros(10), "yr_hi": np.ones(10)}
+    path = tmp_path / "ingest.parquet"
+    write_chunks(path, [columns], "ingest", {})
+    stop = threading.Event()
+    blocks = TableSource({"t": (path, "t")}, 10, block_rows=3, stop=stop).blocks(["t"])
+    assert next(blocks)["t"].size == 3
+    stop.set()
+    with pytest.raises(Stopped):
+        next(blocks)
 
 
 @pytest.mark.parametrize(("step", "shift"), [(3, 1e-4), (1, 0.0), (1, 2e-3)])

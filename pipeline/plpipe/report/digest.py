@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from plpipe.errors import InputError
@@ -33,6 +34,7 @@ from plpipe.report.decimate import (
 from plpipe.report.inputs import ReportDocuments, ReportInputs, bias_columns_by_system
 from plpipe.report.path_view import POSES_PER_PATH, FiniteSums, PathView, Source, streamed_path_view
 from plpipe.report.rls_view import named_samples
+from plpipe.report.style import MLE
 from plpipe.report.timeline import Timeline
 from plpipe.report.truth import ErrorSums, truth_on_samples
 
@@ -201,26 +203,65 @@ def build_digest(source: Source, documents: ReportDocuments, bias_columns: Seque
     InputError
         No sample, or a time axis that is not finite and non-decreasing.
     """
+    return with_documents(documents, digest_tables(source, documents.systems, documents.rls_diagnostics, bias_columns, truth, buckets))
+
+
+@dataclass(frozen=True)
+class TableDigest:
+    """The part of a :class:`ReportDigest` read from the log's columns, and what it was read for.
+
+    Attributes
+    ----------
+    systems : tuple of str
+        The measuring systems whose columns were read, in config order (the MLE besides them).
+    rls_diagnostics : mapping
+        The RLS diagnostics whose named samples were noted (:func:`plpipe.report.rls_view.named_samples`).
+    fields : mapping of str to object
+        Every field of :class:`ReportDigest` that is not one of :class:`ReportDocuments`.
+    """
+
+    systems: tuple[str, ...]
+    rls_diagnostics: Mapping[str, Any]
+    fields: Mapping[str, Any]
+
+
+def digest_tables(source: Source, systems: Sequence[str], rls_diagnostics: Mapping[str, Any], bias_columns: Sequence[str],
+                  truth: bool, buckets: int = DISPLAY_BUCKETS) -> TableDigest:
+    """The log's columns read block by block into everything of the digest but its documents (see :func:`build_digest`).
+
+    ``systems`` and ``rls_diagnostics`` are what the documents will hold
+    (check.json's systems, bias.parquet's diagnostics): the report's tables
+    can be read before check.json is written (:mod:`plpipe.stages.report`).
+    """
+    systems = tuple(systems)
+    estimates = (*systems, MLE)
     grid = _grid(source, buckets)
-    named = named_samples(documents.rls_diagnostics, grid.samples)
-    scan = _Pass(grid, documents.estimates, bias_columns, named, truth)
+    named = named_samples(rls_diagnostics, grid.samples)
+    scan = _Pass(grid, estimates, bias_columns, named, truth)
     for block in read_ahead(source.blocks(scan.columns())):  # the next block is decoded meanwhile (Arrow frees the GIL)
         scan.add(block)
     scan.cursor.close()
-    grouped = bias_columns_by_system(documents.systems, bias_columns)
+    grouped = bias_columns_by_system(systems, bias_columns)
     envelopes = {when: {name: b.result() for name, b in builders.items()} for when, builders in scan.y.items()}
-    return ReportDigest(
-        **documents.documents(),
-        timeline=Timeline(grid.samples, grid.t_first, grid.t_last, scan.times),
-        before=envelopes["before"],
-        after=envelopes["after"],
-        laser=scan.band.result(),
-        biases={system: {c: scan.biases[c].result() for c in names} for system, names in grouped.items()},
-        bias_at=scan.bias_at,
-        final_biases=scan.final,
-        path=streamed_path_view(source, documents.estimates, scan.reference_x.reference(), grid, POSES_PER_PATH),
-        truth=_truth_digest(scan) if truth else None,
-    )
+    fields = {
+        "timeline": Timeline(grid.samples, grid.t_first, grid.t_last, scan.times),
+        "before": envelopes["before"],
+        "after": envelopes["after"],
+        "laser": scan.band.result(),
+        "biases": {system: {c: scan.biases[c].result() for c in names} for system, names in grouped.items()},
+        "bias_at": scan.bias_at,
+        "final_biases": scan.final,
+        "path": streamed_path_view(source, estimates, scan.reference_x.reference(), grid, POSES_PER_PATH),
+        "truth": _truth_digest(scan) if truth else None,
+    }
+    return TableDigest(systems, rls_diagnostics, fields)
+
+
+def with_documents(documents: ReportDocuments, tables: TableDigest) -> ReportDigest:
+    """The digest of ``tables`` and ``documents``; an error if the tables were read for other systems or diagnostics."""
+    if tables.systems != documents.systems or tables.rls_diagnostics != documents.rls_diagnostics:
+        raise ValueError("the tables were digested for other systems or RLS diagnostics than the documents hold")
+    return ReportDigest(**documents.documents(), **tables.fields)
 
 
 def _truth_digest(scan: _Pass) -> TruthDigest:

@@ -12,6 +12,7 @@ display labels, so those figures are left out or names shown as written.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,13 +23,17 @@ import pyarrow.parquet as pq
 from plpipe.errors import InputError
 from plpipe.io.columns import CHUNK_ROWS
 from plpipe.io.parquet import iter_chunks, read_metadata, read_rows
-from plpipe.report.digest import TRUE_X, TRUE_Y, ReportDigest, build_digest
+from plpipe.report.digest import TRUE_X, TRUE_Y, ReportDigest, TableDigest, digest_tables, with_documents
 from plpipe.report.export import read_check
 from plpipe.report.inputs import COVARIANCE, ReportDocuments, bias_columns_by_system
 from plpipe.report.style import MLE
 from plpipe.report.truth import TruthCursor
 
 TRUE_T = "true_t"  # the truth's own time column, compared with the samples' block by block
+
+
+class Stopped(Exception):
+    """A :class:`TableSource` was told to stop: nobody waits for what it is read into."""
 
 
 @dataclass(frozen=True)
@@ -101,6 +106,7 @@ class TableSource:
     samples: int
     truth: TruthFile | None = None
     block_rows: int = CHUNK_ROWS
+    stop: threading.Event | None = None  # once set, the next block raises Stopped (a reading nobody waits for)
 
     def _by_file(self, columns: Sequence[str]) -> dict[Path, list[tuple[str, str]]]:
         located = dict(self.located)
@@ -134,6 +140,8 @@ class TableSource:
         truth = self._truth_cursor(columns)
         try:
             for parts in zip(*streams, strict=True):
+                if self.stop is not None and self.stop.is_set():
+                    raise Stopped
                 yield self._named(parts, grouped, truth)  # blocks of one length, or an InputError
         except ValueError:  # zip: one table ended blocks before the others
             raise InputError("the processed tables differ in length (run the earlier stages again)",
@@ -166,8 +174,23 @@ def read_digest(files: ProcessedFiles, documents: ReportDocuments, bias_columns:
     InputError
         A file is missing or unreadable, or the tables do not line up.
     """
-    source = TableSource(column_files(files, documents.systems, bias_columns), logged_samples(files), truth)
-    return build_digest(source, documents, bias_columns, truth is not None)
+    return with_documents(documents, read_tables(files, documents.systems, documents.rls_diagnostics, bias_columns, truth))
+
+
+def read_tables(files: ProcessedFiles, systems: Sequence[str], rls_diagnostics: Mapping[str, Any],
+                bias_columns: Sequence[str], truth: TruthFile | None = None,
+                stop: threading.Event | None = None) -> TableDigest:
+    """The tables' part of the digest (:func:`plpipe.report.digest.digest_tables`), read block by block; check.json unread.
+
+    Raises
+    ------
+    InputError
+        A file is missing or unreadable, or the tables do not line up.
+    Stopped
+        ``stop`` was set while the tables were read.
+    """
+    source = TableSource(column_files(files, systems, bias_columns), logged_samples(files), truth, stop=stop)
+    return digest_tables(source, systems, rls_diagnostics, bias_columns, truth is not None)
 
 
 def logged_samples(files: ProcessedFiles) -> int:

@@ -176,6 +176,8 @@ def _run_stages(ctx, stages, result, on_stage):
         """What surrounds a stage that runs."""
         if report in stages:  # a run that ends with the report forks its drawing child now (plpipe.report.drawer)
             report.draw_ahead(ctx)
+            if stage is check:  # every table the report reads is final: read them while check.json is computed
+                report.digest_ahead(ctx)
         return keeping_writes(stage is not stages[-1])  # held in memory when a later stage reads it
 
     try:

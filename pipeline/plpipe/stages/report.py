@@ -10,6 +10,8 @@ from __future__ import annotations
 import hashlib
 from importlib import resources
 from pathlib import Path
+from dataclasses import dataclass
+from threading import Event
 from typing import TYPE_CHECKING, Any
 
 from plpipe.io import held
@@ -22,13 +24,26 @@ from plpipe.report.layout import written_files
 from plpipe.stages import bias, check, fuse, ingest, positions
 
 if TYPE_CHECKING:  # the report's reading code is imported when a report is made, not at the start of every command
-    from plpipe.report.digest import ReportDigest
+    from plpipe.report.digest import ReportDigest, TableDigest
     from plpipe.report.load import ProcessedFiles
 
 NAME = "report"
 OUTPUT = "report.html"
 TRUTH = "truth.parquet"
 _ahead: dict[Path, drawer.Drawer] = {}  # reports folder -> its drawing child, from draw_ahead() until run() or cancel_ahead()
+Identity = tuple[int, int, int, int] | None  # st_dev, st_ino, st_size, st_mtime_ns of a file; None: no such file
+
+
+@dataclass(frozen=True)
+class _TablesAhead:
+    """The report's tables being read in a thread (:func:`digest_ahead`), and the files as they were then."""
+
+    files: tuple[Identity, ...]
+    reading: Background
+    stop: Event
+
+
+_tables_ahead: dict[Path, _TablesAhead] = {}  # processed folder -> its tables read ahead, until run() or cancel_ahead()
 
 
 def truth_file(ctx: StageContext) -> Path:
@@ -81,17 +96,82 @@ def draw_ahead(ctx: StageContext) -> None:
             _ahead[ctx.reports] = started
 
 
+def digest_ahead(ctx: StageContext) -> None:
+    """Start reading the report's tables (its digest but check.json) in a thread, while the check stage runs.
+
+    check.json is the one input of the report the check stage writes: the
+    runner calls this when the check stage of a run that ends with the
+    report starts, unless the run's processes already fill the cores
+    (``RunOptions.report_worker`` off). :func:`run` takes what was read if
+    the tables are still the files read, for the systems and RLS
+    diagnostics the documents name; otherwise it reads them again.
+    """
+    if ctx.options.report_worker and ctx.processed not in _tables_ahead:
+        stop = Event()
+        systems = tuple(s.name for s in ctx.config.systems)
+        reading = Background(_read_tables, ctx, systems, _rls_diagnostics(ctx), stop)
+        _tables_ahead[ctx.processed] = _TablesAhead(_identities(ctx), reading, stop)
+
+
+def _identities(ctx: StageContext) -> tuple[Identity, ...]:
+    """The files the report's tables are read from, as they are now (check.json left out)."""
+    return tuple(_identity(path) for path in inputs(ctx) if path.name != check.OUTPUT)
+
+
+def _identity(path: Path) -> Identity:
+    try:
+        stat = path.stat()
+    except OSError:
+        return None
+    return stat.st_dev, stat.st_ino, stat.st_size, stat.st_mtime_ns
+
+
+def _stop(ahead: _TablesAhead | None) -> None:
+    """Stop a reading nobody will take and wait for its thread (what it read, or its error, is dropped)."""
+    if ahead is not None:
+        ahead.stop.set()
+        try:
+            ahead.reading.result()
+        except Exception:  # unused work: Stopped, or an error a read now raises again
+            pass
+
+
 def cancel_ahead(ctx: StageContext) -> None:
-    """Stop the drawing child of this report if :func:`run` has not taken it (the run ended before the report)."""
+    """Stop this report's drawing child and tables' reading if :func:`run` has not taken them (the run ended before it)."""
     drawer.stop(_ahead.pop(ctx.reports, None))
+    _stop(_tables_ahead.pop(ctx.processed, None))
+
+
+def _rls_diagnostics(ctx: StageContext) -> dict[str, Any]:
+    return read_metadata(ctx.processed / bias.OUTPUT).get("diagnostics", {})
+
+
+def _read_tables(ctx: StageContext, systems: tuple[str, ...], rls_diagnostics: dict[str, Any], stop: Event | None = None) -> TableDigest:
+    """The report's tables read block by block (:func:`plpipe.report.load.read_tables`)."""
+    from plpipe.report.load import logged_samples, read_tables, truth_file as truth_on_disk
+
+    files = processed_files(ctx.processed)
+    truth = truth_on_disk(truth_file(ctx), logged_samples(files))
+    return read_tables(files, systems, rls_diagnostics, bias_columns(ctx.config), truth, stop)
+
+
+def _tables(ctx: StageContext, systems: tuple[str, ...], rls_diagnostics: dict[str, Any]) -> TableDigest:
+    """The tables read ahead if they hold for the files as they are, these systems and diagnostics; else read now."""
+    ahead = _tables_ahead.pop(ctx.processed, None)
+    if ahead is None or ahead.files != _identities(ctx):
+        _stop(ahead)
+        return _read_tables(ctx, systems, rls_diagnostics)
+    tables = ahead.reading.result()  # its error is the one a read now would raise: the same files
+    if (tables.systems, tables.rls_diagnostics) != (systems, rls_diagnostics):
+        return _read_tables(ctx, systems, rls_diagnostics)
+    return tables
 
 
 def _digest(ctx: StageContext) -> ReportDigest:
     """Read everything the report shows, block by block."""
+    from plpipe.report.digest import with_documents
     from plpipe.report.inputs import ReportDocuments
-    from plpipe.report.load import logged_samples, read_digest, truth_file as truth_on_disk
 
-    files = processed_files(ctx.processed)
     bias_meta = read_metadata(ctx.processed / bias.OUTPUT)
     documents = ReportDocuments(
         check=check.load(ctx),
@@ -100,8 +180,7 @@ def _digest(ctx: StageContext) -> ReportDigest:
         metadata=ctx.config.metadata,
         labels={s.name: s.label for s in ctx.config.systems if s.label},
     )
-    truth = truth_on_disk(truth_file(ctx), logged_samples(files))
-    return read_digest(files, documents, bias_columns(ctx.config), truth)
+    return with_documents(documents, _tables(ctx, documents.systems, documents.rls_diagnostics))
 
 
 def run(ctx: StageContext) -> Path:
