@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 
 .PHONY: demo test bench install clean
 
-$(STAMP): pyproject.toml setup.py pipeline/plpipe/core/_rls_kernel.c pipeline/plpipe/core/_kinematics_kernel.c pipeline/plpipe/core/_extremes_kernel.c
+$(STAMP): pyproject.toml setup.py pipeline/plpipe/core/_rls_kernel.c pipeline/plpipe/core/_kinematics_kernel.c pipeline/plpipe/core/_fusion_kernel.c pipeline/plpipe/core/_extremes_kernel.c
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test,dask]'

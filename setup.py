@@ -6,7 +6,8 @@ build. All are C with the Python C API only (no numpy headers), and all are
 optional: without a C compiler the build warns and goes on, and plpipe runs
 their numpy code instead. The FAST RLS engine's per-sample recursion
 (plpipe/core/rls_kernel.py) and the forward kinematics with the resolution
-covariance (plpipe/core/kinematics_kernel.py), which must give numpy's bits:
+covariance (plpipe/core/kinematics_kernel.py) and the maximum-likelihood fusion
+(plpipe/core/fusion.py), which must give numpy's bits:
 hence -ffp-contract=off (no fused multiply-add) and no -ffast-math; and the
 first extremes of the report's envelope buckets (plpipe/report/decimate.py),
 comparisons only.
@@ -30,6 +31,13 @@ KINEMATICS_KERNEL = Extension(
     optional=True,
 )
 
+FUSION_KERNEL = Extension(
+    "plpipe.core._fusion_kernel",
+    sources=["pipeline/plpipe/core/_fusion_kernel.c"],
+    extra_compile_args=COMPILE_ARGS,
+    optional=True,
+)
+
 EXTREMES_KERNEL = Extension(
     "plpipe.core._extremes_kernel",
     sources=["pipeline/plpipe/core/_extremes_kernel.c"],
@@ -37,4 +45,4 @@ EXTREMES_KERNEL = Extension(
     optional=True,
 )
 
-setup(ext_modules=[RLS_KERNEL, KINEMATICS_KERNEL, EXTREMES_KERNEL])
+setup(ext_modules=[RLS_KERNEL, KINEMATICS_KERNEL, FUSION_KERNEL, EXTREMES_KERNEL])

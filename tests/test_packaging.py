@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-KERNELS = ("_rls_kernel", "_kinematics_kernel", "_extremes_kernel")  # the compiled extensions, all optional
+KERNELS = ("_rls_kernel", "_kinematics_kernel", "_fusion_kernel", "_extremes_kernel")  # the compiled extensions, all optional
 
 
 @pytest.fixture(scope="module")

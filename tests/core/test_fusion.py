@@ -11,6 +11,8 @@ from plpipe.core.fusion import FusedEstimate, fuse_mle, inverse_symmetric_2x2, s
 from plpipe.core.kinematics import position_jacobian, resolution_covariance
 from plpipe.errors import ConfigError, InputError, NumericalError
 
+pytestmark = pytest.mark.usefixtures("each_fusion_kernel")  # every test with the compiled kernel and with numpy
+
 POSITION_TOL = 1e-13  # [m] fused position vs independent solutions
 COVARIANCE_RTOL = 1e-9  # [1] fused covariance vs independent solutions
 SCALE = 1e-10  # [m^2] typical resolution covariance (encoder steps of ~10 um)

@@ -10,6 +10,8 @@ from plpipe.core.fusion import SINGULAR_RTOL, fuse_mle, singular_samples
 from plpipe.core.tiles import TILE_SAMPLES
 from plpipe.errors import ConfigError, InputError, NumericalError
 
+pytestmark = pytest.mark.usefixtures("each_fusion_kernel")  # every test with the compiled kernel and with numpy
+
 SAMPLES = 2 * TILE_SAMPLES + 5  # two full tiles and a short one
 SCALE = 1e-10  # [m^2] typical resolution covariance
 WEIGHTS = np.array([0.5, 1.0, 1.0])

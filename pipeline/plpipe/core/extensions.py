@@ -1,7 +1,8 @@
 """The optional compiled extensions: which one a process runs, chosen once from an environment variable.
 
-Each of plpipe's C kernels (``_rls_kernel``, ``_kinematics_kernel``) has a
-numpy fallback with the same results. An environment variable per kernel
+Each of plpipe's C kernels (``_rls_kernel``, ``_kinematics_kernel``,
+``_fusion_kernel``, ``_extremes_kernel``) has a numpy fallback with the same
+results. An environment variable per kernel
 decides: ``compiled`` (the extension is required: ConfigError if it is not
 installed), ``numpy`` (the fallback is forced), unset or empty (the
 extension when it is installed, else the fallback).

@@ -15,6 +15,13 @@ checks run on sums and minima; only when one fails are the stacked masks
 built that name the system and the sample; a non-finite value anywhere is
 reported before a singular Sigma_i anywhere.
 
+Where it is installed, the compiled kernel ``_fusion_kernel.c`` fuses every
+sample in one pass, with the same bits as :func:`_fuse_tile` (its
+specification); a sample it finds non-finite or not clearly regular sends the
+whole input to the numpy code, whose checks name it. The environment
+variable ``PLPIPE_FUSION_KERNEL`` chooses (``compiled``, ``numpy``, unset:
+the kernel if installed; :mod:`plpipe.core.extensions`).
+
 Singular rule: a covariance counts as singular, and fusion refuses it, when
 it is not positive definite or when ``det Sigma_i <= SINGULAR_RTOL * (trace
 Sigma_i)^2``, i.e. its condition number exceeds about ``1 / SINGULAR_RTOL``
@@ -23,16 +30,20 @@ Sigma_i)^2``, i.e. its condition number exceeds about ``1 / SINGULAR_RTOL``
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from functools import reduce
+from types import ModuleType
 
 import numpy as np
+from plpipe.core.extensions import load_extension
 from plpipe.core.tiles import tiles
 from plpipe.errors import ConfigError, InputError, NumericalError
 
 SINGULAR_RTOL = 1e-12  # [1] det / trace^2 at or below which Sigma_i is singular
 COVARIANCE_LABELS = ("sxx", "sxy", "syy")
+KERNEL_VARIABLE = "PLPIPE_FUSION_KERNEL"  # environment variable choosing the fusion's kernel (compiled, numpy)
 
 
 @dataclass(frozen=True)
@@ -238,6 +249,21 @@ def _fuse_tile(rows: dict[str, list[np.ndarray]], det: list[np.ndarray], weights
     out["y"] += out["syy"] * by
 
 
+@functools.cache
+def compiled_kernel() -> ModuleType | None:
+    """``plpipe.core._fusion_kernel`` if this process runs it, else None (numpy); chosen on first use from KERNEL_VARIABLE."""
+    return load_extension("_fusion_kernel", KERNEL_VARIABLE).module
+
+
+def _fused_by_kernel(rows: dict[str, list[np.ndarray]], weights: np.ndarray, fused: dict[str, np.ndarray]) -> bool:
+    """Eq. 11-12 by the compiled kernel into ``fused``; False if there is none or a sample needs the numpy checks."""
+    kernel = compiled_kernel()
+    if kernel is None:
+        return False
+    columns = [np.ascontiguousarray(row, dtype=float) for label in fused for row in rows[label]]  # every x, every y, ...
+    return kernel.fuse(SINGULAR_RTOL, np.ascontiguousarray(weights), *fused.values(), *columns)
+
+
 def fuse_mle(
     x: np.ndarray | Sequence[np.ndarray],
     y: np.ndarray | Sequence[np.ndarray],
@@ -282,6 +308,8 @@ def fuse_mle(
     _check_layout(rows, weights)
     samples = _shape(rows["x"])[1]
     fused = {label: np.empty(samples) for label in inputs}
+    if _fused_by_kernel(rows, weights, fused):
+        return FusedEstimate(**fused)
     for tile in tiles(samples):  # each step whole-column numpy on a cache-sized tile
         tile_rows = {label: [row[tile] for row in label_rows] for label, label_rows in rows.items()}
         if not _all_finite(tile_rows):
