@@ -85,7 +85,7 @@ def test_a_child_without_a_job_is_killed_and_reaped():
 
 
 @pytest.mark.parametrize("arrived", [False, True])
-def test_the_child_rehearses_only_while_its_job_has_not_arrived(monkeypatch, arrived):
+def test_the_child_rehearses_and_builds_skeletons_only_while_its_job_has_not_arrived(monkeypatch, arrived):
     import threading
     import types
 
@@ -97,8 +97,17 @@ def test_the_child_rehearses_only_while_its_job_has_not_arrived(monkeypatch, arr
         event.set()
     from plpipe.io.overlap import Background
 
-    assert Background(drawer._import_meekly, event).result() is page  # in a thread: it lowers its own priority
+    built = []
+
+    def prebuilding(style, layouts, stopped):
+        built.append((layouts, stopped(), os.sched_getscheduler(threading.get_native_id())))
+        return len(layouts)
+
+    monkeypatch.setattr("plpipe.report.skeleton.prebuild", prebuilding)
+    layouts = ["fig9", "fig10"]
+    assert Background(drawer._import_meekly, event, lambda: layouts).result() is page  # in a thread: it lowers its own priority
     assert rehearsals == ([] if arrived else ["background-_import_meekly"])
+    assert built == ([] if arrived else [(layouts, False, os.SCHED_IDLE)])  # skeletons built on idle cores only
 
 
 def test_without_fork_the_report_is_rendered_here(inputs, tmp_path, monkeypatch):

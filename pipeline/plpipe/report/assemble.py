@@ -15,6 +15,7 @@ from plpipe.report.digest import ReportDigest
 from plpipe.report.figure_style import REPORT_STYLE, FigureStyle
 from plpipe.report.latex_layout import means_latex, resolution_latex
 from plpipe.report.rls_view import settled_samples
+from plpipe.report.skeleton import joint_labels
 from plpipe.report.numbers import format_fixed
 from plpipe.report.style import display_name, series_colours
 from plpipe.report.tables import RESOLUTION_SCIENTIFIC, Table, means_table, resolution_available, resolution_table
@@ -88,12 +89,11 @@ def _bias_figure(inputs: ReportDigest, style: FigureStyle) -> FigureSpec | None:
     if not columns:
         return None
     timeline = inputs.timeline
-    biases = {system: {f"Δθ{j}": envelope for j, envelope in enumerate(names.values(), start=1)}
-              for system, names in columns.items()}
+    biases = {system: dict(zip(joint_labels(names), names.values())) for system, names in columns.items()}
     settled_at = settled_samples(inputs.rls_diagnostics, timeline.samples)
     settled = {
-        system: {f"Δθ{j}": (timeline.at(settled_at[c]), inputs.bias_at[c][settled_at[c]])
-                 for j, c in enumerate(names, start=1) if c in settled_at}
+        system: {label: (timeline.at(settled_at[c]), inputs.bias_at[c][settled_at[c]])
+                 for label, c in zip(joint_labels(names), names) if c in settled_at}
         for system, names in columns.items()
     }
     final = "; ".join(

@@ -26,7 +26,7 @@ import pickle
 import select
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
@@ -38,6 +38,7 @@ from plpipe.report import worker
 
 if TYPE_CHECKING:
     from plpipe.report.digest import ReportDigest
+    from plpipe.report.skeleton import Layout
 
 DRAWING_MODULE = "plpipe.report.html"  # the page module; it imports matplotlib, its SVG and PDF backends, the figures
 IMPORT_NICENESS = 10  # nice value of the importing thread: it runs on what the stages leave idle [1]
@@ -67,10 +68,14 @@ class Drawer:
     jobs: int
 
 
-def start() -> Drawer | None:
-    """Fork the drawing child; None where forking is not possible (then :func:`render` draws here)."""
+def start(layouts: Callable[[], Sequence[Layout]] = tuple) -> Drawer | None:
+    """Fork the drawing child; None where forking is not possible (then :func:`render` draws here).
+
+    ``layouts``, called in the child, gives the layouts of the figures it
+    will draw, whose skeletons it builds while it waits (:mod:`plpipe.report.skeleton`).
+    """
     read_end, write_end = os.pipe()
-    child = worker.start(partial(_serve, read_end, write_end))
+    child = worker.start(partial(_serve, read_end, write_end, layouts))
     os.close(read_end)
     if child is None:
         os.close(write_end)
@@ -82,25 +87,27 @@ def start() -> Drawer | None:
     return Drawer(child, write_end)
 
 
-def _serve(jobs: int, parents_end: int) -> Path:
+def _serve(jobs: int, parents_end: int, layouts: Callable[[], Sequence[Layout]]) -> Path:
     """In the child: import (in a thread of low priority) while waiting for the job, then render the report."""
     os.close(parents_end)  # only the parent writes: the end of the job is the end of the pipe
     arrived = threading.Event()
-    importing = Background(_import_meekly, arrived)
+    importing = Background(_import_meekly, arrived, layouts)
     with os.fdopen(jobs, "rb") as stream:
         digest, out_dir, parallel = pickle.loads(stream.read())  # sent by our own parent
     arrived.set()
     return importing.result().render_report(digest, out_dir, parallel=parallel)
 
 
-def _import_meekly(arrived: threading.Event) -> ModuleType:
+def _import_meekly(arrived: threading.Event, layouts: Callable[[], Sequence[Layout]] = tuple) -> ModuleType:
     """:func:`import_drawing` with this thread's priority lowered, so the stages running meanwhile keep their cores.
 
     On Linux a thread has its own nice value: the thread that renders the
     report afterwards (and the worker it forks) keeps the normal priority.
     Unless the job has ``arrived`` already, the drawing is then rehearsed
     (:func:`plpipe.report.html.rehearse`, about 0.1 s), so the report pays
-    no first-use costs.
+    no first-use costs, and the skeletons of the figures in ``layouts()``
+    are built until the job arrives (:func:`plpipe.report.skeleton.prebuild`,
+    about a quarter of drawing them).
     """
     try:
         os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), IMPORT_NICENESS)
@@ -108,8 +115,21 @@ def _import_meekly(arrived: threading.Event) -> ModuleType:
         pass
     page = import_drawing()
     if not arrived.is_set():  # a short run's job may be here already: drawn at once instead
+        from plpipe.report.figure_style import REPORT_STYLE
+        from plpipe.report.skeleton import prebuild
+
         page.rehearse()
+        _only_when_idle()
+        prebuild(REPORT_STYLE, layouts(), arrived.is_set)
     return page
+
+
+def _only_when_idle() -> None:
+    """Run this thread only on a core nothing else wants (Linux's SCHED_IDLE): what it does can wait."""
+    try:
+        os.sched_setscheduler(threading.get_native_id(), os.SCHED_IDLE, os.sched_param(0))
+    except (AttributeError, OSError):  # no such policy here: the thread keeps its nice value
+        pass
 
 
 def _send(pipe: int, payload: bytes, patience_s: float) -> bool:

@@ -26,15 +26,21 @@ from plpipe.report.ellipses import display_scale, ellipse_outline, largest_semi_
 from plpipe.report.numbers import MM_PER_M
 from plpipe.report.figure_style import REPORT_STYLE, FigureStyle, LegendPlace
 from plpipe.report.path_view import PathView
+from plpipe.report.skeleton import (
+    LASER_LABEL,
+    bias_layout,
+    figure_for,
+    path_layout,
+    rls_layout,
+    truth_layout,
+    y_layout,
+)
 from plpipe.report.style import LASER_COLOUR, display_name, series_colours
 from plpipe.report.ticks import plain_log_labels
 from plpipe.report.truth import UM_PER_M
 
 MRAD_PER_RAD = 1e3  # [mrad/rad]
 ELLIPSE_SHARE = 0.1  # magnified semi-axis as a share of the tighter path span [1]
-LASER_LABEL = "laser range Yr"
-# Panel heights as shares of the style's full panel height [1]
-Y_PANEL, STACKED_PANEL, PATH_PANEL, TRUTH_PANEL = 1.0, 0.4, 1.12, 0.6
 
 XY = tuple[np.ndarray, np.ndarray]
 Labels = Mapping[str, str]  # display label of a series name (see style.display_name)
@@ -135,7 +141,7 @@ def y_over_time(
         Display label of each series name (default: the name, ``MLE``).
     """
     names = {name: display_name(name, labels) for name in y}
-    figure, axes = new_figure(style, Y_PANEL, legend=[LASER_LABEL, *names.values()])
+    figure, axes = figure_for(style, y_layout(list(names.values())))
     ax = axes[0, 0]
     colours = series_colours(list(y))
     ax.fill_between(laser.t, laser.lower * MM_PER_M, laser.upper * MM_PER_M, color=LASER_COLOUR, alpha=0.3,
@@ -174,7 +180,7 @@ def bias_convergence(
         with a dot on its curve.
     """
     joints = max((list(j) for j in biases.values()), key=len, default=[])
-    figure, axes = new_figure(style, STACKED_PANEL, legend=joints, rows=len(biases), sharex=True)
+    figure, axes = figure_for(style, bias_layout(joints, len(biases)))
     for row, (ax, (system, estimates)) in enumerate(zip(axes[:, 0], biases.items())):
         marks = (settled or {}).get(system, {})
         for label, shown in estimates.items():
@@ -208,7 +214,7 @@ def rls_diagnostics(
         Size and type.
     """
     panels = len(traces) + (eigenvalues is not None)
-    figure, axes = new_figure(style, STACKED_PANEL, rows=panels)
+    figure, axes = figure_for(style, rls_layout(panels))
     axis = time_buckets(t, DISPLAY_BUCKETS)
     for ax, (name, values) in zip(axes[:, 0], traces.items()):
         t_shown, v_shown = minmax_envelope(axis, values)
@@ -272,7 +278,7 @@ def path_with_ellipses(
         tighter plot extent, at least 1.
     """
     names = {name: display_name(name, labels) for name in view.paths}
-    figure, axes = new_figure(style, PATH_PANEL, legend=list(names.values()), columns=2, width_ratios=(2.2, 1.0))
+    figure, axes = figure_for(style, path_layout(list(names.values())))
     ax_path, ax_mean = axes[0]
     colours = series_colours(list(view.paths))
     posed = any(x.size for x, _ in view.poses.values())
@@ -321,7 +327,7 @@ def truth_errors(
         Display label of each series name.
     """
     names = {name: display_name(name, labels) for name in before}
-    figure, axes = new_figure(style, TRUTH_PANEL, legend=list(names.values()), rows=2, sharex=True)
+    figure, axes = figure_for(style, truth_layout(list(names.values())))
     colours = series_colours(list(before))
     panels = zip(axes[:, 0], (before, after), ("before bias removal", "after bias removal"))
     for row, (ax, estimates, title) in enumerate(panels):

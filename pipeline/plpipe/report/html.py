@@ -28,7 +28,7 @@ from plpipe.report.assemble import FigureBuilder, TableSpec, figure_builders, re
 from plpipe.report.digest import ReportDigest, as_digest
 from plpipe.report.figure_files import draw_in_memory, save_figure
 from plpipe.report.figure_style import REPORT_STYLE
-from plpipe.report.figures import Y_PANEL, new_figure
+from plpipe.report.figures import new_figure
 from plpipe.report.formatting import TableFormat, format_table
 from plpipe.report.inputs import ReportInputs
 from plpipe.report.layout import (
@@ -43,6 +43,7 @@ from plpipe.report.layout import (
 from plpipe.report.numbers import format_fixed
 from plpipe.report.pages import environment
 from plpipe.report.rls_view import rls_view
+from plpipe.report.skeleton import Y_PANEL
 from plpipe.report.style import display_name
 from plpipe.report.tables import Table
 

@@ -8,9 +8,10 @@ against the truth.
 from __future__ import annotations
 
 import hashlib
+from dataclasses import dataclass
+from functools import partial
 from importlib import resources
 from pathlib import Path
-from dataclasses import dataclass
 from threading import Event
 from typing import TYPE_CHECKING, Any
 
@@ -26,6 +27,7 @@ from plpipe.stages import bias, check, fuse, ingest, positions
 if TYPE_CHECKING:  # the report's reading code is imported when a report is made, not at the start of every command
     from plpipe.report.digest import ReportDigest, TableDigest
     from plpipe.report.load import ProcessedFiles
+    from plpipe.report.skeleton import Layout
 
 NAME = "report"
 OUTPUT = "report.html"
@@ -91,9 +93,24 @@ def draw_ahead(ctx: StageContext) -> None:
     (``RunOptions.report_worker`` off: a batch of several processes).
     """
     if ctx.options.report_worker and ctx.reports not in _ahead:
-        started = drawer.start()
+        started = drawer.start(partial(_figure_layouts, ctx))  # forecast in the child
         if started is not None:
             _ahead[ctx.reports] = started
+
+
+def _labels(ctx: StageContext) -> dict[str, str]:
+    """Display label of every system that has one (``[[system]] label``)."""
+    return {s.name: s.label for s in ctx.config.systems if s.label}
+
+
+def _figure_layouts(ctx: StageContext) -> list[Layout]:
+    """The layouts of the report's figures that the config decides (:func:`plpipe.report.skeleton.forecast`)."""
+    from plpipe.report.inputs import bias_columns_by_system
+    from plpipe.report.skeleton import forecast
+
+    systems = [s.name for s in ctx.config.systems]
+    groups = bias_columns_by_system(systems, bias_columns(ctx.config))
+    return forecast(systems, _labels(ctx), groups, truth_file(ctx).is_file())
 
 
 def digest_ahead(ctx: StageContext) -> None:
@@ -178,7 +195,7 @@ def _digest(ctx: StageContext) -> ReportDigest:
         provenance={**bias_meta.get("provenance", {}), **bias.recorded_rls(ctx)},
         rls_diagnostics=bias_meta.get("diagnostics", {}),
         metadata=ctx.config.metadata,
-        labels={s.name: s.label for s in ctx.config.systems if s.label},
+        labels=_labels(ctx),
     )
     return with_documents(documents, _tables(ctx, documents.systems, documents.rls_diagnostics))
 
