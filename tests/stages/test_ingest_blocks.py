@@ -75,3 +75,16 @@ def test_input_errors_come_before_any_output(monkeypatch, tmp_path):
     with pytest.raises(InputError, match="not strictly increasing"):
         ingest.run(ctx)
     assert not (ctx.processed / ingest.OUTPUT).exists()
+
+
+@pytest.mark.parametrize("sizes", [(4, 4, 3), (4, 4, 4), (3, 5, 1, 2), (8, 3), (11,)])
+def test_chunks_hold_the_same_rows_and_a_block_that_is_a_chunk_is_not_copied(sizes):
+    """Chunks of 4 rows from blocks of any sizes; a block of exactly 4 rows is passed on as it is."""
+    t = np.arange(float(sum(sizes)))
+    edges = np.cumsum((0, *sizes))
+    blocks = [{"t": t[a:b], "x": -t[a:b]} for a, b in zip(edges[:-1], edges[1:])]
+    chunks = list(ingest._chunks(iter(blocks), 4))
+    assert [len(c["t"]) for c in chunks] == [4] * (t.size // 4) + ([t.size % 4] if t.size % 4 else [])
+    np.testing.assert_array_equal(np.concatenate([c["x"] for c in chunks]), -t)
+    leading = next((i for i, size in enumerate(sizes) if size != 4), len(sizes))  # blocks that are chunks already
+    assert all(np.shares_memory(chunks[i]["t"], blocks[i]["t"]) for i in range(leading))  # views, no copy

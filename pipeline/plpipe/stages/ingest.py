@@ -315,7 +315,11 @@ def _check_overlaps(ctx: StageContext, sources: _Sources) -> None:
 
 
 def _chunks(blocks: Iterator[dict[str, np.ndarray]], rows: int) -> Iterator[dict[str, np.ndarray]]:
-    """The same rows in chunks of exactly ``rows`` (the last one shorter): one row group each, whatever the log's blocks."""
+    """The same rows in chunks of exactly ``rows`` (the last one shorter): one row group each, whatever the log's blocks.
+
+    A block that is a chunk already (a Parquet log's blocks are as long) is
+    passed on as it is, not copied.
+    """
     held: list[dict[str, np.ndarray]] = []
     count = 0
     for block in blocks:
@@ -323,11 +327,12 @@ def _chunks(blocks: Iterator[dict[str, np.ndarray]], rows: int) -> Iterator[dict
         count += len(block["t"])
         if count < rows:
             continue
-        joined = {key: np.concatenate([part[key] for part in held]) for key in block}
+        joined = held[0] if len(held) == 1 else {key: np.concatenate([part[key] for part in held]) for key in block}
         ends = range(rows, count + 1, rows)
         for end in ends:
             yield {key: values[end - rows : end] for key, values in joined.items()}
-        held, count = [{key: values[ends[-1] :] for key, values in joined.items()}], count - ends[-1]
+        rest = [{key: values[ends[-1] :] for key, values in joined.items()}] if count > ends[-1] else []
+        held, count = rest, count - ends[-1]
     if count:
         yield {key: np.concatenate([part[key] for part in held]) for key in held[0]}
 
