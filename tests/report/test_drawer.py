@@ -85,12 +85,12 @@ def test_a_child_without_a_job_is_killed_and_reaped():
 
 
 @pytest.mark.parametrize("arrived", [False, True])
-def test_the_child_rehearses_and_builds_skeletons_only_while_its_job_has_not_arrived(monkeypatch, arrived):
+def test_the_child_builds_skeletons_only_while_its_job_has_not_arrived(monkeypatch, arrived):
     import threading
     import types
 
-    rehearsals = []
-    page = types.SimpleNamespace(rehearse=lambda: rehearsals.append(threading.current_thread().name))
+    compiled = []
+    page = types.SimpleNamespace(page_template=lambda: compiled.append(threading.current_thread().name))
     monkeypatch.setattr(drawer, "import_drawing", lambda: page)
     event = threading.Event()
     if arrived:
@@ -106,8 +106,8 @@ def test_the_child_rehearses_and_builds_skeletons_only_while_its_job_has_not_arr
     monkeypatch.setattr("plpipe.report.skeleton.prebuild", prebuilding)
     layouts = ["fig9", "fig10"]
     assert Background(drawer._import_meekly, event, lambda: layouts).result() is page  # in a thread: it lowers its own priority
-    assert rehearsals == ([] if arrived else ["background-_import_meekly"])
     assert built == ([] if arrived else [(layouts, False, os.SCHED_IDLE)])  # skeletons built on idle cores only
+    assert compiled == ([] if arrived else ["background-_import_meekly"])
 
 
 def test_without_fork_the_report_is_rendered_here(inputs, tmp_path, monkeypatch):

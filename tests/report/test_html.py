@@ -270,25 +270,30 @@ def test_a_failed_report_leaves_no_worker_behind(make_inputs, tmp_path, monkeypa
         os.waitpid(-1, os.WNOHANG)
 
 
-REHEARSED = """
+AHEAD = """
 import sys
 from pathlib import Path
-from plpipe.report import html
+from plpipe.report import html, skeleton
+from plpipe.report.digest import as_digest
+from plpipe.report.figure_style import REPORT_STYLE
+from plpipe.report.inputs import bias_columns_by_system
 from tests.helpers.report_fixtures import build_inputs
-inputs = build_inputs(samples=3000)
-if sys.argv[2] == "rehearsed":
-    html.rehearse()
-html.render_report(inputs, Path(sys.argv[1]), parallel=False)
+digest = as_digest(build_inputs(samples=3000))
+if sys.argv[2] == "ahead":
+    groups = bias_columns_by_system(digest.systems, [c for cs in digest.biases.values() for c in cs])
+    layouts = skeleton.forecast(digest.systems, {}, groups, digest.truth is not None)
+    assert skeleton.prebuild(REPORT_STYLE, layouts, lambda: False) == len(layouts) == 5
+html.render_report(digest, Path(sys.argv[1]), parallel=False)
 """
 
 
-def test_a_rehearsal_changes_no_byte_of_the_first_report(tmp_path):
-    """The drawing child rehearses (plpipe.report.drawer): each report drawn as the first of a fresh process, with and without."""
+def test_skeletons_built_ahead_change_no_byte_of_the_first_report(tmp_path):
+    """The drawing child builds them (plpipe.report.drawer): each report drawn as the first of a fresh process, with and without."""
     root = Path(__file__).resolve().parents[2]
     files = {}
-    for how in ("plain", "rehearsed"):
+    for how in ("plain", "ahead"):
         out_dir = tmp_path / how
-        subprocess.run([sys.executable, "-c", REHEARSED, str(out_dir), how], cwd=root, check=True, timeout=120)
+        subprocess.run([sys.executable, "-c", AHEAD, str(out_dir), how], cwd=root, check=True, timeout=120)
         files[how] = {p.relative_to(out_dir): p.read_bytes() for p in sorted(out_dir.rglob("*")) if p.is_file()}
     assert len(files["plain"]) == 1 + 2 * len(FIGURE_NAMES) + 3 * 3
-    assert files["plain"] == files["rehearsed"]
+    assert files["plain"] == files["ahead"]

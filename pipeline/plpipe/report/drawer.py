@@ -103,11 +103,11 @@ def _import_meekly(arrived: threading.Event, layouts: Callable[[], Sequence[Layo
 
     On Linux a thread has its own nice value: the thread that renders the
     report afterwards (and the worker it forks) keeps the normal priority.
-    Unless the job has ``arrived`` already, the drawing is then rehearsed
-    (:func:`plpipe.report.html.rehearse`, about 0.1 s), so the report pays
-    no first-use costs, and the skeletons of the figures in ``layouts()``
-    are built until the job arrives (:func:`plpipe.report.skeleton.prebuild`,
-    about a quarter of drawing them).
+    Unless the job has ``arrived`` already, the skeletons of the figures in
+    ``layouts()`` are then built until it arrives, on idle cores only
+    (:func:`plpipe.report.skeleton.prebuild`: about a quarter of drawing
+    them, and the first-use costs of matplotlib's figures), and the page
+    template is compiled.
     """
     try:
         os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), IMPORT_NICENESS)
@@ -118,9 +118,9 @@ def _import_meekly(arrived: threading.Event, layouts: Callable[[], Sequence[Layo
         from plpipe.report.figure_style import REPORT_STYLE
         from plpipe.report.skeleton import prebuild
 
-        page.rehearse()
         _only_when_idle()
         prebuild(REPORT_STYLE, layouts(), arrived.is_set)
+        page.page_template()
     return page
 
 

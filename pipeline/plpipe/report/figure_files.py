@@ -68,9 +68,3 @@ def save_figure(figure: Figure, name: str, figures_dir: Path) -> SavedFigure:
         save_svg_and_pdf(figure, svg_text, tmp)
     atomic_write_bytes(svg_path, svg_text.getvalue().encode("utf-8"))
     return SavedFigure(name, inline_svg(svg_text.getvalue(), name), svg_path, pdf_path)
-
-
-def draw_in_memory(figure: Figure) -> None:
-    """Draw ``figure`` as :func:`save_figure` does, into memory: nothing is written (a rehearsal)."""
-    with matplotlib.rc_context(SAVE_SETTINGS):
-        save_svg_and_pdf(figure, io.StringIO(), io.BytesIO())

@@ -26,9 +26,7 @@ from plpipe.io.atomic import atomic_write_text
 from plpipe.report import views, worker
 from plpipe.report.assemble import FigureBuilder, TableSpec, figure_builders, report_tables
 from plpipe.report.digest import ReportDigest, as_digest
-from plpipe.report.figure_files import draw_in_memory, save_figure
-from plpipe.report.figure_style import REPORT_STYLE
-from plpipe.report.figures import new_figure
+from plpipe.report.figure_files import save_figure
 from plpipe.report.formatting import TableFormat, format_table
 from plpipe.report.inputs import ReportInputs
 from plpipe.report.layout import (
@@ -43,7 +41,6 @@ from plpipe.report.layout import (
 from plpipe.report.numbers import format_fixed
 from plpipe.report.pages import environment
 from plpipe.report.rls_view import rls_view
-from plpipe.report.skeleton import Y_PANEL
 from plpipe.report.style import display_name
 from plpipe.report.tables import Table
 
@@ -105,25 +102,6 @@ def _truth_rows(table: Table, labels: Mapping[str, str]) -> list[dict[str, str]]
 def page_template() -> jinja2.Template:
     """The report page's template, compiled on first use (about 0.05 s)."""
     return environment().get_template(TEMPLATE)
-
-
-def rehearse() -> None:
-    """Draw a small figure into memory and compile the page template: the first-use costs of a process's first report.
-
-    Loading the fonts, the renderers' first use and compiling the template
-    cost a process's first report about 0.1 s; the drawing child of a run
-    (:mod:`plpipe.report.drawer`) rehearses while it waits for its job, so
-    that its report does not pay them. Nothing is written, and nothing of
-    the rehearsal changes a later figure.
-    """
-    figure, axes = new_figure(REPORT_STYLE, Y_PANEL, legend=["rehearsal"])
-    ax = axes[0, 0]
-    ax.plot([1.0, 2.0], [1.0, 10.0], label="rehearsal")
-    ax.set_yscale("log")
-    ax.set(title="rehearsal", xlabel="t [s]", ylabel="y [mm]")
-    ax.legend()
-    draw_in_memory(figure)
-    page_template()
 
 
 def page_html(report: ReportDigest | ReportInputs, figures: Sequence[Mapping[str, Any]], truth: Table | None) -> str:
