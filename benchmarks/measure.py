@@ -111,6 +111,7 @@ def run_measured(command: list[str], cwd: Path | None = None, extra_env: dict[st
     with tempfile.TemporaryDirectory(prefix="plpipe-bench-") as scratch:
         peak_file = Path(scratch) / "peak.json"
         with open(Path(scratch) / "out", "w+b") as out, open(Path(scratch) / "err", "w+b") as err:
+            os.sync()  # untimed: what earlier steps left to write back (the baseline does not fsync) is not this one's
             start = time.perf_counter()
             completed = subprocess.run(command, stdout=out, stderr=err, cwd=cwd or REPO_ROOT, env=environment(peak_file, extra_env))
             seconds = time.perf_counter() - start

@@ -35,3 +35,15 @@ def test_the_peak_is_the_measured_processs_own(tmp_path, how):
     time.sleep(1.0 if how == "a forked child leaves last" else 0.0)
     expected_mb = 400 * (2 if how == "a forked child leaves last" else 1)  # 50M float64 = 400 MB each
     assert json.loads(peak.read_text())["self_mb"] > 0.95 * expected_mb
+
+
+def test_what_earlier_steps_left_to_write_back_is_flushed_before_the_clock_starts(monkeypatch):
+    """run_measured syncs first, untimed: the baseline does not fsync, and its writeback must not land in the next process's time."""
+    from benchmarks import measure
+
+    calls = []
+    clock = measure.time.perf_counter
+    monkeypatch.setattr(measure.os, "sync", lambda: calls.append("sync"))
+    monkeypatch.setattr(measure.time, "perf_counter", lambda: calls.append("clock") or clock())
+    measured = measure.run_measured(measure.python_command("-c", "pass"))
+    assert measured.returncode == 0 and calls[:2] == ["sync", "clock"]
