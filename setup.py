@@ -17,32 +17,13 @@ from setuptools import Extension, setup
 
 COMPILE_ARGS = ["-O3", "-funroll-loops", "-fno-math-errno", "-ffp-contract=off"]
 
-RLS_KERNEL = Extension(
-    "plpipe.core._rls_kernel",
-    sources=["pipeline/plpipe/core/_rls_kernel.c"],
-    extra_compile_args=COMPILE_ARGS,
-    optional=True,
-)
+KERNELS = ("_rls_kernel", "_kinematics_kernel", "_fusion_kernel", "_extremes_kernel")  # in plpipe/core, each <name>.c
 
-KINEMATICS_KERNEL = Extension(
-    "plpipe.core._kinematics_kernel",
-    sources=["pipeline/plpipe/core/_kinematics_kernel.c"],
-    extra_compile_args=COMPILE_ARGS,
-    optional=True,
-)
 
-FUSION_KERNEL = Extension(
-    "plpipe.core._fusion_kernel",
-    sources=["pipeline/plpipe/core/_fusion_kernel.c"],
-    extra_compile_args=COMPILE_ARGS,
-    optional=True,
-)
+def kernel(name: str) -> Extension:
+    """The optional extension ``plpipe.core.<name>``, built from its one C file."""
+    return Extension(f"plpipe.core.{name}", sources=[f"pipeline/plpipe/core/{name}.c"], extra_compile_args=COMPILE_ARGS,
+                     optional=True)
 
-EXTREMES_KERNEL = Extension(
-    "plpipe.core._extremes_kernel",
-    sources=["pipeline/plpipe/core/_extremes_kernel.c"],
-    extra_compile_args=COMPILE_ARGS,
-    optional=True,
-)
 
-setup(ext_modules=[RLS_KERNEL, KINEMATICS_KERNEL, FUSION_KERNEL, EXTREMES_KERNEL])
+setup(ext_modules=[kernel(name) for name in KERNELS])

@@ -6,7 +6,7 @@ from collections.abc import Iterator
 
 import pytest
 
-from tests.helpers.kinematics_kernels import KERNELS, fusion_kernel, kinematics_kernel
+from tests.helpers.kernels import KERNELS, fusion_kernel, kinematics_kernel
 
 
 @pytest.fixture(scope="module", params=KERNELS)

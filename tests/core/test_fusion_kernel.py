@@ -12,7 +12,7 @@ from plpipe.core.fusion import KERNEL_VARIABLE, SINGULAR_RTOL, compiled_kernel, 
 from plpipe.errors import ConfigError, InputError, NumericalError
 
 from tests.helpers.extensions import not_installed
-from tests.helpers.kinematics_kernels import fusion_kernel
+from tests.helpers.kernels import fusion_kernel
 
 _fusion_kernel = pytest.importorskip("plpipe.core._fusion_kernel", reason="the compiled fusion kernel is not built")
 

@@ -14,7 +14,7 @@ from plpipe.core.tiles import TILE_SAMPLES
 from plpipe.errors import ConfigError
 
 from tests.helpers.extensions import not_installed
-from tests.helpers.kinematics_kernels import kinematics_kernel
+from tests.helpers.kernels import kinematics_kernel
 
 _kinematics_kernel = pytest.importorskip("plpipe.core._kinematics_kernel", reason="the compiled kinematics kernel is not built")
 

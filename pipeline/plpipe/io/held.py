@@ -64,7 +64,8 @@ def _key(path: str | Path) -> str:
     return os.path.abspath(path)
 
 
-def _identity(path: str | Path) -> Identity | None:
+def file_identity(path: str | Path) -> Identity | None:
+    """Device, inode, size and modification time of the file at ``path`` (None if there is none): a file replaced or changed has another."""
     try:
         stat = os.stat(path)
     except OSError:
@@ -135,7 +136,7 @@ class Collector:
 
     def keep(self, path: str | Path) -> None:
         """Hold the table written at ``path``, letting the oldest tables go to stay within :data:`HELD_BYTES`."""
-        identity = _identity(path)
+        identity = file_identity(path)
         if not self.enabled or identity is None:
             return
         table = HeldTable(identity, tuple(self.blocks), self.nbytes)
@@ -166,7 +167,7 @@ def held_chunks(path: str | Path, columns: list[str], rows: int) -> Iterator[dic
         table = _held.get(key)
     if table is None:
         return None
-    if _identity(path) != table.identity:
+    if file_identity(path) != table.identity:
         with _lock:
             if _held.get(key) is table:
                 del _held[key]

@@ -33,14 +33,13 @@ NAME = "report"
 OUTPUT = "report.html"
 TRUTH = "truth.parquet"
 _ahead: dict[Path, drawer.Drawer] = {}  # reports folder -> its drawing child, from draw_ahead() until run() or cancel_ahead()
-Identity = tuple[int, int, int, int] | None  # st_dev, st_ino, st_size, st_mtime_ns of a file; None: no such file
 
 
 @dataclass(frozen=True)
 class _TablesAhead:
     """The report's tables being read in a thread (:func:`digest_ahead`), and the files as they were then."""
 
-    files: tuple[Identity, ...]
+    files: tuple[held.Identity | None, ...]
     reading: Background
     stop: Event
 
@@ -130,17 +129,9 @@ def digest_ahead(ctx: StageContext) -> None:
         _tables_ahead[ctx.processed] = _TablesAhead(_identities(ctx), reading, stop)
 
 
-def _identities(ctx: StageContext) -> tuple[Identity, ...]:
+def _identities(ctx: StageContext) -> tuple[held.Identity | None, ...]:
     """The files the report's tables are read from, as they are now (check.json left out)."""
-    return tuple(_identity(path) for path in inputs(ctx) if path.name != check.OUTPUT)
-
-
-def _identity(path: Path) -> Identity:
-    try:
-        stat = path.stat()
-    except OSError:
-        return None
-    return stat.st_dev, stat.st_ino, stat.st_size, stat.st_mtime_ns
+    return tuple(held.file_identity(path) for path in inputs(ctx) if path.name != check.OUTPUT)
 
 
 def _stop(ahead: _TablesAhead | None) -> None:
