@@ -145,6 +145,20 @@ def test_no_second_name_for_a_link_a_small_file_or_a_refused_link(tmp_path, monk
     assert _names(tmp_path) == ["link", "real", "small"]
 
 
+def _provenance_clock(monkeypatch, hour: int) -> None:
+    """The provenance's creation time set to ``hour`` o'clock: ingest.parquet differs from a run at another hour."""
+    from datetime import datetime, timezone
+
+    from plpipe.io import provenance
+
+    class Clock:
+        @staticmethod
+        def now(tz=None):
+            return datetime(2026, 1, 1, hour, tzinfo=timezone.utc)
+
+    monkeypatch.setattr(provenance, "datetime", Clock)
+
+
 def test_a_run_writes_over_what_it_discarded_and_waits_for_the_rest(tmp_path, monkeypatch):
     from plpipe.io.experiment import RunOptions
     from plpipe.runner.pipeline import run_experiment
@@ -155,7 +169,8 @@ def test_a_run_writes_over_what_it_discarded_and_waits_for_the_rest(tmp_path, mo
     over, real_over = [], atomic._written_over
     monkeypatch.setattr(atomic, "_written_over", lambda target: over.append(real_over(target)) or over[-1])
     options = RunOptions(processed_root=tmp_path / "processed", reports_root=tmp_path / "reports", force=True)
-    for _ in range(2):  # the second run replaces ingest.parquet, then discards and rewrites every later table
+    for run in range(2):  # the second run replaces ingest.parquet, then discards and rewrites every later table
+        _provenance_clock(monkeypatch, hour=run)  # a run within the same second as the last would rewrite the same bytes
         run_experiment(DEMO, options)
         assert not atomic._discards and not atomic._set_aside
         assert not [p for p in tmp_path.rglob(TEMP_PATTERN)]
